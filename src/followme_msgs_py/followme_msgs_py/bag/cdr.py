@@ -1,0 +1,168 @@
+"""Hand-written little-endian CDR (XCDR1, encapsulation ``00 01 00 00``) for the hot message types.
+
+Byte-for-byte identical to ``rclpy.serialization.serialize_message`` (tested). Alignment is relative
+to the byte after the 4-byte encapsulation header, as in Fast-CDR.
+
+Types: nav_msgs/msg/Odometry, sensor_msgs/msg/NavSatFix, std_msgs/msg/UInt8MultiArray (empty
+layout), rosgraph_msgs/msg/Clock, std_msgs/msg/Float64. Plus a vectorised Odometry batch encoder.
+
+Units: times in integer nanoseconds, positions m, velocities m/s, angles rad, lat/lon deg.
+"""
+from __future__ import annotations
+
+import struct
+from typing import Sequence
+
+import numpy as np
+
+from .errors import BagError
+
+ENCAPSULATION = b"\x00\x01\x00\x00"
+_ZERO36 = (0.0,) * 36
+_ZERO9 = (0.0,) * 9
+
+
+def _stamp(stamp_ns: int) -> tuple[int, int]:
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    if not -(2**31) <= sec < 2**31:
+        raise BagError(f"stamp {stamp_ns} ns does not fit builtin_interfaces/Time")
+    return sec, nsec
+
+
+def _header(stamp_ns: int, frame_id: str) -> bytearray:
+    """Header bytes (after encapsulation), unpadded."""
+    sec, nsec = _stamp(stamp_ns)
+    fid = frame_id.encode() + b"\x00"
+    return bytearray(struct.pack("<iiI", sec, nsec, len(fid)) + fid)
+
+
+def _pad(buf: bytearray, align: int) -> None:
+    buf.extend(b"\x00" * (-len(buf) % align))
+
+
+def _string(buf: bytearray, s: str) -> None:
+    _pad(buf, 4)
+    b = s.encode() + b"\x00"
+    buf.extend(struct.pack("<I", len(b)))
+    buf.extend(b)
+
+
+_ODOM_TAIL = struct.Struct("<85d")
+
+
+def encode_odometry(
+    stamp_ns: int,
+    frame_id: str,
+    child_frame_id: str,
+    position: Sequence[float],
+    orientation_xyzw: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+    linear: Sequence[float] = (0.0, 0.0, 0.0),
+    angular: Sequence[float] = (0.0, 0.0, 0.0),
+    pose_covariance: Sequence[float] = _ZERO36,
+    twist_covariance: Sequence[float] = _ZERO36,
+) -> bytes:
+    """CDR of nav_msgs/msg/Odometry. position m, orientation quaternion (x,y,z,w), linear m/s, angular rad/s."""
+    buf = _header(stamp_ns, frame_id)
+    _string(buf, child_frame_id)
+    _pad(buf, 8)
+    buf.extend(_ODOM_TAIL.pack(*position, *orientation_xyzw, *pose_covariance, *linear, *angular, *twist_covariance))
+    return ENCAPSULATION + bytes(buf)
+
+
+def encode_navsatfix(
+    stamp_ns: int,
+    frame_id: str,
+    latitude_deg: float,
+    longitude_deg: float,
+    altitude_m: float,
+    status: int = 0,
+    service: int = 1,
+    position_covariance: Sequence[float] = _ZERO9,
+    position_covariance_type: int = 0,
+) -> bytes:
+    """CDR of sensor_msgs/msg/NavSatFix (status/service as NavSatStatus constants, altitude m above WGS84)."""
+    buf = _header(stamp_ns, frame_id)
+    buf.extend(struct.pack("<b", status))
+    _pad(buf, 2)
+    buf.extend(struct.pack("<H", service))
+    _pad(buf, 8)
+    buf.extend(struct.pack("<12d", latitude_deg, longitude_deg, altitude_m, *position_covariance))
+    buf.extend(struct.pack("<B", position_covariance_type))
+    return ENCAPSULATION + bytes(buf)
+
+
+def encode_uint8_multiarray(data: bytes) -> bytes:
+    """CDR of std_msgs/msg/UInt8MultiArray with an empty layout (no dims, data_offset 0)."""
+    return ENCAPSULATION + struct.pack("<III", 0, 0, len(data)) + bytes(data)
+
+
+def encode_clock(clock_ns: int) -> bytes:
+    """CDR of rosgraph_msgs/msg/Clock."""
+    sec, nsec = _stamp(clock_ns)
+    return ENCAPSULATION + struct.pack("<iI", sec, nsec)
+
+
+def encode_float64(value: float) -> bytes:
+    """CDR of std_msgs/msg/Float64."""
+    return ENCAPSULATION + struct.pack("<d", value)
+
+
+def odometry_layout(frame_id: str, child_frame_id: str) -> tuple[bytes, int, int]:
+    """(prefix-after-stamp template, offset of the 85 doubles, total size) for fixed frame strings."""
+    buf = bytearray(8)  # stamp placeholder
+    fid = frame_id.encode() + b"\x00"
+    buf.extend(struct.pack("<I", len(fid)) + fid)
+    _string(buf, child_frame_id)
+    _pad(buf, 8)
+    return bytes(buf), 4 + len(buf), 4 + len(buf) + 85 * 8
+
+
+def heading_to_quaternion(heading: np.ndarray) -> np.ndarray:
+    """Compass heading (rad, 0 = north, clockwise) -> ENU quaternion (N,4) x,y,z,w of a pure yaw.
+
+    ENU yaw (counter-clockwise from east) = pi/2 - heading.
+    """
+    yaw = np.pi / 2 - np.asarray(heading, dtype=np.float64)
+    q = np.zeros(yaw.shape + (4,))
+    q[..., 2] = np.sin(yaw / 2)
+    q[..., 3] = np.cos(yaw / 2)
+    return q
+
+
+def encode_odometry_batch(
+    stamp_ns: np.ndarray,
+    frame_id: str,
+    child_frame_id: str,
+    position: np.ndarray,
+    orientation_xyzw: np.ndarray | None = None,
+    linear: np.ndarray | None = None,
+    angular: np.ndarray | None = None,
+) -> np.ndarray:
+    """Vectorised Odometry CDR: returns a (N, size) uint8 array, row i = the CDR of message i.
+
+    stamp_ns (N,) int ns; position (N,3) m; orientation_xyzw (N,4) (default identity); linear (N,3) m/s;
+    angular (N,3) rad/s. Covariances are zero.
+    """
+    stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
+    n = stamp_ns.shape[0]
+    prefix, doff, size = odometry_layout(frame_id, child_frame_id)
+    out = np.zeros((n, size), dtype=np.uint8)
+    out[:, :4] = np.frombuffer(ENCAPSULATION, dtype=np.uint8)
+    out[:, 4:doff] = np.frombuffer(prefix, dtype=np.uint8)
+    sec, nsec = np.divmod(stamp_ns, 1_000_000_000)
+    st = np.empty((n, 2), dtype="<i4")
+    st[:, 0] = sec
+    st[:, 1] = nsec.astype(np.uint32).view(np.int32)
+    out[:, 4:12] = st.view(np.uint8).reshape(n, 8)
+    d = np.zeros((n, 85), dtype="<f8")
+    d[:, 0:3] = position
+    if orientation_xyzw is None:
+        d[:, 6] = 1.0
+    else:
+        d[:, 3:7] = orientation_xyzw
+    if linear is not None:
+        d[:, 43:46] = linear
+    if angular is not None:
+        d[:, 46:49] = angular
+    out[:, doff:] = d.view(np.uint8).reshape(n, 85 * 8)
+    return out

@@ -1,0 +1,523 @@
+"""BagWriter: mcap files laid out the way rosbag2 (Jazzy, rosbag2_storage_mcap) writes them.
+
+* header profile ``ros2``; one ``ros2msg`` Schema per type holding the full dependency text;
+* one Channel per topic, message encoding ``cdr``, metadata ``offered_qos_profiles`` (v9 YAML string)
+  and ``topic_type_hash`` (RIHS01);
+* messages in zstd-compressed Chunks, each followed by its Message Index records;
+* at close: the ``rosbag2`` Metadata record (``serialized_metadata`` = the BagMetadata YAML,
+  version 9, plus ``ROS_DISTRO``), DataEnd, and a summary with Schemas, Channels, Statistics, Chunk
+  Indexes, Metadata Indexes and Summary Offsets, Footer, magic.
+
+Crash safety: Schema, Channel and Metadata records go to the data section (outside chunks) and are
+flushed to the OS as soon as they are added; a chunk is flushed when it reaches ``chunk_size`` bytes
+OR when its first message was added ``max_chunk_age_s`` seconds of **wall time** (monotonic clock)
+ago, checked on every write and, unless ``autoflush=False``, by a background timer thread. After
+SIGKILL the file therefore holds everything up to the last complete chunk; ``recover()`` turns it
+into a finished bag.
+
+Times are integer nanoseconds (``log_time_ns`` = receive/record time, as rosbag2's recv_timestamp).
+"""
+from __future__ import annotations
+
+import json
+import os
+import struct
+import threading
+import time
+from array import array
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import yaml
+import zstandard
+
+from . import _records as R
+from .cdr import encode_odometry_batch, heading_to_quaternion
+from .errors import BagError
+from .qos_yaml import default_qos_yaml, dump_qos, parse_qos_yaml, qos_dict_from_profile
+from .schemas import get_message, message_definition, msgtype_of, normalize_type, type_hash
+
+LIBRARY = "followme_msgs_py.bag 0.1.0 (rosbag2_storage_mcap layout)"
+MISSION_RECORD = "followme_mission"
+ROS_DISTRO = "jazzy"
+_MSG_HDR = struct.Struct("<BQHIQQ")
+_MSG_DTYPE = np.dtype([("op", "u1"), ("len", "<u8"), ("cid", "<u2"), ("seq", "<u4"),
+                       ("log", "<u8"), ("pub", "<u8")])
+_U64_MAX = 2**64 - 1
+
+
+def _serialize(msg: Any) -> bytes:
+    from rclpy.serialization import serialize_message
+
+    return serialize_message(msg)
+
+
+def encode_mission(mission: Mapping[str, Any]) -> dict[str, str]:
+    """Mission dict -> mcap metadata map: each top-level key's value as JSON text."""
+    if not isinstance(mission, Mapping):
+        raise BagError(f"mission must be a dict, got {type(mission).__name__}")
+    out = {}
+    for k, v in mission.items():
+        if not isinstance(k, str):
+            raise BagError(f"mission keys must be strings, got {k!r}")
+        try:
+            out[k] = json.dumps(v, sort_keys=True, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise BagError(f"mission value for {k!r} is not JSON-able: {exc}") from None
+    return out
+
+
+class _Channel:
+    __slots__ = ("cid", "topic", "msgtype", "qos", "hash", "cls", "seq", "count")
+
+    def __init__(self, cid: int, topic: str, msgtype: str, qos: str, thash: str) -> None:
+        self.cid, self.topic, self.msgtype, self.qos, self.hash = cid, topic, msgtype, qos, thash
+        self.cls: Any = None
+        self.seq = 0
+        self.count = 0
+
+
+class BagWriter:
+    """Write a rosbag2-compatible mcap file. Use as a context manager or call ``close()``.
+
+    Args:
+        path: output file (conventionally ``*.mcap``); overwritten.
+        chunk_size: flush a chunk when its uncompressed size reaches this many bytes.
+        max_chunk_age_s: flush a chunk this many wall-clock seconds after its first message.
+        mission: optional experiment description, written at once as the ``followme_mission`` record.
+        compression: ``"zstd"`` (default, as required here), ``"lz4"`` or ``""``.
+        zstd_level: zstd level (default 1: ~2.5x faster than 3 at the same size on odometry).
+        fsync: also ``os.fsync`` after each chunk (survives power loss, slower).
+        autoflush: run a daemon timer that flushes aged chunks even when no message arrives.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], chunk_size: int = 768 * 1024,
+                 max_chunk_age_s: float = 1.0, mission: Mapping[str, Any] | None = None,
+                 compression: str = "zstd", zstd_level: int = 1, fsync: bool = False,
+                 autoflush: bool = True) -> None:
+        if chunk_size <= 0 or max_chunk_age_s <= 0:
+            raise BagError("chunk_size and max_chunk_age_s must be positive")
+        if compression not in ("zstd", "lz4", ""):
+            raise BagError(f"unsupported chunk compression {compression!r}")
+        self.path = Path(path)
+        self.chunk_size = int(chunk_size)
+        self.max_chunk_age_s = float(max_chunk_age_s)
+        self.compression = compression
+        self._fsync = fsync
+        if compression == "zstd":
+            self._compress = zstandard.ZstdCompressor(level=zstd_level).compress
+        elif compression == "lz4":
+            import lz4.frame
+
+            self._compress = lz4.frame.compress
+        else:
+            self._compress = bytes
+        try:
+            self._f = open(self.path, "wb")
+        except OSError as exc:
+            raise BagError(f"cannot create bag {self.path}: {exc.strerror}") from None
+        self._pos = 0
+        self._lock = threading.RLock()
+        self._closed = False
+        self._schemas: dict[str, int] = {}
+        self._schema_recs: list[bytes] = []
+        self._channels: dict[str, _Channel] = {}
+        self._channel_recs: list[bytes] = []
+        self._chunk_index_recs: list[bytes] = []
+        self._metadata_index_recs: list[bytes] = []
+        self._message_count = 0
+        self._start = _U64_MAX
+        self._end = 0
+        self._chunk = bytearray()
+        self._chunk_start = _U64_MAX
+        self._chunk_end = 0
+        self._chunk_idx: dict[int, array] = {}
+        self._chunk_opened = 0.0
+        self._busy = False
+        self._deferred: Any = None
+        self.bytes_in = 0
+        self._emit(R.MAGIC + R.header("ros2", LIBRARY))
+        self._f.flush()
+        if mission is not None:
+            self.write_mission(mission)
+        self._timer: threading.Thread | None = None
+        if autoflush:
+            self._timer = threading.Thread(target=self._autoflush_loop, name="BagWriter-autoflush", daemon=True)
+            self._timer.start()
+
+    # ---------------------------------------------------------------- helpers
+    def _emit(self, data: bytes) -> int:
+        off = self._pos
+        self._f.write(data)
+        self._pos += len(data)
+        return off
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise BagError(f"bag {self.path} is already closed")
+
+    def _autoflush_loop(self) -> None:
+        period = min(0.25, self.max_chunk_age_s / 4)
+        while not self._closed:
+            time.sleep(period)
+            with self._lock:
+                if self._closed or self._busy:
+                    continue
+                if self._chunk and time.monotonic() - self._chunk_opened >= self.max_chunk_age_s:
+                    self._flush_chunk()
+
+    # ---------------------------------------------------------------- topics
+    def add_topic(self, topic: str, msgtype: str, qos_yaml: str | Any | None = None,
+                  type_hash_override: str | None = None, definition_override: str | None = None) -> int:
+        """Register ``topic`` of ``msgtype`` (``pkg/msg/Type``); return its channel id.
+
+        ``qos_yaml``: rosbag2's ``offered_qos_profiles`` YAML string, an ``rclpy.qos.QoSProfile``, or
+        None for reliable/volatile/keep_last(10). Re-adding a topic with the same type returns the
+        existing id.
+        """
+        with self._lock:
+            self._check_open()
+            msgtype = normalize_type(msgtype)
+            if topic in self._channels:
+                ch = self._channels[topic]
+                if ch.msgtype != msgtype:
+                    raise BagError(f"topic {topic} already has type {ch.msgtype}, not {msgtype}")
+                return ch.cid
+            if not topic.startswith("/"):
+                raise BagError(f"topic {topic!r} must be absolute (start with '/')")
+            if qos_yaml is None:
+                qos = default_qos_yaml()
+            elif isinstance(qos_yaml, str):
+                parse_qos_yaml(qos_yaml)
+                qos = qos_yaml
+            else:
+                qos = dump_qos([qos_dict_from_profile(qos_yaml)])
+            thash = type_hash_override or type_hash(msgtype)
+            sid = self._schemas.get(msgtype)
+            if sid is None:
+                text = definition_override if definition_override is not None else message_definition(msgtype)
+                sid = len(self._schemas) + 1
+                rec = R.schema(sid, msgtype, "ros2msg", text.encode())
+                self._schemas[msgtype] = sid
+                self._schema_recs.append(rec)
+                self._emit(rec)
+            cid = len(self._channels) + 1
+            ch = _Channel(cid, topic, msgtype, qos, thash)
+            rec = R.channel(cid, sid, topic, "cdr", {"offered_qos_profiles": qos, "topic_type_hash": thash})
+            self._channels[topic] = ch
+            self._channel_recs.append(rec)
+            self._emit(rec)
+            self._f.flush()
+            return cid
+
+    @property
+    def topics(self) -> dict[str, str]:
+        """topic -> msgtype of the registered topics."""
+        return {t: c.msgtype for t, c in self._channels.items()}
+
+    # ---------------------------------------------------------------- messages
+    def write(self, topic: str, log_time_ns: int, msg: Any, publish_time_ns: int | None = None) -> None:
+        """Serialise an rclpy message with rclpy's serializer and write it. Auto-adds unknown topics."""
+        ch = self._channels.get(topic)
+        if ch is None:
+            self.add_topic(topic, msgtype_of(msg))
+            ch = self._channels[topic]
+        if ch.cls is None:
+            ch.cls = get_message(ch.msgtype)
+        if type(msg) is not ch.cls:
+            raise BagError(f"topic {topic} has type {ch.msgtype}, got {type(msg).__module__}.{type(msg).__name__}")
+        self.write_raw(topic, log_time_ns, _serialize(msg), publish_time_ns)
+
+    def write_raw(self, topic: str, log_time_ns: int, cdr_bytes: bytes, publish_time_ns: int | None = None) -> None:
+        """Write already-serialised CDR bytes at ``log_time_ns`` (publish time defaults to it)."""
+        ch = self._channels.get(topic)
+        if ch is None:
+            raise BagError(f"unknown topic {topic}: call add_topic() first")
+        with self._lock:
+            if self._closed:
+                raise BagError(f"bag {self.path} is already closed")
+            self._busy = True
+            try:
+                t = int(log_time_ns)
+                if t < 0:
+                    raise BagError(f"negative log time {t} ns on {topic}")
+                chunk = self._chunk
+                if not chunk:
+                    self._chunk_opened = time.monotonic()
+                off = len(chunk)
+                ch.seq = (ch.seq + 1) & 0xFFFFFFFF
+                ch.count += 1
+                chunk += _MSG_HDR.pack(5, 22 + len(cdr_bytes), ch.cid, ch.seq, t,
+                                       t if publish_time_ns is None else int(publish_time_ns))
+                chunk += cdr_bytes
+                idx = self._chunk_idx.get(ch.cid)
+                if idx is None:
+                    idx = self._chunk_idx[ch.cid] = array("Q")
+                idx.append(t)
+                idx.append(off)
+                if t < self._chunk_start:
+                    self._chunk_start = t
+                if t > self._chunk_end:
+                    self._chunk_end = t
+                self._message_count += 1
+                if len(chunk) >= self.chunk_size or time.monotonic() - self._chunk_opened >= self.max_chunk_age_s:
+                    self._flush_chunk()
+            finally:
+                self._busy = False
+        if self._deferred is not None:
+            self._run_deferred()
+
+    def write_odometry_batch(self, topics: str | Sequence[str], log_time_ns: np.ndarray, position: np.ndarray,
+                             heading: np.ndarray | None = None, velocity: np.ndarray | None = None,
+                             orientation_xyzw: np.ndarray | None = None, angular_velocity: np.ndarray | None = None,
+                             stamp_ns: np.ndarray | None = None, frame_id: str = "map",
+                             child_frame_ids: str | Sequence[str] | None = None) -> int:
+        """Write many nav_msgs/msg/Odometry messages at once (vectorised CDR, ~20x rclpy).
+
+        ``topics``: one topic, or V topics sharing the time vector. Shapes: ``log_time_ns`` (N,) int ns;
+        ``position`` (N,3) or (V,N,3) ENU m in ``frame_id``; ``heading`` (N,)/(V,N) compass rad
+        (0 = north, clockwise; stored as an ENU yaw quaternion) or ``orientation_xyzw`` (...,4);
+        ``velocity`` (...,3) m/s and ``angular_velocity`` (...,3) rad/s go to twist.twist as given.
+        ``stamp_ns`` (header stamp) defaults to ``log_time_ns``. Messages are interleaved time-major
+        (t0: v0..vV-1, t1: ...). Topics are added as needed. Returns the number of messages written.
+        """
+        single = isinstance(topics, str)
+        tlist = [topics] if single else list(topics)
+        v = len(tlist)
+        t = np.asarray(log_time_ns, dtype=np.int64).reshape(-1)
+        n = t.shape[0]
+        if n == 0 or v == 0:
+            return 0
+        if np.any(t < 0):
+            raise BagError("negative log time in odometry batch")
+
+        def per_vehicle(a: np.ndarray | None, width: int | None) -> np.ndarray | None:
+            if a is None:
+                return None
+            a = np.asarray(a, dtype=np.float64)
+            shape = (n,) if width is None else (n, width)
+            if single and a.shape == shape:
+                a = a[None]
+            if a.shape != (v,) + shape:
+                raise BagError(f"odometry batch array has shape {a.shape}, expected {(v,) + shape}")
+            return a
+
+        pos = per_vehicle(position, 3)
+        head = per_vehicle(heading, None)
+        quat = per_vehicle(orientation_xyzw, 4)
+        vel = per_vehicle(velocity, 3)
+        ang = per_vehicle(angular_velocity, 3)
+        if head is not None and quat is None:
+            quat = heading_to_quaternion(head)
+        stamp = t if stamp_ns is None else np.asarray(stamp_ns, dtype=np.int64).reshape(n)
+        if child_frame_ids is None:
+            cfs = [tp.strip("/").split("/")[0] + "/base_link" for tp in tlist]
+        elif isinstance(child_frame_ids, str):
+            cfs = [child_frame_ids] * v
+        else:
+            cfs = list(child_frame_ids)
+        chans = []
+        for tp in tlist:
+            if tp not in self._channels:
+                self.add_topic(tp, "nav_msgs/msg/Odometry")
+            chans.append(self._channels[tp])
+        for ch in chans:
+            if ch.msgtype != "nav_msgs/msg/Odometry":
+                raise BagError(f"topic {ch.topic} has type {ch.msgtype}, not nav_msgs/msg/Odometry")
+        # Build the (N, S) block: one row = one time step, V message records side by side.
+        parts = []
+        col_offsets = []
+        width = 0
+        for i, ch in enumerate(chans):
+            cdr = encode_odometry_batch(stamp, frame_id, cfs[i], pos[i],
+                                        None if quat is None else quat[i],
+                                        None if vel is None else vel[i], None if ang is None else ang[i])
+            hdr = np.empty(n, dtype=_MSG_DTYPE)
+            hdr["op"] = 5
+            hdr["len"] = 22 + cdr.shape[1]
+            hdr["cid"] = ch.cid
+            hdr["seq"] = ((ch.seq + 1 + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF).astype(np.uint32)
+            hdr["log"] = t
+            hdr["pub"] = t
+            parts.append(hdr.view(np.uint8).reshape(n, _MSG_DTYPE.itemsize))
+            parts.append(cdr)
+            col_offsets.append(width)
+            width += _MSG_DTYPE.itemsize + cdr.shape[1]
+        block = np.concatenate(parts, axis=1)
+        del parts
+        with self._lock:
+            self._check_open()
+            self._busy = True
+            try:
+                row = 0
+                while row < n:
+                    room = max(1, (self.chunk_size - len(self._chunk)) // width)
+                    stop = min(n, row + room)
+                    if not self._chunk:
+                        self._chunk_opened = time.monotonic()
+                    base = len(self._chunk)
+                    self._chunk += block[row:stop].tobytes()
+                    ts = t[row:stop]
+                    rows = np.arange(stop - row, dtype=np.uint64) * np.uint64(width) + np.uint64(base)
+                    for ch, co in zip(chans, col_offsets):
+                        entries = np.empty((stop - row, 2), dtype="<u8")
+                        entries[:, 0] = ts
+                        entries[:, 1] = rows + np.uint64(co)
+                        idx = self._chunk_idx.get(ch.cid)
+                        if idx is None:
+                            idx = self._chunk_idx[ch.cid] = array("Q")
+                        idx.frombytes(entries.tobytes())
+                    self._chunk_start = min(self._chunk_start, int(ts.min()))
+                    self._chunk_end = max(self._chunk_end, int(ts.max()))
+                    self._message_count += (stop - row) * v
+                    row = stop
+                    if len(self._chunk) + width > self.chunk_size or \
+                            time.monotonic() - self._chunk_opened >= self.max_chunk_age_s:
+                        self._flush_chunk()
+                for ch in chans:
+                    ch.seq = (ch.seq + n) & 0xFFFFFFFF
+                    ch.count += n
+            finally:
+                self._busy = False
+        if self._deferred is not None:
+            self._run_deferred()
+        return n * v
+
+    def _flush_chunk(self) -> None:
+        """Compress and write the pending chunk and its message indexes; flush to the OS."""
+        if not self._chunk:
+            return
+        raw = bytes(self._chunk)
+        comp = self._compress(raw)
+        rec = R.chunk(self._chunk_start, self._chunk_end, raw, self.compression, comp)
+        chunk_off = self._emit(rec)
+        mi_start = self._pos
+        mi_offsets = {}
+        for cid in sorted(self._chunk_idx):
+            idx = self._chunk_idx[cid]
+            ent = np.frombuffer(idx, dtype=np.uint64).reshape(-1, 2)
+            if ent.shape[0] > 1 and np.any(np.diff(ent[:, 0].astype(np.int64)) < 0):
+                ent = ent[np.argsort(ent[:, 0], kind="stable")]
+            mi_offsets[cid] = self._emit(R.message_index(cid, ent.astype("<u8").tobytes()))
+        self._chunk_index_recs.append(R.chunk_index(
+            self._chunk_start, self._chunk_end, chunk_off, len(rec), mi_offsets, self._pos - mi_start,
+            self.compression, len(comp), len(raw)))
+        self._start = min(self._start, self._chunk_start)
+        self._end = max(self._end, self._chunk_end)
+        self.bytes_in += len(raw)
+        self._chunk = bytearray()
+        self._chunk_idx = {}
+        self._chunk_start, self._chunk_end = _U64_MAX, 0
+        self._f.flush()
+        if self._fsync:
+            os.fsync(self._f.fileno())
+
+    def flush(self) -> None:
+        """Write the pending chunk now."""
+        with self._lock:
+            self._check_open()
+            self._flush_chunk()
+
+    # ---------------------------------------------------------------- metadata
+    def write_metadata(self, name: str, data: Mapping[str, str]) -> None:
+        """Write an mcap Metadata record (str -> str map) straight to the data section."""
+        with self._lock:
+            self._check_open()
+            rec = R.metadata(name, {str(k): str(v) for k, v in data.items()})
+            off = self._emit(rec)
+            self._metadata_index_recs.append(R.metadata_index(off, len(rec), name))
+            self._f.flush()
+
+    def write_mission(self, mission: Mapping[str, Any]) -> None:
+        """Store the experiment description as Metadata ``followme_mission`` (values JSON-encoded)."""
+        self.write_metadata(MISSION_RECORD, encode_mission(mission))
+
+    def _bag_metadata(self) -> dict[str, Any]:
+        start = 0 if self._message_count == 0 else self._start
+        duration = 0 if self._message_count == 0 else self._end - self._start
+        topics = [{
+            "topic_metadata": {
+                "name": c.topic, "type": c.msgtype, "serialization_format": "cdr",
+                "offered_qos_profiles": yaml.safe_load(c.qos) or [], "type_description_hash": c.hash},
+            "message_count": c.count} for c in self._channels.values()]
+        return {
+            "version": 9, "storage_identifier": "mcap",
+            "duration": {"nanoseconds": duration}, "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": self._message_count, "topics_with_message_count": topics,
+            "compression_format": "", "compression_mode": "",
+            "relative_file_paths": [self.path.name],
+            "files": [{"path": self.path.name, "starting_time": {"nanoseconds_since_epoch": start},
+                       "duration": {"nanoseconds": duration}, "message_count": self._message_count}],
+            "custom_data": None, "ros_distro": ROS_DISTRO,
+        }
+
+    # ---------------------------------------------------------------- close
+    def close(self) -> None:
+        """Flush the last chunk, write the rosbag2 metadata record, the summary and the footer."""
+        with self._lock:
+            if self._closed:
+                return
+            try:
+                self._flush_chunk()
+                meta_yaml = yaml.safe_dump(self._bag_metadata(), default_flow_style=False, sort_keys=False)
+                rec = R.metadata("rosbag2", {"serialized_metadata": meta_yaml, "ROS_DISTRO": ROS_DISTRO})
+                off = self._emit(rec)
+                self._metadata_index_recs.append(R.metadata_index(off, len(rec), "rosbag2"))
+                self._emit(R.data_end(0))
+                summary_start = self._pos
+                summary = bytearray()
+                offsets = []
+                counts = {c.cid: c.count for c in self._channels.values()}
+                groups = [
+                    (R.OP_SCHEMA, self._schema_recs), (R.OP_CHANNEL, self._channel_recs),
+                    (R.OP_STATISTICS, [R.statistics(
+                        self._message_count, len(self._schema_recs), len(self._channel_recs), 0,
+                        len(self._metadata_index_recs), len(self._chunk_index_recs),
+                        0 if self._message_count == 0 else self._start, self._end, counts)]),
+                    (R.OP_CHUNK_INDEX, self._chunk_index_recs), (R.OP_METADATA_INDEX, self._metadata_index_recs)]
+                for op, recs in groups:
+                    if not recs:
+                        continue
+                    g0 = len(summary)
+                    for r in recs:
+                        summary += r
+                    offsets.append((op, summary_start + g0, len(summary) - g0))
+                summary_offset_start = summary_start + len(summary)
+                for op, g0, glen in offsets:
+                    summary += R.summary_offset(op, g0, glen)
+                self._emit(bytes(summary))
+                self._emit(R.footer(summary_start, summary_offset_start, bytes(summary)))
+                self._emit(R.MAGIC)
+                self._f.flush()
+            finally:
+                self._closed = True
+                self._f.close()
+
+    def _run_deferred(self) -> None:
+        fn, self._deferred = self._deferred, None
+        if fn is not None:
+            fn()
+
+    @property
+    def closed(self) -> bool:
+        """True after close()."""
+        return self._closed
+
+    @property
+    def message_count(self) -> int:
+        """Messages written so far."""
+        return self._message_count
+
+    def __enter__(self) -> "BagWriter":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        try:
+            if not self._closed:
+                self.close()
+        except Exception:
+            pass
