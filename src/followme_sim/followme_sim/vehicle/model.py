@@ -1,0 +1,623 @@
+"""Vectorised ArduCopter-like dynamics for N multicopters.
+
+Frames and units: positions ENU metres (x east, y north, z up) about the
+mission origin, velocities ENU m/s, yaw is COMPASS radians (0 = north,
+clockwise, as MAVLink), time in seconds of simulated time.
+
+Structure (per step, all vehicles at once, no per-vehicle Python loop):
+
+1. planner: per mode, a kinematic desired state (position ``pd``, velocity
+   ``vd``, acceleration ``ad``) - GUIDED (4.7 jerk-limited shaping or 3.5
+   AC_WPNav leg restart), LOITER (stick -> acceleration with drag and brake),
+   BRAKE/LAND/hold (velocity shaped to zero);
+2. position controller (PSC): position P, velocity PI plus acceleration
+   feed-forward, lean-angle limit;
+3. airframe: thrust tilt follows the command with a first-order lag, drag
+   ``c1*v + c2*v|v|`` against the air-relative velocity (fitted per profile),
+   vertical channel with its own lag, ground contact.
+"""
+from __future__ import annotations
+
+from typing import Mapping, Optional, Sequence, Union
+
+import numpy as np
+
+from .modes import Mode
+from .noise import GpsNoise, Wind
+from .params import FirmwareProfile, load_profile
+from .rc import climb_rate_demand, sticks
+from .shaping import limit_norm, norm2, sqrt_controller, wrap_pi
+
+GRAVITY = 9.80665
+Index = Union[int, Sequence[int], np.ndarray, slice]
+
+# planner group ids
+_G_NONE, _G_GUIDED, _G_TAKEOFF, _G_LOITER, _G_BRAKE, _G_LAND, _G_RTL = range(7)
+
+
+class SwarmModel:
+    """N ArduCopter-like multicopters stepped together.
+
+    Args:
+        n: number of vehicles.
+        profile: :class:`FirmwareProfile` (default ``load_profile("arducopter-4.7")``).
+        dt: fixed step, s (0.02 = 50 Hz, the SITL recording rate).
+        seed: RNG seed for GPS noise and gusts.
+        initial_positions: ``(n, 3)`` ENU m. z = 0 is the ground; a vehicle
+            starting above 0.5 m starts armed, flying, in GUIDED holding there.
+        initial_yaw: ``(n,)`` compass rad.
+        gps_noise_std_m: std of the (correlated) GPS/EKF position error, m.
+            The controllers fly on the noisy estimate, as the firmware does.
+        wind_enu_mps: constant wind ``(3,)`` or ``(n, 3)`` ENU m/s (direction the air moves to).
+        params_override: ArduCopter parameters (firmware units) to override.
+        wind_gust_std_mps, wind_gust_tau_s: horizontal gust std and correlation time.
+    """
+
+    def __init__(self, n: int, profile: Optional[FirmwareProfile] = None, dt: float = 0.02,
+                 seed: int = 0, initial_positions: Optional[np.ndarray] = None,
+                 initial_yaw: Optional[np.ndarray] = None, gps_noise_std_m: float = 0.0,
+                 wind_enu_mps: Optional[np.ndarray] = None,
+                 params_override: Optional[Mapping[str, float]] = None,
+                 wind_gust_std_mps: float = 0.0, wind_gust_tau_s: float = 5.0) -> None:
+        self.n = int(n)
+        self.dt = float(dt)
+        prof = profile if profile is not None else load_profile()
+        self.profile = prof.with_params(params_override)
+        self._rng = np.random.default_rng(seed)
+        self.time = 0.0
+        self._load_constants()
+
+        n = self.n
+        self.pos = np.zeros((n, 3)) if initial_positions is None else np.array(initial_positions, float).reshape(n, 3)
+        self.vel = np.zeros((n, 3))
+        self.yaw = np.zeros(n) if initial_yaw is None else np.array(initial_yaw, float).reshape(n) % (2 * np.pi)
+        self.yaw_rate = np.zeros(n)
+        self.ground_z = np.zeros(n)
+        self.home = self.pos.copy()
+        air = self.pos[:, 2] > 0.5
+        self.armed = air.copy()
+        self.landed = ~air
+        self.mode = np.where(air, int(Mode.GUIDED), int(Mode.STABILIZE)).astype(np.int64)
+
+        self._acc_thr = np.zeros((n, 2))   # horizontal thrust acceleration (tilt), ENU m/s^2
+        self._acc_f = np.zeros((n, 2))     # filtered acceleration command (3.5 PSC)
+        self._vi = np.zeros((n, 2))        # velocity-loop integrator, m/s^2
+        self.pd = self.pos[:, :2].copy()   # desired (kinematic) position/velocity/accel, ENU
+        self.vd = np.zeros((n, 2))
+        self.ad = np.zeros((n, 2))
+        self.zd = self.pos[:, 2].copy()
+        self.vzd = np.zeros(n)
+        self.tgt = self.pos.copy()         # GUIDED target ENU m
+        self.tgt_v = np.zeros((n, 3))
+        self.tgt_t = np.zeros(n)
+        self.tgt_yaw = self.yaw.copy()
+        self.has_yaw = np.zeros(n, bool)
+        self.sub = np.zeros(n, np.int64)   # GUIDED sub-mode: 0 position, 1 takeoff
+        # 3.5 AC_WPNav leg state
+        self._org = self.pos[:, :2].copy()
+        self._u = np.zeros((n, 2))
+        self._L = np.zeros(n)
+        self._tdes = np.zeros(n)
+        self._lspd = np.zeros(n)
+        self._wp_upd = np.full(n, -1e9)
+        # LOITER state
+        self.rc = np.full((n, 4), 1500.0)
+        self.rc[:, 2] = 1500.0
+        self._pred_acc = np.zeros((n, 2))
+        self._brk_acc = np.zeros(n)
+        self._brk_t = np.zeros(n)
+        # noise and wind
+        self._gps = GpsNoise(n, gps_noise_std_m, self._rng)
+        self._gps_on = gps_noise_std_m > 0
+        self._noise = np.zeros((n, 3))
+        self._wind = Wind(n, wind_enu_mps, wind_gust_std_mps, wind_gust_tau_s, self._rng)
+        self._w = np.zeros((n, 3))
+        self._dirty = True
+        self._groups: dict = {}
+
+    # ------------------------------------------------------------------ constants
+    def _load_constants(self) -> None:
+        p = self.profile.p
+        a = self.profile.airframe
+        self.v_max = p("WPNAV_SPEED") / 100.0
+        self.a_max = p("WPNAV_ACCEL") / 100.0
+        self.jerk = p("PSC_JERK_XY", 5.0)
+        self.v_up = p("WPNAV_SPEED_UP") / 100.0
+        self.v_dn = p("WPNAV_SPEED_DN") / 100.0
+        self.a_z = p("WPNAV_ACCEL_Z") / 100.0
+        self.kp_pos = p("PSC_POSXY_P")
+        self.kp_vel = p("PSC_VELXY_P")
+        self.ki_vel = p("PSC_VELXY_I")
+        self.i_max = p("PSC_VELXY_IMAX") / 100.0
+        self.kp_z = p("PSC_POSZ_P")
+        self.lean_max = np.radians(p("ANGLE_MAX") / 100.0)
+        self.a_lean = GRAVITY * np.tan(self.lean_max)
+        self.loit_speed = p("LOIT_SPEED") / 100.0
+        self.loit_acc = p("LOIT_ACC_MAX") / 100.0
+        self.brk_acc = p("LOIT_BRK_ACCEL") / 100.0
+        self.brk_jerk = p("LOIT_BRK_JERK") / 100.0
+        self.brk_delay = p("LOIT_BRK_DELAY")
+        lam = p("LOIT_ANG_MAX", 0.0)
+        self.loit_ang = np.radians(lam / 100.0) if lam > 0 else self.lean_max * 2.0 / 3.0
+        self.pilot_acc_z = p("PILOT_ACCEL_Z", 250.0) / 100.0
+        self.pilot_yrate = np.radians(p("PILOT_Y_RATE", 202.5))
+        self.land_speed = p("LAND_SPEED") / 100.0
+        hs = p("LAND_SPEED_HIGH", 0.0) / 100.0
+        self.land_speed_high = hs if hs > 0 else self.v_dn
+        self.land_alt_low = p("LAND_ALT_LOW") / 100.0
+        self.yaw_slew = np.radians(p("ATC_SLEW_YAW") / 100.0)
+        self.yaw_acc = np.radians(p("ATC_ACCEL_Y_MAX") / 100.0)
+        self.yaw_p = p("ATC_ANG_YAW_P")
+        self.guid_timeout = p("GUID_TIMEOUT")
+        self.wp_yaw = p("WP_YAW_BEHAVIOR")
+        self.rtl_alt = p("RTL_ALT") / 100.0
+        self.c1 = a["drag_lin_per_s"]
+        self.c2 = a["drag_quad_per_m"]
+        self.att_alpha = 1.0 - np.exp(-self.dt / a["att_tau_s"])
+        self.z_alpha = 1.0 - np.exp(-self.dt / a["vel_z_tau_s"])
+        self.tc_alpha = 1.0 - np.exp(-self.dt / max(p("ATC_INPUT_TC", 0.15), 1e-3))
+        fhz = p("PSC_ACC_XY_FILT", 0.0)
+        self.accf_alpha = 1.0 - np.exp(-self.dt * 2 * np.pi * fhz) if fhz > 0 else 1.0
+        self.wpnav35 = self.profile.planner == "wpnav35"
+        # 3.5 leash and slow-down distance (AC_WPNav)
+        kp = self.kp_pos
+        if self.v_max <= self.a_max / kp:
+            self.leash = self.v_max / kp
+        else:
+            self.leash = self.a_max / (2 * kp * kp) + self.v_max ** 2 / (2 * self.a_max)
+        self.slow_dist = self.v_max ** 2 / (4 * self.a_max)
+
+    # ------------------------------------------------------------------ helpers
+    def _idx(self, idx: Index) -> np.ndarray:
+        if isinstance(idx, slice):
+            return np.arange(self.n)[idx]
+        return np.atleast_1d(np.asarray(idx, dtype=np.int64))
+
+    def _reset_planner(self, i: np.ndarray) -> None:
+        """Start a planner from the current (estimated) state of vehicles ``i``."""
+        est = self.pos[i] + self._noise[i]
+        self.pd[i] = est[:, :2]
+        self.vd[i] = self.vel[i, :2]
+        self.ad[i] = 0.0
+        self.zd[i] = est[:, 2]
+        self.vzd[i] = self.vel[i, 2]
+        self._brk_acc[i] = 0.0
+        self._brk_t[i] = self.time
+        self._pred_acc[i] = 0.0
+        self._dirty = True
+
+    def measured_pos(self) -> np.ndarray:
+        """Position as the vehicle reports it (GPS/EKF estimate), ``(n, 3)`` ENU m."""
+        return self.pos + self._noise
+
+    # ------------------------------------------------------------------ commands
+    def arm(self, idx: Index) -> None:
+        """Arm vehicles (only those landed; airborne ones are already armed)."""
+        i = self._idx(idx)
+        self.armed[i] = True
+        self._dirty = True
+
+    def disarm(self, idx: Index) -> None:
+        """Disarm vehicles. An airborne vehicle disarmed falls (motors stop)."""
+        i = self._idx(idx)
+        self.armed[i] = False
+        self._dirty = True
+
+    def set_mode(self, idx: Index, mode: Union[int, Mode]) -> None:
+        """Change flight mode (ArduCopter numbers); planners restart from the current state."""
+        i = self._idx(idx)
+        m = int(mode)
+        if m not in {int(x) for x in Mode}:
+            raise ValueError(f"unsupported mode {m}")
+        self.mode[i] = m
+        self.sub[i] = 0
+        self._reset_planner(i)
+        est = self.pos[i] + self._noise[i]
+        self.tgt[i] = est
+        self.tgt_v[i] = 0.0
+        self.has_yaw[i] = False
+        self._wp_upd[i] = -1e9
+        if m == Mode.GUIDED and self.wpnav35:
+            self._new_leg(i, est[:, :2])
+
+    def takeoff(self, idx: Index, alt_m: Union[float, np.ndarray]) -> None:
+        """GUIDED takeoff to ``alt_m`` metres above the current ground, climbing at WPNAV_SPEED_UP.
+
+        Switches to GUIDED if needed; vehicles must be armed (disarmed ones are ignored).
+        """
+        i = self._idx(idx)
+        i = i[self.armed[i]]
+        if i.size == 0:
+            return
+        notg = i[self.mode[i] != Mode.GUIDED]
+        if notg.size:
+            self.set_mode(notg, Mode.GUIDED)
+        self.landed[i] = False
+        self.sub[i] = 1
+        self._reset_planner(i)
+        self.tgt[i, :2] = self.pos[i, :2] + self._noise[i, :2]
+        self.tgt[i, 2] = self.ground_z[i] + np.broadcast_to(np.asarray(alt_m, float), i.shape)
+        self.tgt_v[i] = 0.0
+        self._dirty = True
+
+    def land(self, idx: Index) -> None:
+        """LAND mode: hold xy, descend at LAND_SPEED_HIGH (WPNAV_SPEED_DN if 0) above
+        LAND_ALT_LOW, LAND_SPEED below; disarm on touchdown."""
+        self.set_mode(idx, Mode.LAND)
+
+    def hold(self, idx: Index) -> None:
+        """BRAKE: stop as fast as the lean limit allows and hold position and altitude."""
+        self.set_mode(idx, Mode.BRAKE)
+
+    def set_rc(self, idx: Index, pwm: np.ndarray) -> None:
+        """RC override, ``(k, 4)`` PWM µs in RCMAP order roll, pitch, throttle, yaw (used in LOITER)."""
+        i = self._idx(idx)
+        self.rc[i] = np.asarray(pwm, float).reshape(len(i), 4)
+
+    def set_position_target(self, idx: Index, pos_enu: np.ndarray, vel_enu: Optional[np.ndarray] = None,
+                            yaw: Optional[np.ndarray] = None) -> None:
+        """GUIDED position target (MAVLink type_mask 3576), or position+velocity (3520).
+
+        Args:
+            idx: vehicle index or index array (k vehicles).
+            pos_enu: ``(k, 3)`` ENU m.
+            vel_enu: ``(k, 3)`` ENU m/s feed-forward, or None for position only.
+            yaw: ``(k,)`` compass rad, or None (yaw follows WP_YAW_BEHAVIOR).
+        Ignored for vehicles not in GUIDED.  On the 3.5 profile every target
+        restarts the AC_WPNav leg from the current position target.
+        """
+        i = self._idx(idx)
+        g = self.mode[i] == Mode.GUIDED
+        if not g.all():
+            i = i[g]
+            pos_enu = np.asarray(pos_enu, float).reshape(-1, 3)[g]
+            vel_enu = None if vel_enu is None else np.asarray(vel_enu, float).reshape(-1, 3)[g]
+            yaw = None if yaw is None else np.asarray(yaw, float).reshape(-1)[g]
+        if i.size == 0:
+            return
+        pos_enu = np.asarray(pos_enu, float).reshape(len(i), 3)
+        self.tgt[i] = pos_enu
+        if vel_enu is None:
+            self.tgt_v[i] = 0.0
+        else:
+            self.tgt_v[i] = np.asarray(vel_enu, float).reshape(len(i), 3)
+        self.tgt_t[i] = self.time
+        if yaw is None:
+            self.has_yaw[i] = False
+        else:
+            self.tgt_yaw[i] = np.asarray(yaw, float).reshape(len(i)) % (2 * np.pi)
+            self.has_yaw[i] = True
+        if self.sub[i].any():
+            self.sub[i] = 0
+            self._dirty = True
+        if self.wpnav35:
+            self._new_leg(i, pos_enu[:, :2])
+
+    # ------------------------------------------------------------------ 3.5 AC_WPNav
+    def _new_leg(self, i: np.ndarray, dest: np.ndarray) -> None:
+        """AC_WPNav::set_wp_destination: origin = current position target if the
+        planner ran in the last second, else the stopping point; the leg's speed
+        restarts at the vehicle's speed along the new track."""
+        recent = (self.time - self._wp_upd[i]) < 1.0
+        v = self.vel[i, :2]
+        est = self.pos[i, :2] + self._noise[i, :2]
+        sp = norm2(v)
+        stop = est + v * (sp / (2 * self.a_max))[:, None]
+        org = np.where(recent[:, None], self.pd[i], stop)
+        d = dest - org
+        L = norm2(d)
+        u = d / np.maximum(L, 1e-9)[:, None]
+        self._org[i] = org
+        self._u[i] = u
+        self._L[i] = L
+        self._tdes[i] = 0.0
+        self._lspd[i] = np.clip(np.einsum("ij,ij->i", v, u), 0.0, self.v_max)
+        self._wp_upd[i] = self.time
+        self.pd[i] = org
+        self.vd[i] = 0.0
+        self.ad[i] = 0.0
+
+    def _plan_wpnav35(self, g, est_xy: np.ndarray) -> None:
+        dt = self.dt
+        org, u = self._org[g], self._u[g]
+        rel = est_xy[g] - org
+        cov = rel[:, 0] * u[:, 0] + rel[:, 1] * u[:, 1]
+        terr = norm2(rel - u * cov[:, None])
+        slack = np.sqrt(np.maximum(self.leash ** 2 - terr ** 2, 0.0))
+        tdes = self._tdes[g]
+        reached = tdes > cov + slack
+        v = self.vel[g, :2]
+        sa = v[:, 0] * u[:, 0] + v[:, 1] * u[:, 1]
+        lin_v = self.a_max / self.kp_pos
+        ls = np.where(reached, self._lspd[g], self._lspd[g] + 2.0 * self.a_max * dt)
+        ls = np.clip(ls, 0.0, self.v_max)
+        dist = self._L[g] - tdes
+        ls = np.where(dist <= self.slow_dist, np.minimum(ls, np.maximum(np.sqrt(4 * self.a_max * np.maximum(dist, 0)), 0.5)), ls)
+        ls = np.where(np.abs(sa) < lin_v, np.clip(ls, sa - lin_v, sa + lin_v), ls)
+        ls = np.where(sa < -lin_v, 0.0, ls)
+        tdes = np.where(reached, tdes, np.minimum(tdes + ls * dt, self._L[g]))
+        self._lspd[g] = ls
+        self._tdes[g] = tdes
+        self._wp_upd[g] = self.time
+        self.pd[g] = org + u * tdes[:, None]
+        self.vd[g] = 0.0
+        self.ad[g] = 0.0
+
+    # ------------------------------------------------------------------ 4.7 shaping
+    def _shape(self, g, vc: np.ndarray, a_lim: float) -> None:
+        """Jerk-limited shaping of (pd, vd, ad) toward velocity ``vc`` (k,2)."""
+        dt, j = self.dt, self.jerk
+        vd, ad = self.vd[g], self.ad[g]
+        ve = vc - vd
+        dv = norm2(ve)
+        am = np.minimum(sqrt_controller(dv, j / a_lim, j, dt), a_lim)
+        ac = ve * (am / np.maximum(dv, 1e-9))[:, None]
+        ad = ad + limit_norm(ac - ad, j * dt)
+        self.pd[g] += vd * dt + 0.5 * dt * dt * ad
+        self.vd[g] = vd + ad * dt
+        self.ad[g] = ad
+
+    def _plan_pva(self, g) -> None:
+        """4.x GUIDED: target propagated by its velocity, then shape_pos_vel_accel."""
+        dt = self.dt
+        tv = self.tgt_v[g, :2]
+        if self._any_vel:
+            live = (self.time - self.tgt_t[g]) < self.guid_timeout
+            tv = tv * live[:, None]
+            self.tgt[g, :2] += tv * dt
+        e = self.tgt[g, :2] - self.pd[g]
+        d = norm2(e)
+        vm = np.minimum(sqrt_controller(d, self.kp_pos, 0.5 * self.a_max, dt), self.v_max)
+        vc = e * (vm / np.maximum(d, 1e-9))[:, None] + tv
+        self._shape(g, vc, self.a_max)
+
+    def _plan_loiter(self, g) -> None:
+        """4.x AC_Loiter: sticks -> lean -> accel, predicted by the attitude input
+        shaper, with speed-proportional drag and the sticks-centred brake."""
+        dt = self.dt
+        r, p, thr, y = sticks(self.rc[g], self.profile)
+        ang = self.loit_ang
+        ra, pa = r * ang, p * ang
+        tot = np.hypot(ra, pa)
+        sc = np.where(tot > ang, ang / np.maximum(tot, 1e-9), 1.0)
+        ra, pa = ra * sc, pa * sc
+        fwd = -GRAVITY * np.tan(pa)
+        right = GRAVITY * np.tan(ra)
+        sy, cy = np.sin(self.yaw[g]), np.cos(self.yaw[g])
+        a_des = np.stack([fwd * sy + right * cy, fwd * cy - right * sy], axis=1)
+        a_des = limit_norm(a_des, self.loit_acc)
+        pred = self._pred_acc[g] + (a_des - self._pred_acc[g]) * self.tc_alpha
+        self._pred_acc[g] = pred
+        vdl = self.vd[g] + pred * dt
+        sp = norm2(vdl)
+        unit = vdl / np.maximum(sp, 1e-9)[:, None]
+        drag = GRAVITY * np.tan(ang) * sp / self.loit_speed
+        centred = (r == 0.0) & (p == 0.0)
+        bt = np.where(centred, self._brk_t[g], self.time)
+        self._brk_t[g] = bt
+        on = centred & (self.time - bt > self.brk_delay)
+        btgt = np.where(on, np.clip(sqrt_controller(sp, self.kp_vel * 0.5, self.brk_acc, dt), 0.0, self.brk_acc), 0.0)
+        ba = self._brk_acc[g]
+        ba = ba + np.clip(btgt - ba, -self.brk_jerk * dt, self.brk_jerk * dt)
+        self._brk_acc[g] = ba
+        sp2 = np.minimum(np.maximum(sp - (drag + ba) * dt, 0.0), self.loit_speed)
+        vdl = unit * sp2[:, None]
+        self.pd[g] += vdl * dt
+        self.vd[g] = vdl
+        self.ad[g] = a_des - unit * ba[:, None]
+        # vertical and yaw demands
+        self._loit_vz = climb_rate_demand(thr, self.profile)
+        self._loit_yr = y * self.pilot_yrate
+
+    # ------------------------------------------------------------------ grouping
+    def _regroup(self) -> None:
+        flying = self.armed & ~self.landed
+        kind = np.full(self.n, _G_NONE)
+        m = self.mode
+        kind[flying & (m == Mode.GUIDED) & (self.sub == 0)] = _G_GUIDED
+        kind[flying & (m == Mode.GUIDED) & (self.sub == 1)] = _G_TAKEOFF
+        kind[flying & (m == Mode.LOITER)] = _G_LOITER
+        kind[flying & ((m == Mode.BRAKE) | (m == Mode.STABILIZE) | (m == Mode.ALT_HOLD))] = _G_BRAKE
+        kind[flying & (m == Mode.LAND)] = _G_LAND
+        kind[flying & (m == Mode.RTL)] = _G_RTL
+
+        def sel(mask):
+            c = int(mask.sum())
+            if c == 0:
+                return None
+            if c == self.n:
+                return slice(None)
+            return np.flatnonzero(mask)
+
+        self._groups = {k: sel(kind == k) for k in range(1, 7)}
+        self._fly = sel(flying)
+        self._falling = sel(~self.armed & ~self.landed)
+        self._any_vel = True
+        self._dirty = False
+
+    # ------------------------------------------------------------------ step
+    def step(self, k: int = 1) -> None:
+        """Advance ``k`` fixed steps of ``dt`` seconds."""
+        for _ in range(int(k)):
+            self._step_once()
+
+    def _step_once(self) -> None:
+        if self._dirty:
+            self._regroup()
+        dt = self.dt
+        if self._gps_on:
+            self._noise = self._gps.step(dt)
+        if self._wind.active:
+            self._w = self._wind.step(dt)
+        G = self._groups
+        est_xy = self.pos[:, :2] + self._noise[:, :2] if self._gps_on else self.pos[:, :2]
+        vz_cmd = None
+        zt = self.tgt[:, 2]
+        # ---- horizontal planners
+        g = G[_G_GUIDED]
+        if g is not None:
+            if self.wpnav35:
+                self._plan_wpnav35(g, est_xy)
+            else:
+                self._plan_pva(g)
+        for key in (_G_TAKEOFF, _G_RTL):
+            g = G[key]
+            if g is not None:
+                if key == _G_RTL:
+                    self._rtl_update(g)
+                self._plan_pva_hold(g)
+        for key, a_lim in ((_G_BRAKE, 7.5), (_G_LAND, self.brk_acc)):
+            g = G[key]
+            if g is not None:
+                self._shape(g, np.zeros((self.n, 2))[g], a_lim)
+        gl = G[_G_LOITER]
+        if gl is not None:
+            self._plan_loiter(gl)
+        fl = self._fly
+        if fl is not None:
+            self._vertical(G, gl)
+            self._psc(fl, est_xy)
+            self._yaw(G, gl)
+        if self._falling is not None:
+            self._fall(self._falling)
+        self._ground(G)
+        self.time += dt
+
+    def _plan_pva_hold(self, g) -> None:
+        e = self.tgt[g, :2] - self.pd[g]
+        d = norm2(e)
+        vm = np.minimum(sqrt_controller(d, self.kp_pos, 0.5 * self.a_max, self.dt), self.v_max)
+        self._shape(g, e * (vm / np.maximum(d, 1e-9))[:, None], self.a_max)
+
+    def _rtl_update(self, g) -> None:
+        i = np.arange(self.n)[g]
+        self.tgt[i, :2] = self.home[i, :2]
+        self.tgt[i, 2] = np.maximum(self.tgt[i, 2], self.rtl_alt)
+        climbing = self.pos[i, 2] < self.rtl_alt - 0.5
+        self.tgt[i[climbing], :2] = self.pd[i[climbing]]
+        done = (norm2(self.pos[i, :2] - self.home[i, :2]) < 1.0) & (norm2(self.vel[i, :2]) < 0.3)
+        if done.any():
+            self.set_mode(i[done], Mode.LAND)
+
+    def _vertical(self, G, gl) -> None:
+        dt = self.dt
+        fl = self._fly
+        # vertical speed demand per group
+        vzc = np.zeros(self.n)
+        err = self.tgt[:, 2] - self.zd
+        vpos = np.sign(err) * sqrt_controller(np.abs(err), self.kp_z, self.a_z, dt)
+        vzc[:] = np.clip(vpos, -self.v_dn, self.v_up)
+        for key in (_G_BRAKE,):
+            g = G[key]
+            if g is not None:
+                vzc[g] = 0.0
+        if gl is not None:
+            vzc[gl] = self._loit_vz
+        g = G[_G_LAND]
+        if g is not None:
+            h = self.pos[g, 2] - self.ground_z[g]
+            vzc[g] = -np.where(h > self.land_alt_low, self.land_speed_high, self.land_speed)
+        a_lim = self.a_z
+        self.vzd += np.clip(vzc - self.vzd, -a_lim * dt, a_lim * dt)
+        self.zd += self.vzd * dt
+        z = self.pos[fl, 2] + self._noise[fl, 2]
+        vt = self.kp_z * (self.zd[fl] - z) + self.vzd[fl]
+        vt = np.clip(vt, -max(self.v_dn, self.land_speed_high) - 1.0, self.v_up + 1.0)
+        vz = self.vel[fl, 2]
+        vz = vz + (vt - vz) * self.z_alpha
+        self.vel[fl, 2] = vz
+        self.pos[fl, 2] += vz * dt
+
+    def _psc(self, fl, est_xy: np.ndarray) -> None:
+        """Position controller and airframe response for flying vehicles."""
+        dt = self.dt
+        ep = self.pd[fl] - est_xy[fl]
+        if self.wpnav35:
+            d = norm2(ep)
+            d = np.minimum(d, self.leash)
+            vm = sqrt_controller(d, self.kp_pos, self.a_max, dt)
+            vt = ep * (vm / np.maximum(norm2(ep), 1e-9))[:, None] + self.vd[fl]
+        else:
+            vt = self.kp_pos * ep + self.vd[fl]
+        v = self.vel[fl, :2]
+        ev = vt - v
+        vi = limit_norm(self._vi[fl] + self.ki_vel * dt * ev, self.i_max)
+        self._vi[fl] = vi
+        acmd = self.kp_vel * ev + vi + self.ad[fl]
+        acmd = limit_norm(acmd, self.a_lean)
+        if self.accf_alpha < 1.0:
+            af = self._acc_f[fl]
+            acmd = af + (acmd - af) * self.accf_alpha
+            self._acc_f[fl] = acmd
+        at = self._acc_thr[fl]
+        at = at + (acmd - at) * self.att_alpha
+        self._acc_thr[fl] = at
+        vair = v - self._w[fl, :2] if self._wind.active else v
+        sp = norm2(vair)
+        acc = at - vair * (self.c1 + self.c2 * sp)[:, None]
+        v = v + acc * dt
+        self.vel[fl, :2] = v
+        self.pos[fl, :2] += v * dt
+
+    def _yaw(self, G, gl) -> None:
+        dt = self.dt
+        fl = self._fly
+        ytgt = self.tgt_yaw
+        g = G[_G_GUIDED]
+        if g is not None and self.wp_yaw != 0:
+            vdg = self.vd[g]
+            if self.wpnav35:
+                vdg = self.vel[g, :2]
+            spd = norm2(vdg)
+            face = (spd > 1.0) & ~self.has_yaw[g]
+            if face.any():
+                brg = np.arctan2(vdg[:, 0], vdg[:, 1]) % (2 * np.pi)
+                ytgt = ytgt.copy()
+                cur = ytgt[g]
+                ytgt[g] = np.where(face, brg, cur)
+                self.tgt_yaw[g] = ytgt[g]
+        err = wrap_pi(ytgt[fl] - self.yaw[fl])
+        rc = np.sign(err) * sqrt_controller(np.abs(err), self.yaw_p, self.yaw_acc, dt)
+        rc = np.clip(rc, -self.yaw_slew, self.yaw_slew)
+        if gl is not None:
+            full = np.zeros(self.n)
+            full[fl] = rc
+            full[gl] = self._loit_yr
+            rc = full[fl]
+        yr = self.yaw_rate[fl]
+        yr = yr + np.clip(rc - yr, -self.yaw_acc * dt, self.yaw_acc * dt)
+        self.yaw_rate[fl] = yr
+        self.yaw[fl] = (self.yaw[fl] + yr * dt) % (2 * np.pi)
+        if gl is not None:
+            self.tgt_yaw[gl] = self.yaw[gl]
+
+    def _fall(self, g) -> None:
+        dt = self.dt
+        self.vel[g, 2] -= GRAVITY * dt
+        self.vel[g, :2] *= 1.0 - 0.3 * dt
+        self.pos[g] += self.vel[g] * dt
+
+    def _ground(self, G) -> None:
+        below = self.pos[:, 2] <= self.ground_z
+        if not below.any():
+            return
+        touch = below & ~self.landed
+        self.pos[below, 2] = self.ground_z[below]
+        if touch.any():
+            descending = touch & ((self.mode == Mode.LAND) | ~self.armed | (self.vel[:, 2] <= 0.0))
+            # a vehicle climbing away in takeoff is not landed
+            descending &= ~((self.mode == Mode.GUIDED) & (self.sub == 1))
+            if descending.any():
+                i = np.flatnonzero(descending)
+                self.landed[i] = True
+                self.vel[i] = 0.0
+                self.yaw_rate[i] = 0.0
+                self._acc_thr[i] = 0.0
+                self._vi[i] = 0.0
+                land_mode = i[self.mode[i] == Mode.LAND]
+                self.armed[land_mode] = False
+                self._dirty = True
+        self.vel[below, 2] = np.maximum(self.vel[below, 2], 0.0)
+
+
+__all__ = ["SwarmModel", "GRAVITY"]

@@ -1,0 +1,38 @@
+"""Vectorised kinematic helpers (ArduPilot-style square-root controller, norm limits).
+
+All functions work on numpy arrays over vehicles; 2-D vectors are ``(k, 2)``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def sqrt_controller(err: np.ndarray, p: float, a_max: float, dt: float) -> np.ndarray:
+    """Square-root controller on a non-negative error magnitude.
+
+    Linear (``p*err``) for ``err <= a_max/p**2``, otherwise
+    ``sqrt(2*a_max*(err - a_max/(2*p**2)))``: the speed from which a constant
+    deceleration ``a_max`` stops exactly at the target.  Output is limited to
+    ``err/dt`` so one step never overshoots.  Units: err [m] -> [m/s] (or
+    [m/s] -> [m/s^2] when used on a velocity error).
+    """
+    lin = a_max / (p * p)
+    out = np.where(err > lin, np.sqrt(2.0 * a_max * np.maximum(err - 0.5 * lin, 0.0)), err * p)
+    return np.minimum(out, err / dt)
+
+
+def norm2(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm of the rows of a ``(k, 2)`` array."""
+    return np.hypot(v[:, 0], v[:, 1])
+
+
+def limit_norm(v: np.ndarray, lim) -> np.ndarray:
+    """Scale rows of ``(k, 2)`` ``v`` down so that ``|v| <= lim`` (scalar or ``(k,)``)."""
+    n = norm2(v)
+    s = np.minimum(1.0, lim / np.maximum(n, 1e-12))
+    return v * s[:, None]
+
+
+def wrap_pi(a: np.ndarray) -> np.ndarray:
+    """Wrap angles [rad] to (-pi, pi]."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
