@@ -1,0 +1,152 @@
+"""Events into and actions out of the protocol state machines.
+
+The machines read no clock and start no thread: every event carries ``now`` (seconds, the
+caller's clock, sim or wall), and every effect is an action the caller carries out.
+Positions are ENU metres in the mission frame ``map``; headings compass radians.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from followme_msgs_py.messages import Message
+
+from ..control import Setpoint
+
+
+# --- events ------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Event:
+    now: float
+
+
+@dataclass(frozen=True)
+class VehicleReady(Event):
+    """The flight controller accepts commands (the paper's *UAVs ready*)."""
+
+
+@dataclass(frozen=True)
+class Received(Event):
+    """A protocol message arrived (already decoded)."""
+
+    msg: Message
+
+
+@dataclass(frozen=True)
+class VehicleState(Event):
+    """The own vehicle's state: ENU position (m), ENU velocity (m/s), compass heading (rad),
+    compass yaw rate (rad/s), and whether it is on the ground / armed."""
+
+    position: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    heading: float = 0.0
+    yaw_rate: float = 0.0
+    landed: bool = True
+    armed: bool = False
+
+
+@dataclass(frozen=True)
+class Tick(Event):
+    """Time passes; periodic sends and timeouts are evaluated."""
+
+
+@dataclass(frozen=True)
+class OperatorSetup(Event):
+    """The operator presses *setup* (master)."""
+
+
+@dataclass(frozen=True)
+class OperatorStart(Event):
+    """The operator presses *start* (master)."""
+
+
+@dataclass(frozen=True)
+class OperatorLand(Event):
+    """End of flight: the operator or pilot lands (master), e.g. LAND mode or trace end."""
+
+
+@dataclass(frozen=True)
+class OperatorProceed(Event):
+    """Go on without the slaves reported missing during setup (master)."""
+
+
+@dataclass(frozen=True)
+class VehicleFault(Event):
+    """The vehicle link or autopilot failed (e.g. heartbeat lost); ``reason`` says what."""
+
+    reason: str = ""
+
+
+# --- actions -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Action:
+    pass
+
+
+@dataclass(frozen=True)
+class Send(Action):
+    """Transmit a protocol message (broadcast from the master, uplink from a slave)."""
+
+    msg: Message
+
+
+@dataclass(frozen=True)
+class StateChanged(Action):
+    old: str
+    new: str
+    now: float
+
+
+@dataclass(frozen=True)
+class Arm(Action):
+    """Arm the vehicle (GUIDED)."""
+
+
+@dataclass(frozen=True)
+class TakeOffTo(Action):
+    """Take off to ``altitude_m`` (ENU z in the mission frame, m)."""
+
+    altitude_m: float
+
+
+@dataclass(frozen=True)
+class GoTo(Action):
+    """Fly to a setpoint (GUIDED)."""
+
+    setpoint: Setpoint
+
+
+@dataclass(frozen=True)
+class Hold(Action):
+    """Brake and hold position and altitude."""
+
+
+@dataclass(frozen=True)
+class LandNow(Action):
+    """Land in place."""
+
+
+@dataclass(frozen=True)
+class ReturnToLaunch(Action):
+    """Return to launch and land."""
+
+
+@dataclass(frozen=True)
+class MissingSlaves(Action):
+    """Slaves in the TakeOff list that stopped answering during setup (master)."""
+
+    ids: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class Log(Action):
+    text: str
+    level: str = "info"
+
+
+def seq_newer(a: int, b: int) -> bool:
+    """RFC 1982 serial-number comparison on uint32: is ``a`` newer than ``b``?"""
+    diff = (a - b) & 0xFFFFFFFF
+    return 0 < diff < 0x80000000

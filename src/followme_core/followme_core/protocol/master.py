@@ -1,0 +1,251 @@
+"""The master's protocol state machine (paper Figure 3, upper line).
+
+Start → Wait slaves → (setup) → Wait takeoff [TakeOff repeated, Ready collected] → Ready →
+(start) → Taking off [pilot climbs] → Follow me [Coordinates every ``period``] → Landing
+[Land repeated] → Finished.
+
+The master never flies its vehicle (the pilot does); it only reads its state.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+import numpy as np
+
+from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, TakeOff
+
+from ..formations import FormationKind, make_formation
+from ..headings import wrap_2pi
+from .events import (Action, Event, Log, MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup,
+                     OperatorStart, Received, Send, StateChanged, Tick, VehicleFault, VehicleReady, VehicleState,
+                     seq_newer)
+
+
+class MasterState(str, Enum):
+    START = "start"
+    WAIT_SLAVES = "wait_slaves"
+    WAIT_TAKEOFF = "wait_takeoff"
+    READY = "ready"
+    TAKING_OFF = "taking_off"
+    FOLLOW_ME = "follow_me"
+    LANDING = "landing"
+    FINISHED = "finished"
+
+
+@dataclass(frozen=True)
+class MasterConfig:
+    """Master parameters.  Times in s, distances and altitudes in m (ENU z above the origin).
+
+    ``expected_slaves``: with ``auto_setup`` the setup starts once this many slaves said Hello
+    (None: only on :class:`OperatorSetup`).  ``follow_altitude_m``: the master's altitude at which
+    Follow me starts (default 90% of ``altitude_m``, the slaves' flight altitude).
+    """
+
+    uav_id: int = 0
+    formation: str = "matrix"
+    distance_m: float = 50.0
+    altitude_m: float = 20.0
+    period_s: float = 1.0
+    setup_period_s: float = 0.5
+    land_period_s: float = 0.5
+    land_repeats: int = 6
+    slave_timeout_s: float = 5.0
+    expected_slaves: int | None = None
+    auto_setup: bool = True
+    auto_start: bool = True
+    follow_altitude_m: float | None = None
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    custom_offsets: tuple[tuple[float, float], ...] = ()
+
+    def __post_init__(self) -> None:
+        FormationKind.parse(self.formation)
+        for name in ("distance_m", "period_s", "setup_period_s", "land_period_s", "slave_timeout_s"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ValueError(f"master parameter {name} must be > 0, got {v}")
+        if self.expected_slaves is not None and self.expected_slaves < 0:
+            raise ValueError("expected_slaves must be ≥ 0")
+
+
+@dataclass
+class MasterMachine:
+    """Event in, actions out.  ``counters`` counts what was dropped and why."""
+
+    config: MasterConfig
+    state: MasterState = MasterState.START
+    discovered: dict[int, float] = field(default_factory=dict)   # id -> last heard (s)
+    slave_ids: tuple[int, ...] = ()
+    ready: set[int] = field(default_factory=set)
+    dropped: set[int] = field(default_factory=set)
+    counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
+        ("received", "unknown_sender", "duplicate", "foreign_master", "unexpected", "coordinates_sent"), 0))
+    _seq: int = 0
+    _last_rx_seq: dict[int, int] = field(default_factory=dict)
+    _vehicle: VehicleState | None = None
+    _next_takeoff: float = 0.0
+    _next_coords: float = 0.0
+    _lands_sent: int = 0
+    _next_land: float = 0.0
+    _reported_missing: tuple[int, ...] = ()
+    _takeoff_msg: TakeOff | None = None
+
+    # --- helpers ---------------------------------------------------------------------------
+    def _next_seq(self) -> int:
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        return self._seq
+
+    def _goto(self, new: MasterState, now: float, out: list[Action]) -> None:
+        if new != self.state:
+            out.append(StateChanged(self.state.value, new.value, now))
+            self.state = new
+
+    @property
+    def follow_altitude(self) -> float:
+        c = self.config
+        return 0.9 * c.altitude_m if c.follow_altitude_m is None else c.follow_altitude_m
+
+    @property
+    def active_slaves(self) -> tuple[int, ...]:
+        return tuple(i for i in self.slave_ids if i not in self.dropped)
+
+    def _coordinates(self, now: float) -> Coordinates:
+        v = self._vehicle
+        assert v is not None
+        return Coordinates(sender=self.config.uav_id, seq=self._next_seq(), stamp=max(v.now, 0.0),
+                           position=tuple(float(x) for x in v.position), heading=float(wrap_2pi(v.heading)),
+                           velocity=tuple(float(x) for x in v.velocity), yaw_rate=float(v.yaw_rate))
+
+    def _build_takeoff(self, now: float) -> TakeOff:
+        c, v = self.config, self._vehicle
+        assert v is not None
+        kind = FormationKind.parse(c.formation)
+        offsets = c.custom_offsets if kind is FormationKind.CUSTOM else ()
+        if kind is FormationKind.CUSTOM:
+            make_formation(kind, len(self.slave_ids), c.distance_m, custom_offsets=np.asarray(offsets))
+            offsets = tuple(tuple(map(float, o)) for o in offsets[:len(self.slave_ids)])
+        return TakeOff(sender=c.uav_id, seq=0, stamp=max(now, 0.0), origin_lat_deg=c.origin[0],
+                       origin_lon_deg=c.origin[1], origin_alt_m=c.origin[2],
+                       position=tuple(float(x) for x in v.position), heading=float(wrap_2pi(v.heading)),
+                       formation=int(kind), distance=c.distance_m, altitude=c.altitude_m,
+                       slave_ids=self.slave_ids, custom_offsets=offsets)
+
+    def _start_setup(self, now: float, out: list[Action]) -> None:
+        if self._vehicle is None:
+            out.append(Log("setup needs the master's position: no vehicle state yet", "warn"))
+            return
+        self.slave_ids = tuple(sorted(self.discovered))
+        self._takeoff_msg = self._build_takeoff(now)
+        self._next_takeoff = now
+        out.append(Log(f"setup: {len(self.slave_ids)} slaves {list(self.slave_ids)}"))
+        self._goto(MasterState.WAIT_TAKEOFF, now, out)
+        self._tick(now, out)
+
+    # --- entry point -----------------------------------------------------------------------
+    def handle(self, event: Event) -> list[Action]:
+        """Process one event; return the actions to carry out, in order."""
+        out: list[Action] = []
+        now = event.now
+        if isinstance(event, VehicleReady):
+            if self.state is MasterState.START:
+                self._goto(MasterState.WAIT_SLAVES, now, out)
+        elif isinstance(event, VehicleState):
+            self._vehicle = event
+            if self.state is MasterState.TAKING_OFF and event.position[2] >= self.follow_altitude:
+                self._goto(MasterState.FOLLOW_ME, now, out)
+                self._next_coords = now
+                self._tick(now, out)
+        elif isinstance(event, Received):
+            self._receive(event.msg, now, out)
+        elif isinstance(event, OperatorSetup):
+            if self.state is MasterState.WAIT_SLAVES:
+                self._start_setup(now, out)
+        elif isinstance(event, OperatorProceed):
+            if self.state is MasterState.WAIT_TAKEOFF:
+                missing = [i for i in self.slave_ids if i not in self.ready]
+                self.dropped.update(missing)
+                out.append(Log(f"going on without slaves {missing}", "warn"))
+                self._tick(now, out)
+        elif isinstance(event, OperatorStart):
+            if self.state is MasterState.READY:
+                self._goto(MasterState.TAKING_OFF, now, out)
+        elif isinstance(event, OperatorLand):
+            if self.state not in (MasterState.START, MasterState.LANDING, MasterState.FINISHED):
+                self._goto(MasterState.LANDING, now, out)
+                self._next_land = now
+                self._tick(now, out)
+        elif isinstance(event, VehicleFault):
+            out.append(Log(f"master vehicle fault: {event.reason}", "error"))
+        elif isinstance(event, Tick):
+            self._tick(now, out)
+        return out
+
+    def _receive(self, msg: Message, now: float, out: list[Action]) -> None:
+        self.counters["received"] += 1
+        if msg.sender == self.config.uav_id:
+            return  # own broadcast echoed back by the medium
+        if isinstance(msg, (TakeOff, Coordinates, Land)):
+            self.counters["foreign_master"] += 1
+            return
+        last = self._last_rx_seq.get(msg.sender)
+        if last is not None and not seq_newer(msg.seq, last):
+            self.counters["duplicate"] += 1
+            return
+        self._last_rx_seq[msg.sender] = msg.seq
+        if isinstance(msg, Hello):
+            if self.state is MasterState.WAIT_SLAVES:
+                self.discovered[msg.sender] = now
+                self._tick(now, out)
+            elif msg.sender in self.slave_ids:
+                self.discovered[msg.sender] = now
+            else:
+                self.counters["unknown_sender"] += 1
+        elif isinstance(msg, Ready):
+            if msg.master != self.config.uav_id:
+                self.counters["foreign_master"] += 1
+            elif msg.sender not in self.slave_ids:
+                self.counters["unknown_sender"] += 1
+            else:
+                self.discovered[msg.sender] = now
+                if self.state is MasterState.WAIT_TAKEOFF:
+                    self.ready.add(msg.sender)
+                    self._tick(now, out)
+        else:
+            self.counters["unexpected"] += 1
+
+    def _tick(self, now: float, out: list[Action]) -> None:
+        c = self.config
+        st = self.state
+        if st is MasterState.WAIT_SLAVES:
+            if c.auto_setup and c.expected_slaves is not None and len(self.discovered) >= c.expected_slaves:
+                self._start_setup(now, out)
+        elif st is MasterState.WAIT_TAKEOFF:
+            active = self.active_slaves
+            if all(i in self.ready for i in active):
+                self._goto(MasterState.READY, now, out)
+                if c.auto_start:
+                    self._goto(MasterState.TAKING_OFF, now, out)
+                return
+            if now >= self._next_takeoff and self._takeoff_msg is not None:
+                msg = replace(self._takeoff_msg, seq=self._next_seq(), stamp=max(now, 0.0))
+                out.append(Send(msg))
+                self._next_takeoff = now + c.setup_period_s
+            missing = tuple(i for i in active if i not in self.ready
+                            and now - self.discovered.get(i, -np.inf) > c.slave_timeout_s)
+            if missing != self._reported_missing:
+                self._reported_missing = missing
+                if missing:
+                    out.append(MissingSlaves(missing))
+        elif st is MasterState.FOLLOW_ME:
+            if now >= self._next_coords - 1e-9 and self._vehicle is not None:
+                out.append(Send(self._coordinates(now)))
+                self.counters["coordinates_sent"] += 1
+                # keep the cadence without drift, but never burst to catch up
+                self._next_coords = max(self._next_coords + c.period_s, now + 0.5 * c.period_s)
+        elif st is MasterState.LANDING:
+            if now >= self._next_land - 1e-9:
+                out.append(Send(Land(sender=c.uav_id, seq=self._next_seq(), stamp=max(now, 0.0))))
+                self._lands_sent += 1
+                self._next_land = now + c.land_period_s
+                if self._lands_sent >= c.land_repeats:
+                    self._goto(MasterState.FINISHED, now, out)

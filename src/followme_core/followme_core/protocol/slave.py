@@ -1,0 +1,259 @@
+"""The slave's protocol state machine (paper Figure 3, lower line), with lost-link handling.
+
+Start → Hello [Hello repeated] → (TakeOff naming this UAV) → Taking off → Moving to slot →
+Wait master [Ready repeated] → (Coordinates) → Following → (Land) → Landing → Landed.
+
+Lost link: in Following, no Coordinates for ``link_timeout_s`` → Link lost (hold: brake, keep
+altitude); Coordinates back before ``abort_timeout_s`` → Following again; otherwise the abort
+action runs: ``land`` in place (default), ``rtl`` or ``hold`` (keep holding, still resumable).
+A slave follows only the master whose TakeOff named it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, TakeOff
+
+from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint
+from ..formations import FormationKind, make_formation
+from .events import (Action, Arm, Event, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send, StateChanged,
+                     TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState, seq_newer)
+
+ABORT_ACTIONS = ("land", "rtl", "hold")
+
+
+class SlaveState(str, Enum):
+    START = "start"
+    HELLO = "hello"
+    TAKING_OFF = "taking_off"
+    MOVING_TO_SLOT = "moving_to_slot"
+    WAIT_MASTER = "wait_master"
+    FOLLOWING = "following"
+    LINK_LOST = "link_lost"
+    RETURNING = "returning"
+    LANDING = "landing"
+    LANDED = "landed"
+    FAULT = "fault"
+
+
+@dataclass(frozen=True)
+class SlaveConfig:
+    """Slave parameters (times s, distances m).  ``resend_period_s``: if set, the control law is
+    re-evaluated on ticks this often between Coordinates (useful for predictive laws); None
+    reacts only to messages, as the paper's SlaveListener does."""
+
+    uav_id: int
+    hello_period_s: float = 0.5
+    ready_period_s: float = 0.5
+    link_timeout_s: float = 3.0
+    abort_timeout_s: float = 15.0
+    abort_action: str = "land"
+    slot_tolerance_m: float = 3.0
+    altitude_tolerance_m: float = 1.5
+    resend_period_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.abort_action not in ABORT_ACTIONS:
+            raise ValueError(f"abort action '{self.abort_action}' is not one of {ABORT_ACTIONS}")
+        if not 0 < self.link_timeout_s < self.abort_timeout_s:
+            raise ValueError("need 0 < link_timeout_s < abort_timeout_s")
+        for name in ("hello_period_s", "ready_period_s", "slot_tolerance_m", "altitude_tolerance_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"slave parameter {name} must be > 0")
+
+
+@dataclass
+class SlaveMachine:
+    """Event in, actions out.  ``counters`` counts drops and missed Coordinates."""
+
+    config: SlaveConfig
+    law: ControlLaw = field(default_factory=PaperLaw)
+    state: SlaveState = SlaveState.START
+    master_id: int | None = None
+    slot: int | None = None
+    offset: np.ndarray | None = None
+    takeoff: TakeOff | None = None
+    leader: LeaderState | None = None
+    counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
+        ("received", "unknown_sender", "not_in_swarm", "duplicate", "foreign_master", "coordinates_received",
+         "coordinates_missed", "unexpected"), 0))
+    _seq: int = 0
+    _last_coord_seq: int | None = None
+    _last_rx_seq: dict[int, int] = field(default_factory=dict)
+    _last_coord_rx: float = -np.inf
+    _next_hello: float = 0.0
+    _next_ready: float = 0.0
+    _next_resend: float = np.inf
+    _vehicle: VehicleState | None = None
+    _aborted: bool = False
+
+    def _next_seq(self) -> int:
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        return self._seq
+
+    def _goto(self, new: SlaveState, now: float, out: list[Action]) -> None:
+        if new != self.state:
+            out.append(StateChanged(self.state.value, new.value, now))
+            self.state = new
+
+    def _position(self) -> tuple[float, float, float]:
+        v = self._vehicle
+        return (0.0, 0.0, 0.0) if v is None else tuple(float(x) for x in v.position)
+
+    def slot_setpoint(self) -> Setpoint:
+        """The slot implied by the TakeOff message (master position and heading then), at flight altitude."""
+        t = self.takeoff
+        assert t is not None and self.offset is not None
+        leader = LeaderState(position=np.array([t.position[0], t.position[1], t.altitude]), heading=t.heading,
+                             stamp=t.stamp)
+        sp = PaperLaw().setpoint(leader, self.offset, t.stamp)
+        return Setpoint(position=sp.position, yaw=t.heading)
+
+    # --- entry point -----------------------------------------------------------------------
+    def handle(self, event: Event) -> list[Action]:
+        """Process one event; return the actions to carry out, in order."""
+        out: list[Action] = []
+        now = event.now
+        if self.state is SlaveState.LANDED:
+            return out
+        if isinstance(event, VehicleReady):
+            if self.state is SlaveState.START:
+                self._goto(SlaveState.HELLO, now, out)
+                self._next_hello = now
+                self._tick(now, out)
+        elif isinstance(event, VehicleState):
+            self._vehicle = event
+            self._on_vehicle(event, out)
+        elif isinstance(event, Received):
+            self._receive(event.msg, now, out)
+        elif isinstance(event, VehicleFault):
+            if self.state not in (SlaveState.FAULT,):
+                out.append(Log(f"vehicle fault: {event.reason}; no further commands", "error"))
+                self._goto(SlaveState.FAULT, now, out)
+        elif isinstance(event, Tick):
+            self._tick(now, out)
+        return out
+
+    def _on_vehicle(self, v: VehicleState, out: list[Action]) -> None:
+        now, c = v.now, self.config
+        if self.state is SlaveState.TAKING_OFF and self.takeoff is not None:
+            if v.position[2] >= self.takeoff.altitude - c.altitude_tolerance_m:
+                self._goto(SlaveState.MOVING_TO_SLOT, now, out)
+                out.append(GoTo(self.slot_setpoint()))
+        elif self.state is SlaveState.MOVING_TO_SLOT:
+            target = self.slot_setpoint().position
+            if (np.hypot(*(np.asarray(v.position[:2]) - target[:2])) <= c.slot_tolerance_m
+                    and abs(v.position[2] - target[2]) <= c.altitude_tolerance_m):
+                self._goto(SlaveState.WAIT_MASTER, now, out)
+                self._next_ready = now
+                self._tick(now, out)
+        elif self.state in (SlaveState.LANDING, SlaveState.RETURNING) and v.landed and not v.armed:
+            self._goto(SlaveState.LANDED, now, out)
+
+    def _receive(self, msg: Message, now: float, out: list[Action]) -> None:
+        self.counters["received"] += 1
+        if msg.sender == self.config.uav_id:
+            return
+        if self.state in (SlaveState.START, SlaveState.FAULT):
+            return
+        if isinstance(msg, (Hello, Ready)):
+            return  # other slaves' uplink, heard on a shared medium
+        if self.master_id is not None and msg.sender != self.master_id:
+            self.counters["foreign_master"] += 1
+            return
+        last = self._last_rx_seq.get(msg.sender)
+        if last is not None and not seq_newer(msg.seq, last):
+            self.counters["duplicate"] += 1
+            return
+        self._last_rx_seq[msg.sender] = msg.seq
+        if isinstance(msg, TakeOff):
+            self._on_takeoff(msg, now, out)
+        elif isinstance(msg, Coordinates):
+            self._on_coordinates(msg, now, out)
+        elif isinstance(msg, Land):
+            if self.master_id is None:
+                self.counters["unknown_sender"] += 1
+            elif self.state not in (SlaveState.LANDING, SlaveState.LANDED):
+                self._goto(SlaveState.LANDING, now, out)
+                out.append(LandNow())
+        else:
+            self.counters["unexpected"] += 1
+
+    def _on_takeoff(self, msg: TakeOff, now: float, out: list[Action]) -> None:
+        if self.state is not SlaveState.HELLO:
+            return  # repeats of the TakeOff we acted on
+        k = msg.slot_of(self.config.uav_id)
+        if k is None:
+            self.counters["not_in_swarm"] += 1
+            return
+        try:
+            formation = make_formation(FormationKind.parse(msg.formation), len(msg.slave_ids), msg.distance,
+                                       custom_offsets=np.asarray(msg.custom_offsets) if msg.custom_offsets else None)
+        except ValueError as exc:
+            out.append(Log(f"ignoring TakeOff from {msg.sender}: {exc}", "error"))
+            return
+        self.master_id, self.slot, self.takeoff = msg.sender, k, msg
+        self.offset = formation.offset(k)
+        out.append(Log(f"slot {k} of {len(msg.slave_ids)} behind master {msg.sender}, offset {self.offset.tolist()} m"))
+        self._goto(SlaveState.TAKING_OFF, now, out)
+        out.append(Arm())
+        out.append(TakeOffTo(float(msg.altitude)))
+
+    def _on_coordinates(self, msg: Coordinates, now: float, out: list[Action]) -> None:
+        if self.master_id is None or self.offset is None:
+            self.counters["unknown_sender"] += 1
+            return
+        if self.state not in (SlaveState.WAIT_MASTER, SlaveState.FOLLOWING, SlaveState.LINK_LOST):
+            self.counters["unexpected"] += 1
+            return
+        if self._last_coord_seq is not None:
+            self.counters["coordinates_missed"] += max(0, ((msg.seq - self._last_coord_seq) & 0xFFFFFFFF) - 1)
+        self._last_coord_seq = msg.seq
+        self.counters["coordinates_received"] += 1
+        self._last_coord_rx = now
+        self.leader = LeaderState(position=np.asarray(msg.position, float), heading=float(msg.heading),
+                                  velocity=np.asarray(msg.velocity, float), yaw_rate=float(msg.yaw_rate),
+                                  stamp=float(msg.stamp))
+        if self.state is not SlaveState.FOLLOWING:
+            if self.state is SlaveState.LINK_LOST:
+                out.append(Log("Coordinates are back: following again"))
+            self._goto(SlaveState.FOLLOWING, now, out)
+        out.append(GoTo(self.law.setpoint(self.leader, self.offset, now)))
+        if self.config.resend_period_s:
+            self._next_resend = now + self.config.resend_period_s
+
+    def _tick(self, now: float, out: list[Action]) -> None:
+        c = self.config
+        st = self.state
+        if st is SlaveState.HELLO and now >= self._next_hello - 1e-9:
+            out.append(Send(Hello(sender=c.uav_id, seq=self._next_seq(), stamp=max(now, 0.0),
+                                  position=self._position())))
+            self._next_hello = now + c.hello_period_s
+        elif st is SlaveState.WAIT_MASTER and now >= self._next_ready - 1e-9:
+            out.append(Send(Ready(sender=c.uav_id, seq=self._next_seq(), stamp=max(now, 0.0),
+                                  master=int(self.master_id or 0))))
+            self._next_ready = now + c.ready_period_s
+        elif st is SlaveState.FOLLOWING:
+            if now - self._last_coord_rx > c.link_timeout_s:
+                out.append(Log(f"no Coordinates for {now - self._last_coord_rx:.1f} s: holding", "warn"))
+                self._goto(SlaveState.LINK_LOST, now, out)
+                out.append(Hold())
+            elif now >= self._next_resend and self.leader is not None and self.offset is not None:
+                out.append(GoTo(self.law.setpoint(self.leader, self.offset, now)))
+                self._next_resend = now + (c.resend_period_s or np.inf)
+        elif st is SlaveState.LINK_LOST and not self._aborted and now - self._last_coord_rx > c.abort_timeout_s:
+            self._aborted = c.abort_action != "hold"
+            if c.abort_action == "land":
+                out.append(Log("link lost too long: landing in place", "error"))
+                self._goto(SlaveState.LANDING, now, out)
+                out.append(LandNow())
+            elif c.abort_action == "rtl":
+                out.append(Log("link lost too long: returning to launch", "error"))
+                self._goto(SlaveState.RETURNING, now, out)
+                out.append(ReturnToLaunch())
+            else:
+                self._aborted = True
+                out.append(Log("link lost too long: holding until Coordinates return", "error"))

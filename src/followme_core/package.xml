@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>followme_core</name>
+  <version>0.1.0</version>
+  <description>Pure FollowMe core: geodesy, formations, protocol state machines, control laws, radio channel model and error metrics. No rclpy.</description>
+  <maintainer email="followme@example.com">FollowMe developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>followme_msgs_py</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pyproj</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

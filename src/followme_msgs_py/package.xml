@@ -1,0 +1,18 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>followme_msgs_py</name>
+  <version>0.1.0</version>
+  <description>FollowMe protocol messages, their versioned binary codec, the ROS carrier type and the QoS profiles.</description>
+  <maintainer email="followme@example.com">FollowMe developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,65 @@
+"""Radio channel models: loss statistics, determinism, airtime."""
+import numpy as np
+import pytest
+
+from followme_core.channel import ChannelModel, airtime_s, hash_uniform, wifi_5ghz_loss
+
+
+def test_wifi_curve_values():
+    assert wifi_5ghz_loss(0.0) == 0.0
+    assert wifi_5ghz_loss(100.0) == pytest.approx(5.335e-3 + 3.395e-3)
+    assert wifi_5ghz_loss(2000.0) == 1.0
+
+
+@pytest.mark.parametrize("d", [200.0, 600.0, 1000.0])
+def test_wifi_loss_rate_matches_p_of_d(d):
+    ch = ChannelModel("wifi_5ghz", seed=7)
+    n_rx = 400
+    rx = np.arange(1, n_rx + 1)
+    pos = np.tile([d, 0.0, 0.0], (n_rx, 1))
+    lost = 0
+    seconds = 50
+    for t in range(seconds):
+        lost += (~ch.transmit(0, [0, 0, 0], rx, pos, t + 0.3, 54).delivered).sum()
+    p = float(wifi_5ghz_loss(d))
+    n = n_rx * seconds
+    assert lost / n == pytest.approx(p, abs=4 * np.sqrt(p * (1 - p) / n) + 1e-3)
+
+
+def test_link_state_is_constant_within_a_second_and_redrawn_after():
+    ch = ChannelModel("wifi_5ghz", seed=3)
+    rx = np.arange(1, 2001)
+    pos = np.tile([800.0, 0.0, 0.0], (len(rx), 1))
+    a = ch.transmit(0, [0, 0, 0], rx, pos, 12.1, 54).delivered
+    b = ch.transmit(0, [0, 0, 0], rx, pos, 12.9, 54).delivered
+    c = ch.transmit(0, [0, 0, 0], rx, pos, 13.1, 54).delivered
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_deterministic_for_a_seed_and_independent_of_call_order():
+    u1 = hash_uniform(5, np.arange(10), 3)
+    u2 = hash_uniform(5, np.arange(10)[::-1], 3)[::-1]
+    assert np.array_equal(u1, u2)
+    assert not np.array_equal(u1, hash_uniform(6, np.arange(10), 3))
+    assert np.all((u1 >= 0) & (u1 < 1))
+
+
+def test_fixed_range_and_unrestricted():
+    rx = np.array([1, 2])
+    pos = np.array([[799.0, 0, 0], [0, 801.0, 0]])
+    assert ChannelModel("fixed_range").transmit(0, [0, 0, 0], rx, pos, 0.0, 10).delivered.tolist() == [True, False]
+    assert ChannelModel("unrestricted").transmit(0, [0, 0, 0], rx, pos * 100, 0.0, 10).delivered.all()
+
+
+def test_airtime_and_extra_latency():
+    assert airtime_s(54) == pytest.approx(20e-6 + 4e-6 * ((54 + 61) // 3))
+    d = ChannelModel("unrestricted", extra_latency_s=0.05).transmit(0, [0, 0, 0], [1], [[1, 0, 0]], 0.0, 54)
+    assert d.delay_s[0] == pytest.approx(0.05 + float(airtime_s(54)))
+
+
+def test_bad_model_parameters():
+    with pytest.raises(ValueError, match="unknown loss model"):
+        ChannelModel("lte")
+    with pytest.raises(ValueError):
+        ChannelModel("fixed_range", range_m=-5)

@@ -1,0 +1,212 @@
+"""Master and slave state machines: the paper's Figure 3, drops, duplicates, lost link."""
+import math
+
+import numpy as np
+import pytest
+
+from followme_core.control import PaperLaw
+from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, MasterConfig, MasterMachine, MasterState,
+                                    MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup, Received,
+                                    ReturnToLaunch, Send, SlaveConfig, SlaveMachine, SlaveState, StateChanged,
+                                    TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState, seq_newer)
+from followme_msgs_py import Coordinates, Hello, Land, Ready, TakeOff
+
+
+def sent(actions, cls=None):
+    return [a.msg for a in actions if isinstance(a, Send) and (cls is None or isinstance(a.msg, cls))]
+
+
+def vstate(now, pos, heading=0.0, landed=False, armed=True, vel=(0, 0, 0)):
+    return VehicleState(now=now, position=np.asarray(pos, float), velocity=np.asarray(vel, float),
+                        heading=heading, landed=landed, armed=armed)
+
+
+def takeoff_msg(ids=(1, 2), sender=0, seq=1, heading=0.0, formation=1, distance=50.0):
+    return TakeOff(sender=sender, seq=seq, stamp=1.0, origin_lat_deg=39.0, origin_lon_deg=-0.3,
+                   position=(0.0, 0.0, 0.0), heading=heading, formation=formation, distance=distance,
+                   altitude=20.0, slave_ids=tuple(ids))
+
+
+# --- master --------------------------------------------------------------------------------
+def test_master_runs_through_every_state():
+    m = MasterMachine(MasterConfig(expected_slaves=2, distance_m=50.0, period_s=1.0))
+    assert m.handle(VehicleReady(0.0))[0] == StateChanged("start", "wait_slaves", 0.0)
+    m.handle(vstate(0.0, [0, 0, 0], landed=True, armed=False))
+    m.handle(Received(0.1, Hello(sender=2, seq=1, stamp=0.1)))
+    out = m.handle(Received(0.2, Hello(sender=1, seq=1, stamp=0.2)))
+    assert m.state is MasterState.WAIT_TAKEOFF
+    (t,) = sent(out, TakeOff)
+    assert t.slave_ids == (1, 2) and t.formation == 1 and t.distance == 50.0
+    # TakeOff is repeated every setup period with fresh sequence numbers
+    assert sent(m.handle(Tick(0.3))) == []
+    again = sent(m.handle(Tick(0.8)), TakeOff)
+    assert len(again) == 1 and again[0].seq > t.seq
+    m.handle(Received(1.0, Ready(sender=1, seq=2, stamp=1.0, master=0)))
+    assert m.state is MasterState.WAIT_TAKEOFF
+    m.handle(Received(1.1, Ready(sender=2, seq=2, stamp=1.1, master=0)))
+    assert m.state is MasterState.TAKING_OFF  # auto start
+    assert sent(m.handle(vstate(2.0, [0, 0, 10.0]))) == []
+    out = m.handle(vstate(3.0, [0, 0, 19.0], heading=1.0, vel=(1, 2, 0)))
+    assert m.state is MasterState.FOLLOW_ME
+    (c,) = sent(out, Coordinates)
+    assert c.position == (0, 0, 19.0) and c.heading == pytest.approx(1.0) and c.velocity == (1, 2, 0)
+    n = sum(len(sent(m.handle(Tick(3.0 + 0.1 * i)), Coordinates)) for i in range(1, 101))
+    assert n == 10  # one a second over 10 s
+    out = m.handle(OperatorLand(14.0))
+    assert m.state is MasterState.LANDING and len(sent(out, Land)) == 1
+    for i in range(1, 20):
+        m.handle(Tick(14.0 + 0.5 * i))
+    assert m.state is MasterState.FINISHED
+
+
+def test_master_ignores_unknown_duplicates_and_foreign_ready():
+    m = MasterMachine(MasterConfig(expected_slaves=1))
+    m.handle(VehicleReady(0.0))
+    m.handle(vstate(0.0, [0, 0, 0]))
+    m.handle(Received(0.1, Hello(sender=1, seq=5, stamp=0.1)))
+    assert m.state is MasterState.WAIT_TAKEOFF
+    m.handle(Received(0.2, Ready(sender=9, seq=1, stamp=0.2, master=0)))      # not in the swarm
+    m.handle(Received(0.3, Ready(sender=1, seq=6, stamp=0.3, master=7)))      # ready for another master
+    m.handle(Received(0.4, Hello(sender=1, seq=5, stamp=0.4)))                # duplicate seq
+    m.handle(Received(0.5, Coordinates(sender=4, seq=1, stamp=0.5)))          # another master talking
+    assert m.counters["unknown_sender"] == 1
+    assert m.counters["foreign_master"] == 2
+    assert m.counters["duplicate"] == 1
+    assert m.state is MasterState.WAIT_TAKEOFF
+    m.handle(Received(0.6, Ready(sender=1, seq=7, stamp=0.6, master=0)))
+    assert m.state is MasterState.TAKING_OFF
+
+
+def test_master_reports_missing_slaves_and_can_go_on_without_them():
+    m = MasterMachine(MasterConfig(expected_slaves=2, slave_timeout_s=2.0))
+    m.handle(VehicleReady(0.0))
+    m.handle(vstate(0.0, [0, 0, 0]))
+    m.handle(Received(0.0, Hello(sender=1, seq=1, stamp=0.0)))
+    m.handle(Received(0.0, Hello(sender=2, seq=1, stamp=0.0)))
+    m.handle(Received(1.0, Ready(sender=1, seq=2, stamp=1.0, master=0)))
+    reports = [a for t in np.arange(1.0, 4.0, 0.25) for a in m.handle(Tick(float(t))) if isinstance(a, MissingSlaves)]
+    assert reports == [MissingSlaves((2,))]
+    assert m.state is MasterState.WAIT_TAKEOFF
+    m.handle(OperatorProceed(4.0))
+    assert m.state is MasterState.TAKING_OFF and m.active_slaves == (1,)
+
+
+def test_master_setup_by_operator():
+    m = MasterMachine(MasterConfig(expected_slaves=None))
+    m.handle(VehicleReady(0.0))
+    m.handle(vstate(0.0, [5, 5, 0], heading=2.0))
+    m.handle(Received(0.1, Hello(sender=3, seq=1, stamp=0.1)))
+    m.handle(Tick(5.0))
+    assert m.state is MasterState.WAIT_SLAVES
+    (t,) = sent(m.handle(OperatorSetup(5.0)), TakeOff)
+    assert t.slave_ids == (3,) and t.position == (5, 5, 0) and t.heading == pytest.approx(2.0)
+
+
+# --- slave ---------------------------------------------------------------------------------
+def flying_slave(uav_id=1, **cfg):
+    s = SlaveMachine(SlaveConfig(uav_id=uav_id, **cfg), law=PaperLaw())
+    s.handle(VehicleReady(0.0))
+    s.handle(vstate(0.0, [0, 0, 0], landed=True, armed=False))
+    out = s.handle(Received(1.0, takeoff_msg(ids=(2, uav_id), distance=50.0)))
+    assert any(isinstance(a, Arm) for a in out) and TakeOffTo(20.0) in out
+    assert s.slot == 1
+    out = s.handle(vstate(5.0, [0, 0, 19.0]))
+    (goto,) = [a for a in out if isinstance(a, GoTo)]
+    slot = goto.setpoint.position
+    assert s.state is SlaveState.MOVING_TO_SLOT
+    out = s.handle(vstate(9.0, slot))
+    assert s.state is SlaveState.WAIT_MASTER
+    (r,) = sent(out, Ready)
+    assert r.master == 0
+    return s, slot
+
+
+def test_slave_runs_through_every_state():
+    s = SlaveMachine(SlaveConfig(uav_id=1))
+    out = s.handle(VehicleReady(0.0))
+    assert s.state is SlaveState.HELLO and len(sent(out, Hello)) == 1
+    assert len(sent(s.handle(Tick(0.6)), Hello)) == 1
+    s, slot = flying_slave()
+    # matrix, 2 slaves, slot 1 = the second nearest cell; 50 m from the master at heading 0
+    assert np.hypot(*slot[:2]) == pytest.approx(50.0) and slot[2] == 20.0
+    assert len(sent(s.handle(Tick(9.6)), Ready)) == 1
+    out = s.handle(Received(10.0, Coordinates(sender=0, seq=10, stamp=10.0, position=(100.0, 0.0, 20.0),
+                                              heading=math.pi / 2)))
+    assert s.state is SlaveState.FOLLOWING
+    (goto,) = [a for a in out if isinstance(a, GoTo)]
+    expect = np.array([100.0, 0.0]) + np.array([s.offset[0] * 0 + s.offset[1], -s.offset[0]])
+    assert goto.setpoint.position[:2] == pytest.approx(expect)
+    out = s.handle(Received(20.0, Land(sender=0, seq=11, stamp=20.0)))
+    assert s.state is SlaveState.LANDING and LandNow() in out
+    s.handle(vstate(30.0, [0, 0, 0], landed=True, armed=False))
+    assert s.state is SlaveState.LANDED
+
+
+def test_slave_ignores_takeoff_not_naming_it_and_other_masters():
+    s = SlaveMachine(SlaveConfig(uav_id=5))
+    s.handle(VehicleReady(0.0))
+    s.handle(Received(1.0, takeoff_msg(ids=(1, 2))))
+    assert s.state is SlaveState.HELLO and s.counters["not_in_swarm"] == 1
+    s, _ = flying_slave()
+    out = s.handle(Received(10.0, Coordinates(sender=7, seq=1, stamp=10.0, position=(1e3, 0, 20))))
+    assert out == [] and s.counters["foreign_master"] == 1 and s.state is SlaveState.WAIT_MASTER
+    s.handle(Received(10.5, Land(sender=7, seq=2, stamp=10.5)))
+    assert s.state is SlaveState.WAIT_MASTER
+
+
+def test_slave_drops_duplicates_and_out_of_order_and_counts_gaps():
+    s, _ = flying_slave()
+    s.handle(Received(10.0, Coordinates(sender=0, seq=10, stamp=10.0, position=(1, 0, 20))))
+    assert [a for a in s.handle(Received(10.1, Coordinates(sender=0, seq=10, stamp=10.0))) if isinstance(a, GoTo)] == []
+    assert [a for a in s.handle(Received(10.2, Coordinates(sender=0, seq=8, stamp=8.0))) if isinstance(a, GoTo)] == []
+    assert s.counters["duplicate"] == 2
+    s.handle(Received(14.0, Coordinates(sender=0, seq=14, stamp=14.0, position=(2, 0, 20))))
+    assert s.counters["coordinates_missed"] == 3 and s.counters["coordinates_received"] == 2
+    assert s.leader.position[0] == 2
+
+
+def test_seq_wraparound():
+    assert seq_newer(0, 0xFFFFFFFF) and not seq_newer(0xFFFFFFFF, 0) and not seq_newer(3, 3)
+
+
+@pytest.mark.parametrize("action,expect_state,expect_action", [
+    ("land", SlaveState.LANDING, LandNow()), ("rtl", SlaveState.RETURNING, ReturnToLaunch()),
+    ("hold", SlaveState.LINK_LOST, None)])
+def test_lost_link_holds_then_aborts(action, expect_state, expect_action):
+    s, _ = flying_slave(link_timeout_s=2.0, abort_timeout_s=6.0, abort_action=action)
+    s.handle(Received(10.0, Coordinates(sender=0, seq=5, stamp=10.0, position=(0, 0, 20))))
+    assert s.handle(Tick(11.9)) == []
+    out = s.handle(Tick(12.1))
+    assert Hold() in out and s.state is SlaveState.LINK_LOST
+    out = [a for t in np.arange(12.5, 20.0, 0.5) for a in s.handle(Tick(float(t)))]
+    assert s.state is expect_state
+    if expect_action is not None:
+        assert out.count(expect_action) == 1
+    else:
+        assert not any(isinstance(a, (LandNow, ReturnToLaunch)) for a in out)
+
+
+def test_lost_link_resumes_when_coordinates_return():
+    s, _ = flying_slave(link_timeout_s=2.0, abort_timeout_s=6.0)
+    s.handle(Received(10.0, Coordinates(sender=0, seq=5, stamp=10.0, position=(0, 0, 20))))
+    s.handle(Tick(13.0))
+    assert s.state is SlaveState.LINK_LOST
+    out = s.handle(Received(14.0, Coordinates(sender=0, seq=6, stamp=14.0, position=(5, 0, 20))))
+    assert s.state is SlaveState.FOLLOWING and any(isinstance(a, GoTo) for a in out)
+    assert any(isinstance(a, Log) for a in out)
+
+
+def test_vehicle_fault_stops_commanding():
+    s, _ = flying_slave()
+    s.handle(VehicleFault(11.0, reason="heartbeat lost"))
+    assert s.state is SlaveState.FAULT
+    assert s.handle(Received(12.0, Coordinates(sender=0, seq=5, stamp=12.0))) == []
+
+
+def test_slave_config_validation():
+    with pytest.raises(ValueError):
+        SlaveConfig(uav_id=1, abort_action="explode")
+    with pytest.raises(ValueError):
+        SlaveConfig(uav_id=1, link_timeout_s=10, abort_timeout_s=5)
+    with pytest.raises(ValueError):
+        MasterConfig(formation="hexagon")
