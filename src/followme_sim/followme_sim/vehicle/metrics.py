@@ -4,11 +4,14 @@ from __future__ import annotations
 import numpy as np
 
 
-def step_metrics(t, pos, target_y, y0=0.0):
-    """Metrics of a north step: start (s, first 5 cm), t90 (s), peak speed, peak accel, overshoot (m)."""
+def step_metrics(t, pos, vel, target_y, y0=0.0):
+    """Metrics of a north step: start (s, first 5 cm), t90 (s), peak speed (m/s),
+    peak acceleration (m/s^2, 0.1 s average), overshoot (m).  ``pos``/``vel`` ENU (N,3)."""
+    keep = np.r_[True, np.diff(t) > 1e-6]
+    t, pos, vel = t[keep], pos[keep], vel[keep]
     y = pos[:, 1] - y0
     L = target_y - y0
-    v = np.gradient(y, t)
+    v = vel[:, 1]
     a = np.gradient(v, t)
     after = t >= 0
     start = t[after & (y > 0.05)][0]

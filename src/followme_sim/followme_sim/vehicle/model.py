@@ -35,6 +35,17 @@ Index = Union[int, Sequence[int], np.ndarray, slice]
 _G_NONE, _G_GUIDED, _G_TAKEOFF, _G_LOITER, _G_BRAKE, _G_LAND, _G_RTL = range(7)
 
 
+def _pos_part(v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Component of rows of ``v`` along unit rows ``u`` where positive (k, 2)."""
+    c = np.maximum(v[:, 0] * u[:, 0] + v[:, 1] * u[:, 1], 0.0)
+    return u * c[:, None]
+
+
+def _unlimit(v: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Remove from ``v`` its positive component along the saturation direction ``u``."""
+    return v - _pos_part(v, u)
+
+
 class SwarmModel:
     """N ArduCopter-like multicopters stepped together.
 
@@ -82,6 +93,9 @@ class SwarmModel:
         self._acc_thr = np.zeros((n, 2))   # horizontal thrust acceleration (tilt), ENU m/s^2
         self._acc_f = np.zeros((n, 2))     # filtered acceleration command (3.5 PSC)
         self._vi = np.zeros((n, 2))        # velocity-loop integrator, m/s^2
+        self._lim = np.zeros((n, 2))       # unit direction of lean saturation (0 if none)
+        self._any_lim = False
+        self._lim_was = False
         self.pd = self.pos[:, :2].copy()   # desired (kinematic) position/velocity/accel, ENU
         self.vd = np.zeros((n, 2))
         self.ad = np.zeros((n, 2))
@@ -353,6 +367,8 @@ class SwarmModel:
         am = np.minimum(sqrt_controller(dv, j / a_lim, j, dt), a_lim)
         ac = ve * (am / np.maximum(dv, 1e-9))[:, None]
         ad = ad + limit_norm(ac - ad, j * dt)
+        if self._any_lim:
+            ad = _unlimit(ad, self._lim[g])
         self.pd[g] += vd * dt + 0.5 * dt * dt * ad
         self.vd[g] = vd + ad * dt
         self.ad[g] = ad
@@ -388,6 +404,8 @@ class SwarmModel:
         a_des = limit_norm(a_des, self.loit_acc)
         pred = self._pred_acc[g] + (a_des - self._pred_acc[g]) * self.tc_alpha
         self._pred_acc[g] = pred
+        if self._any_lim:
+            pred = _unlimit(pred, self._lim[g])
         vdl = self.vd[g] + pred * dt
         sp = norm2(vdl)
         unit = vdl / np.maximum(sp, 1e-9)[:, None]
@@ -402,7 +420,12 @@ class SwarmModel:
         self._brk_acc[g] = ba
         sp2 = np.minimum(np.maximum(sp - (drag + ba) * dt, 0.0), self.loit_speed)
         vdl = unit * sp2[:, None]
-        self.pd[g] += vdl * dt
+        step = vdl * dt
+        if self._any_lim:
+            lim = self._lim[g]
+            ahead = ((self.pd[g] - self.pos[g, :2]) * lim).sum(axis=1) > 0.0
+            step = np.where(ahead[:, None], _unlimit(step, lim), step)
+        self.pd[g] += step
         self.vd[g] = vdl
         self.ad[g] = a_des - unit * ba[:, None]
         # vertical and yaw demands
@@ -544,7 +567,17 @@ class SwarmModel:
         vi = limit_norm(self._vi[fl] + self.ki_vel * dt * ev, self.i_max)
         self._vi[fl] = vi
         acmd = self.kp_vel * ev + vi + self.ad[fl]
-        acmd = limit_norm(acmd, self.a_lean)
+        an = norm2(acmd)
+        sat = an > self.a_lean
+        self._any_lim = bool(sat.any())
+        if self._any_lim:
+            # direction the demand is saturated in: planners stop pushing that way
+            # (the firmware's limit vector / anti-windup)
+            self._lim[fl] = acmd * (sat / np.maximum(an, 1e-9))[:, None]
+            acmd = acmd * np.minimum(1.0, self.a_lean / np.maximum(an, 1e-9))[:, None]
+        elif self._lim_was:
+            self._lim[:] = 0.0
+        self._lim_was = self._any_lim
         if self.accf_alpha < 1.0:
             af = self._acc_f[fl]
             acmd = af + (acmd - af) * self.accf_alpha

@@ -81,6 +81,7 @@ def replay(path: str, profile: Optional[FirmwareProfile] = None, dt: float = 0.0
     mp = np.empty((n, 3))
     mv = np.empty((n, 3))
     myaw = np.empty(n)
+    mt = np.empty(n)
     t0 = t[0]
     m.time = float(t0)
     for r in range(n):
@@ -94,8 +95,9 @@ def replay(path: str, profile: Optional[FirmwareProfile] = None, dt: float = 0.0
         mp[r] = m.pos[0]
         mv[r] = m.vel[0]
         myaw[r] = m.yaw[0]
+        mt[r] = m.time
     return {"t": t, "rec_pos": rp, "rec_vel": rv, "model_pos": mp, "model_vel": mv,
-            "model_yaw": myaw, "rec_yaw": np.radians(rec["yaw_deg"]), "rec": rec}
+            "model_yaw": myaw, "model_t": mt, "rec_yaw": np.radians(rec["yaw_deg"]), "rec": rec}
 
 
 __all__ = ["load_recording", "replay", "enu"]
