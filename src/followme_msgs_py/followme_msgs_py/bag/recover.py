@@ -30,7 +30,7 @@ def recover(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> dict[st
     schemas: dict[int, tuple[str, str, str]] = {}
     channels: dict[int, tuple[str, int, dict[str, str]]] = {}
     n_msgs = n_chunks = 0
-    dropped = len(data) - stop
+    dropped = 0 if problem is None else len(data) - stop
     w = BagWriter(dst, autoflush=False)
     try:
         def handle(op: int, body: bytes) -> None:
