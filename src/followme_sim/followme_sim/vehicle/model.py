@@ -31,6 +31,8 @@ from .shaping import limit_norm, norm2, sqrt_controller, wrap_pi
 GRAVITY = 9.80665
 Index = Union[int, Sequence[int], np.ndarray, slice]
 
+_GUIDED = int(Mode.GUIDED)
+
 # planner group ids
 _G_NONE, _G_GUIDED, _G_TAKEOFF, _G_LOITER, _G_BRAKE, _G_LAND, _G_RTL = range(7)
 
@@ -281,7 +283,7 @@ class SwarmModel:
         restarts the AC_WPNav leg from the current position target.
         """
         i = self._idx(idx)
-        g = self.mode[i] == Mode.GUIDED
+        g = self.mode[i] == _GUIDED
         if not g.all():
             i = i[g]
             pos_enu = np.asarray(pos_enu, float).reshape(-1, 3)[g]
