@@ -181,3 +181,21 @@ def collision_events(t: ArrayLike, positions: ArrayLike, horizontal_m: float = 1
                                          float(dh[ti, pi]), float(dv[ti, pi])))
         prev = close[-1]
     return events
+
+
+def flight_errors(t: ArrayLike, master_xy: ArrayLike, master_heading: ArrayLike, slaves_xy: ArrayLike,
+                  offsets: ArrayLike, t_start: float, t_end: float, dt: float = 0.1) -> FormationErrors:
+    """σ and ε of a recorded flight between ``t_start`` and ``t_end`` (s), the Follow-me window.
+
+    All tracks share the sample times ``t`` (T,); they are resampled onto a ``dt`` grid within the
+    window (linear for positions, short-way for the heading) before equations 2 to 4 apply.
+    """
+    ts = np.asarray(t, dtype=float)
+    lo, hi = max(t_start, float(ts[0])), min(t_end, float(ts[-1]))
+    if not hi > lo:
+        raise ValueError(f"empty Follow-me window [{t_start:.1f}, {t_end:.1f}] s")
+    grid = lo + dt * np.arange(int(np.floor((hi - lo) / dt)) + 1)
+    m = resample(grid, ts, np.asarray(master_xy, float)[:, :2])
+    h = resample(grid, ts, master_heading, angular=True)
+    s = resample(grid, ts, np.asarray(slaves_xy, float)[:, :, :2])
+    return formation_errors(m, h, s, offsets, grid)

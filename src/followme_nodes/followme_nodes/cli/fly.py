@@ -1,0 +1,93 @@
+"""``followme fly``: one whole FollowMe flight, simulated through the ROS graph or the batch engine."""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+from followme_sim.mission import FIRMWARES, PILOTS, Mission, MissionError
+
+from . import UserError
+
+
+def add_mission_arguments(p: argparse.ArgumentParser) -> None:
+    """The experiment's parameters (shared by fly, demo and sweep)."""
+    d = Mission()
+    g = p.add_argument_group("mission")
+    g.add_argument("--formation", default=d.formation, help="linear, matrix, circle or custom (default %(default)s)")
+    g.add_argument("--custom-formation", help="YAML or CSV file of body-frame offsets (x right, y forward; m)")
+    g.add_argument("--uavs", type=int, default=d.uavs, help="UAVs including the master (default %(default)s)")
+    g.add_argument("--distance", type=float, default=d.distance_m, help="formation distance d, m (default %(default)s)")
+    g.add_argument("--period", type=float, default=d.period_s, help="Coordinates period, s (default %(default)s)")
+    g.add_argument("--controller", default=d.controller, help="follower control law: paper or predictive")
+    g.add_argument("--loss", default=d.loss, help="radio model: unrestricted, fixed_range or wifi_5ghz")
+    g.add_argument("--extra-latency", type=float, default=d.extra_latency_s, help="extra radio latency, s")
+    g.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
+    g.add_argument("--duration", type=float, default=None, help="flight duration, s (default: the whole trace)")
+    g.add_argument("--trace", default=None, help="pilot trace: FollowMeRealFlight.txt, .mcap, .tlog or .bin "
+                                                 "(default: the shipped bags/pilot_trace.mcap)")
+    g.add_argument("--pilot", default=d.pilot, choices=PILOTS, help="how the master is flown (default %(default)s)")
+    g.add_argument("--firmware", default=d.firmware, choices=FIRMWARES, help="vehicle model profile")
+    g.add_argument("--altitude", type=float, default=d.altitude_m, help="slaves' take-off altitude, m")
+    g.add_argument("--speed", type=float, default=None, help="slaves' WPNAV_SPEED, m/s (default: firmware's)")
+    g.add_argument("--dt", type=float, default=d.dt_s, help="simulation step, s (default %(default)s)")
+    g.add_argument("--gps-noise", type=float, default=d.gps_noise_m, help="GPS noise std, m")
+    g.add_argument("--stop-on-collision", action="store_true", help="end the flight at the first collision")
+
+
+def mission_from_args(args: argparse.Namespace) -> Mission:
+    try:
+        return Mission(formation=args.formation, custom_formation=args.custom_formation, uavs=args.uavs,
+                       distance_m=args.distance, period_s=args.period, controller=args.controller, loss=args.loss,
+                       extra_latency_s=args.extra_latency, seed=args.seed, duration_s=args.duration,
+                       trace=str(pathlib.Path(args.trace).resolve()) if args.trace else None, pilot=args.pilot,
+                       firmware=args.firmware, altitude_m=args.altitude, speed_mps=args.speed, dt_s=args.dt,
+                       gps_noise_m=args.gps_noise, stop_on_collision=args.stop_on_collision)
+    except MissionError as exc:
+        raise UserError(str(exc)) from None
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("fly", help="fly a whole FollowMe mission and record it",
+                       description="Fly a FollowMe mission (sim, master, N-1 slaves, recorder) and exit 0 when "
+                                   "every slave has landed.")
+    add_mission_arguments(p)
+    g = p.add_argument_group("run")
+    g.add_argument("--engine", choices=("ros", "batch"), default="ros", help="ROS graph or in-process batch engine")
+    g.add_argument("--processes", action="store_true", help="one OS process per drone (ROS engine)")
+    g.add_argument("--rtf", type=float, default=0.0, help="real-time factor of /clock; 0 = as fast as possible")
+    g.add_argument("--bag", default="out.mcap", help="output bag (default %(default)s)")
+    g.add_argument("--from-bag", help="repeat the experiment recorded in this bag")
+    g.add_argument("--params-file", help="ros2 param YAML applied to the nodes")
+    g.add_argument("--vehicles", choices=("sim", "mavlink"), default="sim", help="simulated or MAVLink vehicles")
+    g.add_argument("--connect", action="append", default=[], help="MAVLink URL per vehicle (first = master)")
+    g.add_argument("--json", action="store_true", help="print the summary as JSON")
+    g.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def load_mission_from_bag(path: str) -> Mission:
+    from followme_msgs_py.bag import BagReader
+
+    with BagReader(path) as reader:
+        data = reader.mission()
+    return Mission.from_dict(data.get("mission", data))
+
+
+def run(args: argparse.Namespace) -> int:
+    mission = load_mission_from_bag(args.from_bag) if args.from_bag else mission_from_args(args)
+    bag = pathlib.Path(args.bag)
+    if bag.parent and not bag.parent.exists():
+        raise UserError(f"the bag's folder {bag.parent} does not exist")
+    if args.engine == "batch":
+        from followme_sim.batch import run_batch
+
+        result = run_batch(mission, bag, progress=not args.no_progress)
+    else:
+        from ..launch import run_ros
+
+        result = run_ros(mission, bag, processes=args.processes, rtf=args.rtf, progress=not args.no_progress,
+                         params_file=args.params_file, vehicles=args.vehicles, connect=args.connect)
+    print(json.dumps(result.summary(), indent=2) if args.json else result.table(), file=sys.stdout)
+    print(f"bag: {bag.resolve()}")
+    return 0 if result.ok else 1

@@ -1,0 +1,84 @@
+"""Collision detection between every pair of UAVs, fast for large N.
+
+A uniform grid (spatial hash) with cells as wide as the horizontal threshold means only UAVs in
+the same or neighbouring cells can collide, so a step costs O(N) instead of O(N²).  A pair is in
+collision when its horizontal distance is < ``horizontal_m`` and its vertical distance is
+< ``vertical_m`` (the paper used 10 m and 20 m).  Each event is recorded at its onset.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from followme_core.metrics import CollisionEvent
+
+
+def close_pairs(positions: NDArray[np.float64], horizontal_m: float, vertical_m: float
+                ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+    """Pairs (a < b) closer than both thresholds, with their horizontal and vertical distances."""
+    p = np.asarray(positions, dtype=float)
+    n = len(p)
+    if n < 2:
+        e = np.empty(0, np.int64)
+        return e, e, np.empty(0), np.empty(0)
+    if n <= 64:
+        a, b = np.triu_indices(n, 1)
+    else:
+        cell = np.floor(p[:, :2] / horizontal_m).astype(np.int64)
+        # keys of the 3x3 neighbourhood; pair (a, b) is generated from a's cell to b's cell
+        order = np.lexsort((cell[:, 1], cell[:, 0]))
+        keys = cell[order, 0] * 1_000_003 + cell[order, 1]
+        cand_a, cand_b = [], []
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                target = (cell[:, 0] + dx) * 1_000_003 + (cell[:, 1] + dy)
+                lo = np.searchsorted(keys, target, "left")
+                hi = np.searchsorted(keys, target, "right")
+                counts = hi - lo
+                if counts.sum() == 0:
+                    continue
+                src = np.repeat(np.arange(n), counts)
+                offs = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+                dst = order[np.repeat(lo, counts) + offs]
+                cand_a.append(src)
+                cand_b.append(dst)
+        a = np.concatenate(cand_a)
+        b = np.concatenate(cand_b)
+        keep = a < b
+        a, b = a[keep], b[keep]
+    dh = np.hypot(p[a, 0] - p[b, 0], p[a, 1] - p[b, 1])
+    dv = np.abs(p[a, 2] - p[b, 2])
+    hit = (dh < horizontal_m) & (dv < vertical_m)
+    return a[hit], b[hit], dh[hit], dv[hit]
+
+
+@dataclass
+class CollisionMonitor:
+    """Tracks collision onsets over time.  ``airborne`` masks (if given) ignore UAVs on the ground."""
+
+    horizontal_m: float = 10.0
+    vertical_m: float = 20.0
+    events: list[CollisionEvent] = field(default_factory=list)
+    _active: set[tuple[int, int]] = field(default_factory=set)
+
+    def __post_init__(self) -> None:
+        if not (self.horizontal_m > 0 and self.vertical_m > 0):
+            raise ValueError("collision thresholds must be positive metres")
+
+    def check(self, t: float, positions: NDArray[np.float64], airborne: NDArray[np.bool_] | None = None
+              ) -> list[CollisionEvent]:
+        """Check one instant; return the events that start now."""
+        p = np.asarray(positions, dtype=float)
+        idx = np.arange(len(p)) if airborne is None else np.flatnonzero(airborne)
+        a, b, dh, dv = close_pairs(p[idx], self.horizontal_m, self.vertical_m)
+        a, b = idx[a], idx[b]
+        now = set(zip(a.tolist(), b.tolist()))
+        new = []
+        for i, (pa, pb) in enumerate(zip(a.tolist(), b.tolist())):
+            if (pa, pb) not in self._active:
+                new.append(CollisionEvent(float(t), pa, pb, float(dh[i]), float(dv[i])))
+        self._active = now
+        self.events.extend(new)
+        return new

@@ -1,0 +1,140 @@
+"""A FollowMe experiment, described once: what ``followme fly`` runs and what a bag records.
+
+Every field is plain data (JSON-able), so a bag's mission record is enough to repeat the run.
+Units: metres, seconds; the mission origin is WGS84 degrees / metres (ellipsoidal).
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from followme_core.channel import ChannelModel
+from followme_core.control import CONTROL_LAWS
+from followme_core.formations import FormationKind
+
+from . import __version__
+
+FIRMWARES = ("arducopter-4.7", "arducopter-3.5")
+PILOTS = ("sticks", "telemetry", "straight", "yaw_turns", "figure_eight", "sudden_stop")
+# The real trace's first GPS fix (UTM 30N 694233.55 E, 4399724.48 N), near Valencia; WGS84 deg, m.
+DEFAULT_ORIGIN = (39.725298, -0.733694, 393.62)
+
+
+class MissionError(ValueError):
+    """Impossible or inconsistent mission parameters."""
+
+
+@dataclass(frozen=True)
+class Mission:
+    """All parameters of one flight.
+
+    ``uavs`` counts every UAV, master included (the paper's "9 UAVs" = master + 8 slaves).
+    ``period_s`` is the Coordinates period.  ``controller`` is a followme_core control law.
+    ``loss`` is a followme_core channel model.  ``pilot`` chooses how the master is flown:
+    ``sticks`` (replay the trace's RC into LOITER), ``telemetry`` (follow the recorded GPS track
+    exactly) or a scripted pilot.  ``duration_s`` limits the flight (None: the whole trace).
+    ``altitude_m`` is the slaves' take-off altitude; Follow me starts when the master climbs
+    through ``follow_altitude_m``.  ``ground_spacing_m`` is the distance between vehicles on the
+    ground at start.
+    """
+
+    formation: str = "matrix"
+    uavs: int = 9
+    distance_m: float = 75.0
+    period_s: float = 1.0
+    controller: str = "paper"
+    loss: str = "wifi_5ghz"
+    seed: int = 1
+    duration_s: float | None = None
+    trace: str | None = None
+    pilot: str = "sticks"
+    firmware: str = "arducopter-4.7"
+    altitude_m: float = 20.0
+    follow_altitude_m: float = 10.0
+    extra_latency_s: float = 0.0
+    radio_range_m: float = 800.0
+    dt_s: float = 0.05
+    record_rate_hz: float = 10.0
+    collision_horizontal_m: float = 10.0
+    collision_vertical_m: float = 20.0
+    stop_on_collision: bool = False
+    gps_noise_m: float = 0.0
+    wind_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    loit_speed_cms: float | None = 500.0
+    speed_mps: float | None = None
+    custom_formation: str | None = None
+    origin: tuple[float, float, float] = DEFAULT_ORIGIN
+    ground_spacing_m: float = 10.0
+    link_timeout_s: float = 3.0
+    abort_timeout_s: float = 15.0
+    abort_action: str = "land"
+    version: str = __version__
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        try:
+            FormationKind.parse(self.formation)
+        except ValueError as exc:
+            raise MissionError(str(exc)) from None
+        if FormationKind.parse(self.formation) is FormationKind.CUSTOM and not self.custom_formation:
+            raise MissionError("--formation custom needs --custom-formation FILE (YAML or CSV offsets)")
+        if int(self.uavs) != self.uavs or not 2 <= self.uavs <= 2001:
+            raise MissionError(f"--uavs must be an integer from 2 to 2001 (master included), got {self.uavs}")
+        for name, lo in (("distance_m", 0.0), ("period_s", 0.0), ("dt_s", 0.0), ("record_rate_hz", 0.0),
+                         ("altitude_m", 0.0), ("radio_range_m", 0.0), ("ground_spacing_m", 0.0)):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > lo):
+                raise MissionError(f"{name} must be a positive number, got {v}")
+        if self.period_s < self.dt_s:
+            raise MissionError(f"period {self.period_s} s is shorter than the simulation step {self.dt_s} s")
+        if self.duration_s is not None and not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise MissionError(f"--duration must be a positive number of seconds, got {self.duration_s}")
+        if self.controller not in CONTROL_LAWS:
+            raise MissionError(f"unknown controller '{self.controller}' (choose {', '.join(CONTROL_LAWS)})")
+        if self.loss not in ChannelModel.KINDS:
+            raise MissionError(f"unknown loss model '{self.loss}' (choose {', '.join(ChannelModel.KINDS)})")
+        if self.firmware not in FIRMWARES:
+            raise MissionError(f"unknown firmware '{self.firmware}' (choose {', '.join(FIRMWARES)})")
+        if self.pilot not in PILOTS:
+            raise MissionError(f"unknown pilot '{self.pilot}' (choose {', '.join(PILOTS)})")
+        if self.extra_latency_s < 0 or self.gps_noise_m < 0:
+            raise MissionError("extra latency and GPS noise must be ≥ 0")
+        if self.abort_action not in ("land", "rtl", "hold"):
+            raise MissionError(f"abort action '{self.abort_action}' is not land, rtl or hold")
+
+    @property
+    def n_slaves(self) -> int:
+        return int(self.uavs) - 1
+
+    def channel(self) -> ChannelModel:
+        return ChannelModel(self.loss, range_m=self.radio_range_m, extra_latency_s=self.extra_latency_s,
+                            seed=self.seed)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["origin"] = list(self.origin)
+        d["wind_mps"] = list(self.wind_mps)
+        return d
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Mission":
+        """Rebuild from a bag's mission record; unknown keys are kept in ``extra``."""
+        names = {f.name for f in fields(cls)}
+        known = {k: v for k, v in data.items() if k in names}
+        extra = dict(known.pop("extra", {}) or {})
+        extra.update({k: v for k, v in data.items() if k not in names})
+        for key in ("origin", "wind_mps"):
+            if key in known and known[key] is not None:
+                known[key] = tuple(known[key])
+        try:
+            return cls(**known, extra=extra)
+        except TypeError as exc:
+            raise MissionError(f"malformed mission record: {exc}") from None
+
+    def with_(self, **changes: Any) -> "Mission":
+        return replace(self, **changes)

@@ -1,0 +1,148 @@
+"""The pilot of the master (the paper's MasterRemote) and scripted pilots for tests.
+
+* :class:`StickPilot` replays RC sticks into the master's LOITER at their recorded times, open
+  loop, as ArduSim does (zero-order hold between samples).
+* :class:`TelemetryPilot` puts the master exactly on the recorded GPS track (interpolated), so
+  its path is the real flown path whatever the vehicle model does.
+* :func:`scripted_sticks` builds synthetic stick traces: straight legs, yaw-heavy turns, a
+  figure-eight and sudden stops (the real trace barely turns: heading 280–306°).
+
+Times are seconds from the pilot's start (the master's *start* in the protocol).  RC is PWM µs in
+RCMAP order roll, pitch, throttle, yaw.  Headings are compass radians.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..vehicle import Mode, SwarmModel
+
+NEUTRAL = np.array([1500.0, 1500.0, 1500.0, 1500.0])
+LIFTOFF_MARGIN_US = 50.0  # above the throttle deadzone (THR_DZ 100 = ±50 µs about mid)
+
+
+@dataclass
+class StickPilot:
+    """Replays ``rc_pwm`` (k, 4) at times ``rc_t`` (k,) s into vehicle ``index`` in LOITER."""
+
+    rc_t: NDArray[np.float64]
+    rc_pwm: NDArray[np.float64]
+    index: int = 0
+    start_time: float | None = None
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.rc_t[-1]) if len(self.rc_t) else 0.0
+
+    def start(self, model: SwarmModel, now: float) -> None:
+        """Arm the master in LOITER and start the replay clock."""
+        self.start_time = now
+        model.set_mode(self.index, Mode.LOITER)
+        model.arm(self.index)
+
+    def sticks_at(self, t: float) -> NDArray[np.float64]:
+        """The PWM held at pilot time ``t`` (neutral before the first sample)."""
+        k = int(np.searchsorted(self.rc_t, t, side="right")) - 1
+        return NEUTRAL if k < 0 else self.rc_pwm[k]
+
+    def apply(self, model: SwarmModel, now: float) -> None:
+        if self.start_time is None:
+            return
+        pwm = self.sticks_at(now - self.start_time)
+        model.set_rc(self.index, pwm[None, :])
+        i = self.index
+        # LOITER take-off: an armed copter on the ground leaves it when the throttle passes mid-stick
+        if model.landed[i] and model.armed[i] and pwm[2] > 1500.0 + LIFTOFF_MARGIN_US:
+            model.landed[i] = False
+
+    def finished(self, now: float) -> bool:
+        return self.start_time is not None and now - self.start_time >= self.duration_s
+
+
+@dataclass
+class TelemetryPilot:
+    """Moves vehicle ``index`` along a recorded track: ``t`` (k,) s, ``enu`` (k, 3) m, ``heading``
+    (k,) compass rad.  The vehicle model is overridden after every step."""
+
+    t: NDArray[np.float64]
+    enu: NDArray[np.float64]
+    heading: NDArray[np.float64]
+    index: int = 0
+    start_time: float | None = None
+
+    def __post_init__(self) -> None:
+        self._unwrapped = np.unwrap(np.asarray(self.heading, float))
+        self._vel = np.gradient(self.enu, self.t, axis=0) if len(self.t) > 1 else np.zeros_like(self.enu)
+        self._rate = np.gradient(self._unwrapped, self.t) if len(self.t) > 1 else np.zeros(len(self.t))
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
+
+    def start(self, model: SwarmModel, now: float) -> None:
+        self.start_time = now
+        model.arm(self.index)
+
+    def state_at(self, tp: float) -> tuple[NDArray, NDArray, float, float]:
+        """(position, velocity, heading, yaw_rate) at pilot time ``tp`` s."""
+        tt = self.t[0] + tp
+        pos = np.array([np.interp(tt, self.t, self.enu[:, j]) for j in range(3)])
+        vel = np.array([np.interp(tt, self.t, self._vel[:, j]) for j in range(3)])
+        h = float(np.mod(np.interp(tt, self.t, self._unwrapped), 2 * np.pi))
+        return pos, vel, h, float(np.interp(tt, self.t, self._rate))
+
+    def apply(self, model: SwarmModel, now: float) -> None:
+        """Called after the model stepped: overwrite the master's state with the track's."""
+        if self.start_time is None:
+            return
+        pos, vel, h, rate = self.state_at(now - self.start_time)
+        i = self.index
+        model.pos[i] = pos
+        model.vel[i] = vel
+        model.yaw[i] = h
+        model.yaw_rate[i] = rate
+        airborne = pos[2] > 0.3
+        model.landed[i] = not airborne
+        if not airborne and now - self.start_time > 5.0:
+            model.armed[i] = False
+
+    def finished(self, now: float) -> bool:
+        return self.start_time is not None and now - self.start_time >= self.duration_s
+
+
+def _pwm(roll=0.0, pitch=0.0, throttle=0.0, yaw=0.0) -> NDArray[np.float64]:
+    """Stick deflections in [-1, 1] (pitch +1 = forward) to PWM µs (forward pitch is low PWM)."""
+    return np.array([1500 + 500 * roll, 1500 - 500 * pitch, 1500 + 500 * throttle, 1500 + 500 * yaw])
+
+
+def scripted_sticks(kind: str, duration_s: float = 180.0, rate_hz: float = 5.0
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """A synthetic stick trace (times s, PWM (k, 4)): climb for 8 s, the manoeuvre, then descend.
+
+    ``straight``: forward legs with stops; ``yaw_turns``: forward flight with long yaw-stick
+    turns; ``figure_eight``: forward flight with alternating yaw; ``sudden_stop``: full forward
+    then neutral sticks (LOITER brakes).
+    """
+    t = np.arange(0.0, duration_s, 1.0 / rate_hz)
+    rows = np.empty((len(t), 4))
+    descend_from = duration_s - 25.0
+    for k, tk in enumerate(t):
+        if tk < 8.0:
+            rows[k] = _pwm(throttle=0.6)
+        elif tk >= descend_from:
+            rows[k] = _pwm(throttle=-0.6)
+        else:
+            s = tk - 8.0
+            if kind == "straight":
+                rows[k] = _pwm(pitch=0.8 if (s % 40.0) < 30.0 else 0.0)
+            elif kind == "yaw_turns":
+                rows[k] = _pwm(pitch=0.6, yaw=0.5 if (s % 30.0) < 12.0 else 0.0)
+            elif kind == "figure_eight":
+                rows[k] = _pwm(pitch=0.6, yaw=0.45 if (s % 60.0) < 30.0 else -0.45)
+            elif kind == "sudden_stop":
+                rows[k] = _pwm(pitch=1.0 if (s % 25.0) < 15.0 else 0.0)
+            else:
+                raise ValueError(f"unknown scripted pilot '{kind}'")
+    return t, rows

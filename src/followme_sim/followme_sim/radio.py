@@ -1,0 +1,76 @@
+"""The radio medium: every transmission goes through followme_core's channel model.
+
+Messages are held in flight until their delivery time (airtime + extra latency) and released by
+:meth:`RadioMedium.deliver_due`.  Loss and delay are decided at send time, from the sender's and
+each receiver's positions then.  Both the ROS sim node and the batch engine use this class.
+"""
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from followme_core.channel import ChannelModel
+
+
+@dataclass
+class LinkStats:
+    """Per receiver: messages offered and delivered (all types)."""
+
+    offered: NDArray[np.int64]
+    delivered: NDArray[np.int64]
+
+    @property
+    def lost(self) -> NDArray[np.int64]:
+        return self.offered - self.delivered
+
+
+@dataclass
+class RadioMedium:
+    """A broadcast medium between UAVs 0..n-1 (index = UAV id).
+
+    ``send`` takes the frame bytes, the sender id, the receivers (default: everyone else) and the
+    current positions (n, 3) ENU m; ``deliver_due(now)`` returns (receiver, sender, frame) whose
+    delivery time has come, in time order.
+    """
+
+    channel: ChannelModel
+    n: int
+    _queue: list = field(default_factory=list)
+    _counter: itertools.count = field(default_factory=itertools.count)
+    stats: LinkStats = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.stats = LinkStats(np.zeros(self.n, np.int64), np.zeros(self.n, np.int64))
+
+    def send(self, sender: int, frame: bytes, positions: NDArray[np.float64], now: float,
+             receivers: NDArray[np.int64] | None = None) -> int:
+        """Transmit ``frame``; returns how many receivers will get it."""
+        if receivers is None:
+            receivers = np.delete(np.arange(self.n), sender)
+        receivers = np.asarray(receivers, dtype=np.int64)
+        if receivers.size == 0:
+            return 0
+        out = self.channel.transmit(sender, positions[sender], receivers, positions[receivers], now, len(frame))
+        self.stats.offered[receivers] += 1
+        ok = receivers[out.delivered]
+        self.stats.delivered[ok] += 1
+        for rx, delay in zip(ok.tolist(), out.delay_s[out.delivered].tolist()):
+            heapq.heappush(self._queue, (now + delay, next(self._counter), rx, sender, frame))
+        return int(ok.size)
+
+    def deliver_due(self, now: float) -> list[tuple[int, int, bytes]]:
+        """Pop every message whose delivery time is ≤ ``now``: (receiver, sender, frame)."""
+        out = []
+        q = self._queue
+        while q and q[0][0] <= now:
+            _, _, rx, tx, frame = heapq.heappop(q)
+            out.append((rx, tx, frame))
+        return out
+
+    @property
+    def in_flight(self) -> int:
+        return len(self._queue)

@@ -1,0 +1,181 @@
+"""The simulated world of one mission: N vehicles, the master's pilot, the radio and collisions.
+
+One object serves both the ROS sim node and the batch engine, so both fly the same physics,
+the same pilot and the same random streams.  Vehicle 0 is the master; vehicle i is UAV id i.
+Frames: ENU metres about the mission origin; headings compass radians.
+
+Commands from the protocol (arm, take off, go to, hold, land, RTL) are buffered and applied in
+one vectorised call per step, so 1000 followers cost one model call, not 1000.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from followme_core.control import Setpoint
+from followme_core.geodesy import MissionFrame
+from followme_core.metrics import CollisionEvent
+
+from .collisions import CollisionMonitor
+from .mission import Mission
+from .pilot.remote import StickPilot, TelemetryPilot, scripted_sticks
+from .radio import RadioMedium
+from .vehicle import Mode, SwarmModel, load_profile
+
+
+def ground_layout(n: int, spacing_m: float) -> NDArray[np.float64]:
+    """Start positions (n, 3) ENU m: the master at the origin, the others on a square grid
+    ``spacing_m`` apart south of it (behind the trace's north-west heading, clear of its path)."""
+    side = max(1, math.ceil(math.sqrt(max(n - 1, 1))))
+    k = np.arange(n - 1)
+    x = (k % side - (side - 1) / 2.0) * spacing_m
+    y = -(k // side + 1) * spacing_m - spacing_m
+    return np.vstack([np.zeros((1, 3)), np.stack([x, y, np.zeros(n - 1)], axis=-1)])
+
+
+def make_pilot(mission: Mission, frame: MissionFrame):
+    """The master's pilot for a mission, from its trace or a script."""
+    if mission.pilot in ("sticks", "telemetry"):
+        from .pilot import load_trace
+
+        trace = load_trace(mission.trace)
+        if mission.pilot == "sticks":
+            return StickPilot(trace.rc_t, trace.rc_pwm)
+        enu = frame.wgs84_to_enu(trace.gps_lat, trace.gps_lon, trace.gps_alt_abs)
+        enu[:, 2] = trace.gps_rel_alt
+        return TelemetryPilot(trace.gps_t, enu, trace.gps_heading)
+    t, pwm = scripted_sticks(mission.pilot, duration_s=mission.duration_s or 180.0)
+    return StickPilot(t, pwm)
+
+
+def initial_heading(mission: Mission) -> float:
+    """The trace's first recorded heading (compass rad), so the master starts facing its way."""
+    if mission.pilot in ("sticks", "telemetry"):
+        from .pilot import load_trace
+
+        h = load_trace(mission.trace).gps_heading
+        if len(h):
+            return float(h[0])
+    return 0.0
+
+
+@dataclass
+class World:
+    """Everything physical about one flight.  ``step()`` advances one ``mission.dt_s``."""
+
+    mission: Mission
+    model: SwarmModel = field(init=False)
+    radio: RadioMedium = field(init=False)
+    collisions: CollisionMonitor = field(init=False)
+    frame: MissionFrame = field(init=False)
+    pilot: StickPilot | TelemetryPilot = field(init=False)
+
+    def __post_init__(self) -> None:
+        m = self.mission
+        n = m.uavs
+        self.frame = MissionFrame(*m.origin)
+        override: dict[str, float] = {}
+        if m.speed_mps is not None:
+            override["WPNAV_SPEED"] = 100.0 * m.speed_mps
+        if m.loit_speed_cms is not None:
+            override["LOIT_SPEED"] = float(m.loit_speed_cms)
+        heading = initial_heading(m)
+        self.model = SwarmModel(n, profile=load_profile(m.firmware), dt=m.dt_s, seed=m.seed,
+                                initial_positions=ground_layout(n, m.ground_spacing_m),
+                                initial_yaw=np.full(n, heading), gps_noise_std_m=m.gps_noise_m,
+                                wind_enu_mps=np.asarray(m.wind_mps, float) if any(m.wind_mps) else None,
+                                params_override=override or None)
+        self.radio = RadioMedium(m.channel(), n)
+        self.collisions = CollisionMonitor(m.collision_horizontal_m, m.collision_vertical_m)
+        self.pilot = make_pilot(m, self.frame)
+        self._reset_pending()
+
+    # --- time ------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.model.time)
+
+    def _reset_pending(self) -> None:
+        n = self.mission.uavs
+        self._sp_mask = np.zeros(n, bool)
+        self._sp_pos = np.zeros((n, 3))
+        self._sp_vel = np.full((n, 3), np.nan)
+        self._sp_yaw = np.full(n, np.nan)
+
+    def _flush_setpoints(self) -> None:
+        idx = np.flatnonzero(self._sp_mask)
+        if idx.size == 0:
+            return
+        vel = self._sp_vel[idx]
+        yaw = self._sp_yaw[idx]
+        has_v = ~np.isnan(vel[:, 0])
+        has_y = ~np.isnan(yaw)
+        # the model takes one kind per call: split by (velocity?, yaw?)
+        for want_v in (False, True):
+            for want_y in (False, True):
+                sel = (has_v == want_v) & (has_y == want_y)
+                if sel.any():
+                    self.model.set_position_target(idx[sel], self._sp_pos[idx[sel]],
+                                                   vel[sel] if want_v else None, yaw[sel] if want_y else None)
+        self._sp_mask[:] = False
+        self._sp_vel[idx] = np.nan
+        self._sp_yaw[idx] = np.nan
+
+    def step(self) -> list[CollisionEvent]:
+        """Advance one step; returns the collisions that started during it."""
+        self._flush_setpoints()
+        if isinstance(self.pilot, StickPilot):
+            self.pilot.apply(self.model, self.time)
+        self.model.step()
+        if isinstance(self.pilot, TelemetryPilot):
+            self.pilot.apply(self.model, self.time)
+        airborne = ~self.model.landed
+        return self.collisions.check(self.time, self.model.pos, airborne)
+
+    # --- vehicle commands (ids are vehicle indices) -----------------------------------------
+    def start_pilot(self) -> None:
+        self.pilot.start(self.model, self.time)
+
+    def pilot_finished(self) -> bool:
+        return self.pilot.finished(self.time)
+
+    def arm(self, i: int) -> None:
+        self.model.set_mode(i, Mode.GUIDED)
+        self.model.arm(i)
+
+    def takeoff(self, i: int, altitude_m: float) -> None:
+        self.model.takeoff(i, altitude_m - float(self.model.pos[i, 2]) if self.model.landed[i] else altitude_m)
+
+    def goto(self, i: int, sp: Setpoint) -> None:
+        self._sp_mask[i] = True
+        self._sp_pos[i] = sp.position
+        if sp.velocity is not None:
+            self._sp_vel[i] = sp.velocity
+        if sp.yaw is not None:
+            self._sp_yaw[i] = sp.yaw
+
+    def hold(self, i: int) -> None:
+        self._sp_mask[i] = False
+        self.model.hold(i)
+
+    def land(self, i: int) -> None:
+        self._sp_mask[i] = False
+        self.model.land(i)
+
+    def rtl(self, i: int) -> None:
+        self._sp_mask[i] = False
+        self.model.set_mode(i, Mode.RTL)
+
+    # --- radio -----------------------------------------------------------------------------
+    def transmit(self, sender: int, frame: bytes, receivers: NDArray[np.int64] | None = None) -> int:
+        return self.radio.send(sender, frame, self.model.measured_pos(), self.time, receivers)
+
+    def deliveries(self) -> list[tuple[int, int, bytes]]:
+        return self.radio.deliver_due(self.time)
+
+    # --- state -----------------------------------------------------------------------------
+    def heading(self) -> NDArray[np.float64]:
+        return np.mod(self.model.yaw, 2 * np.pi)
