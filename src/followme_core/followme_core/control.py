@@ -51,14 +51,17 @@ class ControlLaw(Protocol):
 @dataclass(frozen=True)
 class PaperLaw:
     """The paper's equation 1, exactly: target = master position + offset rotated by the
-    master's heading; altitude = the master's (plus ``altitude_offset_m``); position only."""
+    master's heading; altitude = the master's (plus ``altitude_offset_m``, never below
+    ``min_altitude_m``, so followers do not chase a landing master into the ground); position only."""
 
     altitude_offset_m: float = 0.0
+    min_altitude_m: float = 5.0
     name: str = "paper"
 
     def setpoint(self, leader: LeaderState, offset: NDArray[np.float64], now: float) -> Setpoint:
         xy = np.asarray(leader.position[:2], float) + body_to_map(offset, leader.heading)
-        return Setpoint(position=np.array([xy[0], xy[1], leader.position[2] + self.altitude_offset_m]))
+        z = max(leader.position[2] + self.altitude_offset_m, self.min_altitude_m)
+        return Setpoint(position=np.array([xy[0], xy[1], z]))
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,7 @@ class PredictiveLaw:
     lead_time_s: float = 0.0
     max_extrapolation_s: float = 3.0
     altitude_offset_m: float = 0.0
+    min_altitude_m: float = 5.0
     feed_forward: bool = True
     name: str = "predictive"
 
@@ -86,8 +90,12 @@ class PredictiveLaw:
         rel = body_to_map(offset, heading)
         # d/dt of body_to_map for clockwise-positive heading rate: (Δy, −Δx)·ω
         rel_rate = np.array([rel[1], -rel[0]]) * leader.yaw_rate
-        target = np.array([pos[0] + rel[0], pos[1] + rel[1], pos[2] + self.altitude_offset_m])
-        ff = np.array([vel[0] + rel_rate[0], vel[1] + rel_rate[1], vel[2]]) if self.feed_forward else None
+        z = pos[2] + self.altitude_offset_m
+        vz = vel[2]
+        if z < self.min_altitude_m:
+            z, vz = self.min_altitude_m, 0.0
+        target = np.array([pos[0] + rel[0], pos[1] + rel[1], z])
+        ff = np.array([vel[0] + rel_rate[0], vel[1] + rel_rate[1], vz]) if self.feed_forward else None
         return Setpoint(position=target, yaw=float(wrap_2pi(heading)), velocity=ff)
 
 

@@ -66,7 +66,8 @@ class Mission:
     speed_mps: float | None = None
     custom_formation: str | None = None
     origin: tuple[float, float, float] = DEFAULT_ORIGIN
-    ground_spacing_m: float = 10.0
+    ground_spacing_m: float = 15.0
+    start_layout: str = "formation"
     link_timeout_s: float = 3.0
     abort_timeout_s: float = 15.0
     abort_action: str = "land"
@@ -101,6 +102,8 @@ class Mission:
             raise MissionError(f"unknown pilot '{self.pilot}' (choose {', '.join(PILOTS)})")
         if self.extra_latency_s < 0 or self.gps_noise_m < 0:
             raise MissionError("extra latency and GPS noise must be ≥ 0")
+        if self.start_layout not in ("formation", "grid"):
+            raise MissionError(f"start layout '{self.start_layout}' is not formation or grid")
         if self.abort_action not in ("land", "rtl", "hold"):
             raise MissionError(f"abort action '{self.abort_action}' is not land, rtl or hold")
 

@@ -36,6 +36,18 @@ def ground_layout(n: int, spacing_m: float) -> NDArray[np.float64]:
     return np.vstack([np.zeros((1, 3)), np.stack([x, y, np.zeros(n - 1)], axis=-1)])
 
 
+def start_positions(mission: Mission, heading: float) -> NDArray[np.float64]:
+    """Ground positions (n, 3) ENU m at start, per ``mission.start_layout``."""
+    if mission.start_layout == "grid":
+        return ground_layout(mission.uavs, mission.ground_spacing_m)
+    from followme_core.formations import load_custom_offsets, make_formation
+
+    custom = load_custom_offsets(mission.custom_formation) if mission.custom_formation else None
+    f = make_formation(mission.formation, mission.n_slaves, mission.distance_m, custom_offsets=custom)
+    slots = f.slots(np.zeros(2), heading)
+    return np.vstack([np.zeros((1, 3)), np.column_stack([slots, np.zeros(len(slots))])])
+
+
 def make_pilot(mission: Mission, frame: MissionFrame):
     """The master's pilot for a mission, from its trace or a script."""
     if mission.pilot in ("sticks", "telemetry"):
@@ -84,7 +96,7 @@ class World:
             override["LOIT_SPEED"] = float(m.loit_speed_cms)
         heading = initial_heading(m)
         self.model = SwarmModel(n, profile=load_profile(m.firmware), dt=m.dt_s, seed=m.seed,
-                                initial_positions=ground_layout(n, m.ground_spacing_m),
+                                initial_positions=start_positions(m, heading),
                                 initial_yaw=np.full(n, heading), gps_noise_std_m=m.gps_noise_m,
                                 wind_enu_mps=np.asarray(m.wind_mps, float) if any(m.wind_mps) else None,
                                 params_override=override or None)

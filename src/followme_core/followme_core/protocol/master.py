@@ -50,7 +50,7 @@ class MasterConfig:
     setup_period_s: float = 0.5
     land_period_s: float = 0.5
     land_repeats: int = 6
-    slave_timeout_s: float = 5.0
+    slave_timeout_s: float = 60.0  # slaves are silent while they take off and fly to their slots
     expected_slaves: int | None = None
     auto_setup: bool = True
     auto_start: bool = True
@@ -140,6 +140,17 @@ class MasterMachine:
         out.append(Log(f"setup: {len(self.slave_ids)} slaves {list(self.slave_ids)}"))
         self._goto(MasterState.WAIT_TAKEOFF, now, out)
         self._tick(now, out)
+
+    def next_deadline(self) -> float:
+        """Earliest time (s) at which a :class:`Tick` can produce an action; inf if none."""
+        st = self.state
+        if st is MasterState.WAIT_TAKEOFF:
+            return self._next_takeoff
+        if st is MasterState.FOLLOW_ME:
+            return self._next_coords
+        if st is MasterState.LANDING:
+            return self._next_land
+        return np.inf
 
     # --- entry point -----------------------------------------------------------------------
     def handle(self, event: Event) -> list[Action]:

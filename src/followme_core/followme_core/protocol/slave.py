@@ -112,6 +112,27 @@ class SlaveMachine:
         sp = PaperLaw().setpoint(leader, self.offset, t.stamp)
         return Setpoint(position=sp.position, yaw=t.heading)
 
+    # --- scheduling hints (let a driver skip idle machines) ---------------------------------
+    _WATCHING = frozenset({"hello", "taking_off", "moving_to_slot", "landing", "returning"})
+
+    @property
+    def needs_vehicle_state(self) -> bool:
+        """Whether :class:`VehicleState` events change anything in the current state."""
+        return self.state.value in self._WATCHING
+
+    def next_deadline(self) -> float:
+        """Earliest time (s) at which a :class:`Tick` can produce an action; inf if none."""
+        c, st = self.config, self.state
+        if st is SlaveState.HELLO:
+            return self._next_hello
+        if st is SlaveState.WAIT_MASTER:
+            return self._next_ready
+        if st is SlaveState.FOLLOWING:
+            return min(self._last_coord_rx + c.link_timeout_s + 1e-6, self._next_resend)
+        if st is SlaveState.LINK_LOST and not self._aborted:
+            return self._last_coord_rx + c.abort_timeout_s + 1e-6
+        return np.inf
+
     # --- entry point -----------------------------------------------------------------------
     def handle(self, event: Event) -> list[Action]:
         """Process one event; return the actions to carry out, in order."""

@@ -166,3 +166,32 @@ def encode_odometry_batch(
         d[:, 46:49] = angular
     out[:, doff:] = d.view(np.uint8).reshape(n, 85 * 8)
     return out
+
+
+def encode_string(text: str) -> bytes:
+    """CDR of std_msgs/msg/String."""
+    b = text.encode() + b"\x00"
+    return ENCAPSULATION + struct.pack("<I", len(b)) + b
+
+
+def encode_setpoint(stamp_ns: int, frame_id: str, position: Sequence[float],
+                    orientation_xyzw: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+                    velocity: Sequence[float] | None = None) -> bytes:
+    """CDR of trajectory_msgs/msg/MultiDOFJointTrajectory holding one point: one transform
+    (ENU position m, ENU orientation) and, if given, one twist (ENU velocity m/s); no joint
+    names, no accelerations, time_from_start 0.  This is the vehicle-interface setpoint."""
+    buf = _header(stamp_ns, frame_id)
+    _pad(buf, 4)
+    buf.extend(struct.pack("<II", 0, 1))          # joint_names: 0, points: 1
+    buf.extend(struct.pack("<I", 1))              # transforms: 1
+    _pad(buf, 8)
+    buf.extend(struct.pack("<7d", *position, *orientation_xyzw))
+    if velocity is None:
+        buf.extend(struct.pack("<I", 0))
+    else:
+        buf.extend(struct.pack("<I", 1))
+        _pad(buf, 8)
+        buf.extend(struct.pack("<6d", *velocity, 0.0, 0.0, 0.0))
+    buf.extend(struct.pack("<I", 0))              # accelerations: 0
+    buf.extend(struct.pack("<iI", 0, 0))          # time_from_start
+    return ENCAPSULATION + bytes(buf)

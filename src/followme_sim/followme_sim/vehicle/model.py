@@ -260,6 +260,9 @@ class SwarmModel:
         """LAND mode: hold xy, descend at LAND_SPEED_HIGH (WPNAV_SPEED_DN if 0) above
         LAND_ALT_LOW, LAND_SPEED below; disarm on touchdown."""
         self.set_mode(idx, Mode.LAND)
+        # already on the ground: LAND's touchdown check passes at once and the motors disarm
+        i = self._idx(idx)
+        self.armed[i[self.landed[i]]] = False
 
     def hold(self, idx: Index) -> None:
         """BRAKE: stop as fast as the lean limit allows and hold position and altitude."""
@@ -649,7 +652,7 @@ class SwarmModel:
                 self.yaw_rate[i] = 0.0
                 self._acc_thr[i] = 0.0
                 self._vi[i] = 0.0
-                land_mode = i[self.mode[i] == Mode.LAND]
+                land_mode = i[(self.mode[i] == Mode.LAND) | (self.mode[i] == Mode.RTL)]
                 self.armed[land_mode] = False
                 self._dirty = True
         self.vel[below, 2] = np.maximum(self.vel[below, 2], 0.0)

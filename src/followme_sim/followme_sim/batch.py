@@ -1,0 +1,232 @@
+"""The batch engine: a whole FollowMe flight in one process, with no DDS.
+
+It drives the same followme_core state machines, control laws and channel model as the ROS
+nodes, through the same :class:`~followme_sim.world.World` (vehicle model, pilot, radio,
+collisions) and the same seeds, and writes the same bag layout.  It exists for sweeps and large
+swarms: idle machines are skipped (each reports its next deadline), every broadcast is decoded
+once for all receivers, and setpoints reach the vehicle model in one vectorised call a step.
+"""
+from __future__ import annotations
+
+import math
+import pathlib
+import time
+
+import numpy as np
+
+from followme_core.control import make_control_law
+from followme_core.formations import FormationKind, load_custom_offsets, make_formation
+from followme_core.metrics import flight_errors
+from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, MasterConfig, MasterMachine, MissingSlaves,
+                                    OperatorLand, Received, ReturnToLaunch, Send, SlaveConfig, SlaveMachine,
+                                    StateChanged, TakeOffTo, Tick, VehicleReady, VehicleState)
+from followme_msgs_py.codec import decode, encode
+
+from . import __version__
+from .mission import Mission
+from .recording import FlightRecorder
+from .result import FlightResult
+from .world import World
+
+VEHICLE_STATE_PERIOD_S = 0.2   # how often watching slaves hear their own vehicle's state
+LANDING_GRACE_S = 180.0        # after the pilot ends, how long the swarm may take to land
+
+
+def custom_offsets(mission: Mission) -> np.ndarray | None:
+    if FormationKind.parse(mission.formation) is FormationKind.CUSTOM:
+        return load_custom_offsets(mission.custom_formation)
+    return None
+
+
+def mission_record(mission: Mission, engine: str) -> dict:
+    """The bag's mission record: everything needed to analyse and to repeat the run."""
+    ids = list(range(1, mission.uavs))
+    formation = make_formation(mission.formation, len(ids), mission.distance_m, custom_offsets=custom_offsets(mission))
+    return {"mission": mission.to_dict(), "slave_ids": ids, "offsets": formation.offsets.tolist(),
+            "origin": list(mission.origin), "engine": engine, "version": __version__,
+            "formation": mission.formation, "distance_m": mission.distance_m, "period_s": mission.period_s,
+            "controller": mission.controller, "loss": mission.loss, "seed": mission.seed}
+
+
+class BatchEngine:
+    """One flight.  ``run()`` returns a :class:`FlightResult` and leaves the bag closed."""
+
+    def __init__(self, mission: Mission, bag: str | pathlib.Path | None) -> None:
+        self.mission = m = mission
+        self.world = World(m)
+        offsets = custom_offsets(m)
+        self.master = MasterMachine(MasterConfig(
+            uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
+            expected_slaves=m.n_slaves, auto_setup=True, auto_start=True, follow_altitude_m=m.follow_altitude_m,
+            origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else ()))
+        law = make_control_law(m.controller)
+        self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
+                                                abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action),
+                                    law=law) for i in range(1, m.uavs)]
+        self.machines = [self.master, *self.slaves]
+        self.deadline = np.full(m.uavs, np.inf)
+        self.recorder = FlightRecorder(pathlib.Path(bag), m.uavs, m.record_rate_hz, self.world.frame) if bag else None
+        self.states: dict[int, list[tuple[float, str]]] = {i: [(0.0, "start")] for i in range(m.uavs)}
+        self.logs: list[str] = []
+        self.follow_window: list[float] = [math.nan, math.nan]
+        self._decoded: dict[int, object] = {}
+
+    # --- action dispatch -------------------------------------------------------------------
+    def _do(self, uav: int, actions: list, now: float) -> None:
+        w, rec = self.world, self.recorder
+        for a in actions:
+            if isinstance(a, Send):
+                frame = encode(a.msg)
+                receivers = None if uav == 0 else np.array([0])  # uplink is addressed to the master
+                w.transmit(uav, frame, receivers)
+                if rec:
+                    rec.protocol(now, uav, "tx", rec.carrier(frame))
+            elif isinstance(a, GoTo):
+                w.goto(uav, a.setpoint)
+                if rec:
+                    rec.setpoint(now, uav, a.setpoint)
+            elif isinstance(a, StateChanged):
+                self.states[uav].append((now, a.new))
+                if rec:
+                    rec.fm_state(now, uav, a.new)
+                if uav == 0 and a.new == "taking_off":
+                    w.start_pilot()
+                elif uav == 0 and a.new == "follow_me":
+                    self.follow_window[0] = now
+                elif uav == 0 and a.new == "landing":
+                    self.follow_window[1] = now
+            elif isinstance(a, Arm):
+                w.arm(uav)
+            elif isinstance(a, TakeOffTo):
+                w.takeoff(uav, a.altitude_m)
+            elif isinstance(a, Hold):
+                w.hold(uav)
+            elif isinstance(a, LandNow):
+                w.land(uav)
+            elif isinstance(a, ReturnToLaunch):
+                w.rtl(uav)
+            elif isinstance(a, (Log, MissingSlaves)):
+                self.logs.append(f"{now:8.2f} uav{uav}: {a}")
+        machine = self.machines[uav]
+        self.deadline[uav] = machine.next_deadline()
+
+    def _vehicle_state(self, i: int, now: float) -> VehicleState:
+        mdl = self.world.model
+        pos = mdl.measured_pos()[i]
+        return VehicleState(now=now, position=pos, velocity=mdl.vel[i].copy(), heading=float(mdl.yaw[i] % (2 * np.pi)),
+                            yaw_rate=float(mdl.yaw_rate[i]), landed=bool(mdl.landed[i]), armed=bool(mdl.armed[i]))
+
+    def _deliver(self, now: float) -> None:
+        rec = self.recorder
+        carriers: dict[int, bytes] = {}
+        for rx, _tx, frame in self.world.deliveries():
+            key = id(frame)
+            msg = self._decoded.get(key)
+            if msg is None or msg[0] is not frame:
+                msg = (frame, decode(frame))
+                self._decoded = {key: msg}  # frames arrive grouped per transmission: keep the last only
+            if rec:
+                cdr = carriers.get(key)
+                if cdr is None:
+                    cdr = carriers[key] = rec.carrier(frame)
+                rec.protocol(now, rx, "rx", cdr)
+            self._do(rx, self.machines[rx].handle(Received(now, msg[1])), now)
+
+    # --- main loop -------------------------------------------------------------------------
+    def run(self, progress: bool = False) -> FlightResult:
+        m, w = self.mission, self.world
+        wall0 = time.perf_counter()
+        if self.recorder:
+            self.recorder.mission(mission_record(m, "batch"))
+            self.recorder.origin(*m.origin)
+        for i, machine in enumerate(self.machines):
+            self._do(i, machine.handle(self._vehicle_state(i, 0.0)), 0.0)
+            self._do(i, machine.handle(VehicleReady(0.0)), 0.0)
+        pilot_len = m.duration_s if m.duration_s is not None else w.pilot.duration_s
+        hard_stop = pilot_len + 600.0
+        next_watch = 0.0
+        bar = _progress(progress, pilot_len)
+        land_sent = False
+        try:
+            while True:
+                w.step()
+                now = w.time
+                if m.stop_on_collision and w.collisions.events:
+                    self.logs.append(f"{now:8.2f} stopped at the first collision")
+                    break
+                self._deliver(now)
+                self._do(0, self.master.handle(self._vehicle_state(0, now)), now)
+                if now >= next_watch:
+                    next_watch = now + VEHICLE_STATE_PERIOD_S
+                    for k, s in enumerate(self.slaves, start=1):
+                        if s.needs_vehicle_state:
+                            self._do(k, s.handle(self._vehicle_state(k, now)), now)
+                for k in np.flatnonzero(self.deadline <= now + 1e-9).tolist():
+                    self._do(k, self.machines[k].handle(Tick(now)), now)
+                if self.recorder:
+                    self.recorder.sample(now, w.model.pos, w.model.vel, w.heading(), w.model.yaw_rate)
+                started = w.pilot.start_time
+                if started is not None and not land_sent:
+                    flown = now - started
+                    if bar is not None:
+                        bar.n = min(flown, pilot_len)
+                        bar.refresh() if int(flown * 20) % 100 == 0 else None
+                    if flown >= pilot_len:
+                        land_sent = True
+                        self._do(0, self.master.handle(OperatorLand(now)), now)
+                        if not bool(w.model.landed[0]):
+                            w.land(0)  # the pilot lands the master at the end of the flight
+                if land_sent and all(s.state.value in ("landed", "fault") for s in self.slaves) \
+                        and self.master.state.value == "finished":
+                    break
+                if now > hard_stop or (land_sent and now - started - pilot_len > LANDING_GRACE_S):
+                    self.logs.append(f"{now:8.2f} timed out before every slave landed")
+                    break
+        finally:
+            if bar is not None:
+                bar.close()
+        return self._result(time.perf_counter() - wall0)
+
+    def _result(self, wall: float) -> FlightResult:
+        m, w = self.mission, self.world
+        errors = None
+        window = None
+        notes = []
+        if self.recorder:
+            tracks = self.recorder.tracks()
+        else:
+            tracks = None
+        t0, t1 = self.follow_window
+        if tracks is not None and math.isfinite(t0):
+            t1 = t1 if math.isfinite(t1) else float(tracks.t[-1])
+            offsets = np.asarray(mission_record(m, "batch")["offsets"])
+            try:
+                errors = flight_errors(tracks.t, tracks.pos[:, 0], tracks.heading[:, 0], tracks.pos[:, 1:],
+                                       offsets, t0, t1)
+                window = (round(t0, 3), round(t1, 3))
+            except ValueError as exc:
+                notes.append(str(exc))
+        result = FlightResult(mission=m, bag=self.recorder.path if self.recorder else None, engine="batch",
+                              sim_time_s=w.time, wall_time_s=wall,
+                              final_states={i: mch.state.value for i, mch in enumerate(self.machines)},
+                              counters={i: dict(s.counters) for i, s in enumerate(self.slaves, start=1)},
+                              collisions=list(w.collisions.events), errors=errors, follow_window_s=window,
+                              notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line])
+        if self.recorder:
+            import json
+
+            self.recorder.close({"summary": json.dumps(result.summary())})
+        return result
+
+
+def _progress(enabled: bool, total: float):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=round(total, 1), unit="s", desc="flight (sim time)", bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]")
+
+
+def run_batch(mission: Mission, bag: str | pathlib.Path | None, progress: bool = False) -> FlightResult:
+    """Fly ``mission`` with the batch engine, writing ``bag`` (None: no bag, no σ/ε)."""
+    return BatchEngine(mission, bag).run(progress=progress)
