@@ -1,0 +1,159 @@
+"""Shared node plumbing: parameter declaration with descriptors, ros2 param YAML files, executors,
+raw protocol carriers and the ``main()`` of every node entry point."""
+from __future__ import annotations
+
+import fnmatch
+import pathlib
+import signal
+import struct
+import sys
+from typing import Any, Callable, Iterable
+
+from .env import ensure_localhost_discovery
+
+
+def declare(node, name: str, default: Any, description: str, *, read_only: bool = False,
+            type_: Any = None) -> Any:
+    """Declare one parameter with a ParameterDescriptor (description, type) and return its value."""
+    from rcl_interfaces.msg import ParameterDescriptor
+    desc = ParameterDescriptor(description=description, read_only=read_only)
+    if type_ is not None:
+        node.declare_parameter(name, type_, desc)
+    else:
+        node.declare_parameter(name, default, desc)  # the type follows the default
+    return node.get_parameter(name).value
+
+
+def load_params_file(path: str | pathlib.Path | None) -> dict[str, dict[str, Any]]:
+    """Read a ros2 param YAML (``node: ros__parameters: {...}``) into {node pattern: {name: value}}.
+
+    Patterns are what the file says: a node name (``slave``), a fully qualified name
+    (``/uav3/slave``), or wildcards (``/**``, ``/uav*/slave``).  Nested dicts become dotted names.
+    """
+    if not path:
+        return {}
+    import yaml
+
+    p = pathlib.Path(path)
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except OSError as exc:
+        raise OSError(f"cannot read params file {p}: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise ValueError(f"params file {p} is not YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"params file {p}: expected a mapping of node names")
+    out: dict[str, dict[str, Any]] = {}
+
+    def flatten(prefix: str, d: dict, acc: dict) -> None:
+        for k, v in d.items():
+            key = f"{prefix}{k}"
+            if isinstance(v, dict):
+                flatten(key + ".", v, acc)
+            else:
+                acc[key] = v
+
+    def walk(prefix: str, d: dict) -> None:
+        for k, v in d.items():
+            if not isinstance(v, dict):
+                raise ValueError(f"params file {p}: entry {prefix}{k} is not a mapping")
+            if "ros__parameters" in v:
+                acc: dict[str, Any] = {}
+                flatten("", v["ros__parameters"] or {}, acc)
+                out[f"{prefix}{k}"] = acc
+            else:  # namespace nesting: {uav3: {slave: {ros__parameters: ...}}}
+                walk(f"{prefix}{k}/" if prefix or k.startswith("/") else f"/{k}/", v)
+
+    walk("", data)
+    return out
+
+
+def params_for(params: dict[str, dict[str, Any]], node_name: str, namespace: str) -> dict[str, Any]:
+    """The parameters a node gets from a loaded params file (wildcards first, exact names last)."""
+    fq = f"{namespace.rstrip('/')}/{node_name}" if namespace not in ("", "/") else f"/{node_name}"
+    merged: dict[str, Any] = {}
+    ordered = sorted(params.items(), key=lambda kv: ("*" not in kv[0], len(kv[0])))
+    for pattern, values in ordered:
+        pat = pattern.replace("/**", "*")
+        if pattern == node_name or pattern == fq or fnmatch.fnmatchcase(fq, pat) or fnmatch.fnmatchcase(node_name, pat):
+            merged.update(values)
+    return merged
+
+
+def overrides(values: dict[str, Any]) -> list:
+    """{name: value} → rclpy Parameter list for ``parameter_overrides``."""
+    from rclpy.parameter import Parameter
+
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+def make_executor(context=None, kind: str = "events"):
+    """rclpy.experimental.EventsExecutor (default) or the SingleThreadedExecutor."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+
+    return SingleThreadedExecutor(context=context)
+
+
+# --- the protocol carrier, raw -----------------------------------------------------------------
+_CDR_LE = b"\x00\x01\x00\x00"
+
+
+def carrier_payload(cdr: bytes) -> bytes:
+    """Frame bytes inside a serialized std_msgs/msg/UInt8MultiArray (fast path for an empty layout)."""
+    if len(cdr) >= 16 and cdr[:4] == _CDR_LE:
+        ndims, _offset, n = struct.unpack_from("<III", cdr, 4)
+        if ndims == 0 and 16 + n <= len(cdr):
+            return bytes(cdr[16:16 + n])
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import UInt8MultiArray
+
+    return bytes(deserialize_message(cdr, UInt8MultiArray).data)
+
+
+def node_main(factory: Callable[..., Any], argv: Iterable[str] | None = None) -> int:
+    """Run one node: LOCALHOST discovery, rclpy.init with the ROS args, an EventsExecutor, clean
+    shutdown on SIGINT/SIGTERM (the node's ``close()`` runs if it has one)."""
+    ensure_localhost_discovery()
+    import rclpy
+
+    args = list(sys.argv if argv is None else argv)
+    ctx = rclpy.Context()
+    rclpy.init(args=args, context=ctx)
+    node = None
+    stop = {"flag": False}
+
+    def on_signal(signum, _frame):
+        stop["flag"] = True
+        if ctx.ok():
+            ctx.try_shutdown()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        node = factory(context=ctx)
+        ex = make_executor(ctx)
+        ex.add_node(node)
+        try:
+            while ctx.ok() and not stop["flag"] and not getattr(node, "finished", False):
+                ex.spin_once(timeout_sec=0.2)
+        except Exception as exc:  # ExternalShutdownException, context invalid on signal
+            if not stop["flag"]:
+                raise
+            del exc
+        return 0
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            try:
+                node.destroy_node()
+            except Exception:
+                pass
+        if ctx.ok():
+            ctx.try_shutdown()
+        for s, h in old.items():
+            signal.signal(s, h)

@@ -1,0 +1,323 @@
+"""Bring-up of a whole simulated FollowMe flight through the ROS graph: :func:`run_ros`.
+
+Default: the sim node, the master, N−1 slaves, the recorder and a small monitor, all in this
+process on one ``rclpy.experimental.EventsExecutor`` in a fresh rclpy Context.  ``processes=True``:
+the master and every slave run as their own OS process (``python -m followme_nodes.master_node`` /
+``slave_node`` with ``--ros-args``), talking to the sim and recorder of this process over real DDS
+(loopback discovery only).  Every process has use_sim_time; the sim node owns ``/clock``.
+
+The run ends when every slave reports ``landed`` on its ``fm_state`` (or the sim time limit /
+``wall_timeout_s`` passes).  σ and ε come from the bag: the slot order and offsets from the master's
+TakeOff, the Follow-me window from its first Coordinates to its first Land (log times on the sim
+clock), the tracks from ``/uav{id}/odom`` (header stamps), through followme_core.metrics.flight_errors.
+"""
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from followme_sim.mission import Mission
+from followme_sim.result import FlightResult
+
+from .env import ensure_localhost_discovery
+from .executors import load_params_file, overrides, params_for
+
+LAND_TIMEOUT_S = 240.0   # sim seconds allowed after the pilot's trace ends for every slave to land
+SETUP_ALLOWANCE_S = 300.0  # sim seconds allowed for hello / take-off / slot before the pilot starts
+
+
+def bag_topics(n: int) -> list[str]:
+    """The bag layout shared with the batch engine, as ``name:type`` specs."""
+    from followme_msgs_py import topics as T
+
+    out = []
+    for i in range(n):
+        names = [T.ODOM, T.FIX, T.FM_STATE, T.PROTOCOL_TX, T.PROTOCOL_RX] + ([T.SETPOINT] if i else [])
+        out += [f"{T.uav_topic(i, x)}:{T.TYPES[x]}" for x in names]
+    out += [f"{T.CLOCK}:{T.TYPES[T.CLOCK]}", f"{T.ORIGIN}:{T.TYPES[T.ORIGIN]}"]
+    return out
+
+
+def master_params(mission: Mission) -> dict[str, Any]:
+    p: dict[str, Any] = {
+        "formation": mission.formation, "distance": float(mission.distance_m), "altitude": float(mission.altitude_m),
+        "follow_altitude": float(mission.follow_altitude_m), "period": float(mission.period_s),
+        "expected_slaves": int(mission.n_slaves), "origin": [float(x) for x in mission.origin],
+        "use_sim_time": True}
+    if mission.custom_formation:
+        from followme_core.formations import load_custom_offsets
+
+        p["custom_offsets"] = [float(v) for v in np.asarray(load_custom_offsets(mission.custom_formation)).ravel()]
+    return p
+
+
+def slave_params(mission: Mission, uav_id: int) -> dict[str, Any]:
+    return {"uav_id": int(uav_id), "controller": mission.controller, "link_timeout": float(mission.link_timeout_s),
+            "abort_timeout": float(mission.abort_timeout_s), "abort_action": mission.abort_action,
+            "use_sim_time": True}
+
+
+@dataclass
+class _Monitor:
+    """Collects every UAV's fm_state and counters (works the same for in-process and child nodes)."""
+
+    node: Any
+    n: int
+    states: dict[int, str] = field(default_factory=dict)
+    counters: dict[int, dict] = field(default_factory=dict)
+    state_times: dict[int, list] = field(default_factory=dict)
+
+    def attach(self) -> None:
+        from std_msgs.msg import String
+
+        from followme_msgs_py import qos, topics
+
+        for i in range(self.n):
+            self.node.create_subscription(String, topics.uav_topic(i, topics.FM_STATE),
+                                          lambda m, i=i: self._state(i, m.data), qos.ORIGIN_QOS)
+            name = "master" if i == 0 else "slave"
+            self.node.create_subscription(String, f"{topics.ns(i)}/{name}/counters",
+                                          lambda m, i=i: self._counters(i, m.data), qos.ORIGIN_QOS)
+
+    def _state(self, i: int, s: str) -> None:
+        self.states[i] = s
+        self.state_times.setdefault(i, []).append(s)
+
+    def _counters(self, i: int, text: str) -> None:
+        try:
+            self.counters[i] = json.loads(text)
+        except ValueError:
+            pass
+
+    def all_landed(self) -> bool:
+        return all(self.states.get(i) == "landed" for i in range(1, self.n))
+
+
+def _ros_arg_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_ros_arg_value(x) for x in v) + "]"
+    if isinstance(v, float):
+        return repr(float(v))
+    return str(v)
+
+
+def _spawn(module: str, ns: str, name: str, params: dict[str, Any], params_file: str | None,
+           env: dict, log_dir: pathlib.Path) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", module, "--ros-args", "-r", f"__ns:={ns}", "-r", f"__node:={name}",
+           "--disable-rosout-logs"]
+    if params_file:
+        cmd += ["--params-file", str(params_file)]
+    for k, v in params.items():
+        cmd += ["-p", f"{k}:={_ros_arg_value(v)}"]
+    log = open(log_dir / f"{ns.strip('/')}_{name}.log", "wb")
+    return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,
+            progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
+            connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
+            probe: Any = None) -> FlightResult:
+    """Fly ``mission`` through the ROS graph, record ``bag``, return the FlightResult.
+
+    ``probe``: optional callable(context) → node added to the executor (benchmarks, tests).
+    """
+    if vehicles != "sim":
+        from .cli import UserError
+
+        raise UserError(f"--vehicles {vehicles} is not yet supported by the ROS engine (only sim)")
+    ensure_localhost_discovery()
+    import rclpy
+
+    from followme_sim.sim_node import SimNode
+
+    from .executors import make_executor
+    from .master_node import MasterNode
+    from .recorder_node import RecorderNode
+    from .slave_node import SlaveNode
+
+    bag = pathlib.Path(bag)
+    params = load_params_file(params_file)
+    n = mission.uavs
+    big = n > 50  # parameter services and rosout cost thousands of endpoints at scale
+    node_kw: dict[str, Any] = {"start_parameter_services": not big, "enable_rosout": not big}
+    wall0 = time.monotonic()
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    nodes: list = []
+    children: list[subprocess.Popen] = []
+    log_dir = pathlib.Path(tempfile.mkdtemp(prefix="followme-ros-"))
+    recorder = None
+    bar = None
+    notes: list[str] = []
+    sim = None
+    try:
+        sim_over = {**params_for(params, "sim", "/"), "rtf": float(rtf), "wait_subscribers": n + 2,
+                    "clock_period": float(clock_period)}
+        sim = SimNode(mission=mission, context=ctx, parameter_overrides=overrides(sim_over), **node_kw)
+        nodes.append(sim)
+        rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
+                    "mission": mission.to_json(), "use_sim_time": True}
+        recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), **node_kw)
+        nodes.append(recorder)
+        mon_node = rclpy.create_node("followme_launch", context=ctx, **node_kw)
+        nodes.append(mon_node)
+        monitor = _Monitor(mon_node, n)
+        monitor.attach()
+        if processes:
+            env = dict(os.environ)
+            ensure_localhost_discovery(env)
+            children.append(_spawn("followme_nodes.master_node", "/uav0", "master", master_params(mission),
+                                   params_file, env, log_dir))
+            for i in range(1, n):
+                children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", slave_params(mission, i),
+                                       params_file, env, log_dir))
+        else:
+            mp = {**params_for(params, "master", "/uav0"), **master_params(mission)}
+            nodes.append(MasterNode(context=ctx, parameter_overrides=overrides(mp), **node_kw))
+            for i in range(1, n):
+                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i)}
+                nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sp), **node_kw))
+        if probe is not None:
+            nodes.append(probe(ctx))
+        executor = make_executor(ctx)
+        for nd in nodes:
+            executor.add_node(nd)
+
+        pilot_len = float(sim.world.pilot.duration_s)
+        if mission.duration_s is not None:
+            pilot_len = min(pilot_len, float(mission.duration_s))
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=round(pilot_len + 60.0), unit="sim s", desc=f"ROS flight ({n} UAVs)", leave=False)
+        from rclpy.clock import Clock, ClockType
+        from rclpy.task import Future
+
+        done = Future()
+        state = {"reason": ""}
+
+        def check() -> None:
+            t = sim.world.time
+            if bar is not None:
+                bar.n = min(round(t), bar.total)
+                bar.refresh()
+            limit = (sim.pilot_ended_at + LAND_TIMEOUT_S if sim.pilot_ended_at is not None
+                     else (sim.pilot_started_at or 0.0) + pilot_len + SETUP_ALLOWANCE_S + LAND_TIMEOUT_S)
+            reason = ""
+            if monitor.all_landed():
+                reason = "all slaves landed"
+            elif sim.finished:
+                reason = "simulation stopped (collision or max_time)"
+            elif t > limit:
+                reason = f"sim time limit {limit:.0f} s"
+            elif wall_timeout_s is not None and time.monotonic() - wall0 > wall_timeout_s:
+                reason = f"wall timeout {wall_timeout_s:.0f} s"
+            elif processes and any(c.poll() is not None for c in children):
+                reason = "a node process exited"
+            if reason and not done.done():
+                sim.finished = True
+                state["reason"] = reason
+                done.set_result(reason)
+
+        mon_node.create_timer(0.1, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        executor.spin_until_future_complete(done)
+        if state["reason"] != "all slaves landed":
+            notes.append(f"ended early: {state['reason']}")
+        # let the last fm_state / counters arrive
+        t_end = time.monotonic() + (1.0 if processes else 0.2)
+        while time.monotonic() < t_end:
+            executor.spin_once(timeout_sec=0.05)
+        sim_time = sim.world.time
+        collisions = list(sim.collisions)
+        final_states = dict(sorted(monitor.states.items()))
+        counters = {i: {k: v for k, v in c.items() if k != "state"} for i, c in monitor.counters.items() if i != 0}
+    finally:
+        if bar is not None:
+            bar.close()
+        for c in children:
+            if c.poll() is None:
+                c.send_signal(signal.SIGINT)
+        for c in children:
+            try:
+                c.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                c.kill()
+                c.wait()
+        failed = [c for c in children if c.returncode not in (0, -signal.SIGINT, 130)]
+        if failed:
+            notes.append(f"{len(failed)} node process(es) failed; logs in {log_dir}")
+        if recorder is not None:
+            recorder.close()
+        for nd in nodes:
+            try:
+                nd.destroy_node()
+            except Exception:
+                pass
+        ctx.try_shutdown()
+    wall = time.monotonic() - wall0
+    errors, window = None, None
+    try:
+        errors, window = errors_from_bag(bag)
+    except ValueError as exc:
+        notes.append(f"no σ/ε: {exc}")
+    return FlightResult(mission=mission, bag=bag, engine="ros" + ("-processes" if processes else ""),
+                        sim_time_s=sim_time, wall_time_s=wall, final_states=final_states, counters=counters,
+                        collisions=collisions, errors=errors, follow_window_s=window, notes=notes)
+
+
+def errors_from_bag(bag: str | os.PathLike):
+    """(FormationErrors, (t_start, t_end)) of a recorded flight (either engine's bag layout)."""
+    from followme_core.formations import FormationKind, make_formation
+    from followme_core.metrics import flight_errors
+    from followme_msgs_py.bag import BagReader
+    from followme_msgs_py.codec import DecodeError, decode
+    from followme_msgs_py.messages import Coordinates, Land, TakeOff
+
+    from .executors import carrier_payload
+
+    takeoff, t0, t1 = None, None, None
+    with BagReader(bag) as r:
+        for _topic, t_ns, data in r.raw_messages(["/uav0/protocol_tx"]):
+            try:
+                msg = decode(carrier_payload(data))
+            except (DecodeError, ValueError):
+                continue
+            if isinstance(msg, TakeOff) and takeoff is None:
+                takeoff = msg
+            elif isinstance(msg, Coordinates) and t0 is None:
+                t0 = t_ns * 1e-9
+            elif isinstance(msg, Land) and t1 is None and t0 is not None:
+                t1 = t_ns * 1e-9
+        odo = r.odometry_arrays(r"/uav[0-9]+/odom")
+    if takeoff is None or t0 is None:
+        raise ValueError("the master never sent TakeOff and Coordinates")
+    m = odo.get("/uav0/odom")
+    if m is None or len(m) < 2:
+        raise ValueError("no master odometry")
+    t = m.stamp_ns * 1e-9
+    ids = list(takeoff.slave_ids)
+    slaves = np.empty((len(t), len(ids), 2))
+    for k, uid in enumerate(ids):
+        s = odo.get(f"/uav{uid}/odom")
+        if s is None or len(s) < 2:
+            raise ValueError(f"no odometry of slave {uid}")
+        ts = s.stamp_ns * 1e-9
+        slaves[:, k, 0] = np.interp(t, ts, s.x)
+        slaves[:, k, 1] = np.interp(t, ts, s.y)
+    custom = np.asarray(takeoff.custom_offsets) if takeoff.custom_offsets else None
+    form = make_formation(FormationKind.parse(takeoff.formation), len(ids), takeoff.distance, custom_offsets=custom)
+    t1 = float(t[-1]) if t1 is None else t1
+    errs = flight_errors(t, np.stack([m.x, m.y], axis=-1), m.heading, slaves, form.offsets, t0, t1)
+    return errs, (float(t0), float(t1))

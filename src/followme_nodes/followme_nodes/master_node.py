@@ -1,0 +1,161 @@
+"""The master node: ROS callbacks → :class:`followme_core.protocol.MasterMachine` events, its
+actions → publishes.  No protocol logic lives here.
+
+Namespace ``/uav{id}`` (default ``/uav0``), node name ``master``.  It never flies its own vehicle:
+it only reads ``odom`` and ``vehicle_status``.
+
+Topics (relative, so a namespace and remaps place them):
+
+* sub ``odom`` (nav_msgs/Odometry, raw CDR) → VehicleReady (first one) and VehicleState;
+* sub ``vehicle_status`` (String JSON) → OperatorLand when the vehicle enters LAND mode (the pilot
+  lands: on a real swarm the pilot's LAND switch; in simulation the sim node switches the master
+  to LAND when the pilot trace ends) — parameter ``land_on_vehicle_land``;
+* sub ``protocol_rx`` (UInt8MultiArray) → Received; undecodable frames are counted and dropped;
+* sub ``~/land``, ``~/setup``, ``~/start``, ``~/proceed`` (std_msgs/Empty) → the operator's buttons;
+* pub ``protocol_tx`` (UInt8MultiArray) ← Send; ``fm_state`` (String, latched) ← StateChanged;
+  ``~/counters`` (String JSON, latched) ← the machine's counters plus ``dropped_frames``.
+
+Real swarm: ``protocol_tx:=/followme/downlink protocol_rx:=/followme/uplink``.
+"""
+from __future__ import annotations
+
+import json
+
+from rclpy.node import Node
+from std_msgs.msg import Empty, String
+
+from followme_core.protocol import (Log, MasterConfig, MasterMachine, MissingSlaves, OperatorLand, OperatorProceed,
+                                    OperatorSetup, OperatorStart, Received, Send, StateChanged, Tick, VehicleReady)
+from followme_msgs_py import qos, topics
+from followme_msgs_py.bag.cdr import encode_uint8_multiarray
+from followme_msgs_py.codec import DecodeError, decode, encode
+
+from .executors import carrier_payload, declare, node_main
+from .vehicle_io import VehicleStatus, parse_odometry_cdr, vehicle_state
+
+
+class MasterNode(Node):
+    def __init__(self, *, node_name: str = "master", namespace: str | None = None, **kwargs) -> None:
+        super().__init__(node_name, namespace=namespace or "/uav0", **kwargs)
+        d = MasterConfig()
+        uav_id = declare(self, "uav_id", 0, "this UAV's id (the master is conventionally 0)")
+        formation = declare(self, "formation", d.formation, "formation: linear, matrix, circle or custom")
+        distance = declare(self, "distance", d.distance_m, "formation distance d between neighbours, m")
+        altitude = declare(self, "altitude", d.altitude_m, "the slaves' take-off / flight altitude, m above the origin")
+        follow_alt = declare(self, "follow_altitude", -1.0,
+                             "master altitude (m) at which Follow me starts; < 0: 90% of altitude")
+        period = declare(self, "period", d.period_s, "Coordinates broadcast period, s")
+        setup_period = declare(self, "setup_period", d.setup_period_s, "TakeOff repeat period, s")
+        land_period = declare(self, "land_period", d.land_period_s, "Land repeat period, s")
+        land_repeats = declare(self, "land_repeats", d.land_repeats, "how many times Land is sent")
+        slave_timeout = declare(self, "slave_timeout", d.slave_timeout_s,
+                                "a slave silent this long during setup is reported missing, s")
+        expected = declare(self, "expected_slaves", -1,
+                           "start the setup automatically once this many slaves said Hello (< 0: wait for ~/setup)")
+        auto_start = declare(self, "auto_start", True, "start Taking off as soon as every slave is Ready")
+        origin = declare(self, "origin", [0.0, 0.0, 0.0], "mission origin WGS84 [lat deg, lon deg, alt m]")
+        custom = declare(self, "custom_offsets", [0.0], "custom formation: flat [x0, y0, x1, y1, ...] body offsets, m")
+        tick = declare(self, "tick_period", 0.05, "how often time is passed to the state machine (Tick), s")
+        self._land_on_vehicle = declare(self, "land_on_vehicle_land", True,
+                                        "send Land when the master's vehicle enters LAND mode (pilot lands / trace end)")
+        offsets = tuple((float(custom[i]), float(custom[i + 1])) for i in range(0, len(custom) - 1, 2))
+        self.config = MasterConfig(
+            uav_id=int(uav_id), formation=str(formation), distance_m=float(distance), altitude_m=float(altitude),
+            period_s=float(period), setup_period_s=float(setup_period), land_period_s=float(land_period),
+            land_repeats=int(land_repeats), slave_timeout_s=float(slave_timeout),
+            expected_slaves=None if expected < 0 else int(expected), auto_setup=expected >= 0,
+            auto_start=bool(auto_start), follow_altitude_m=None if follow_alt < 0 else float(follow_alt),
+            origin=tuple(float(x) for x in origin), custom_offsets=offsets)
+        self.machine = MasterMachine(self.config)
+        self.dropped_frames = 0
+        self._status: VehicleStatus | None = None
+        self._ready_sent = False
+        self._tx = self.create_publisher(_carrier_type(), topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
+        self._state_pub = self.create_publisher(String, topics.FM_STATE, qos.ORIGIN_QOS)
+        self._counters_pub = self.create_publisher(String, "~/counters", qos.ORIGIN_QOS)
+        self.create_subscription(_odom_type(), topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
+        self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
+        self.create_subscription(_carrier_type(), topics.PROTOCOL_RX, self._on_rx, qos.PROTOCOL_QOS, raw=True)
+        for name, event in (("~/land", OperatorLand), ("~/setup", OperatorSetup), ("~/start", OperatorStart),
+                            ("~/proceed", OperatorProceed)):
+            self.create_subscription(Empty, name, lambda _m, ev=event: self._handle(ev(now=self._now())),
+                                     qos.COMMAND_QOS)
+        self.create_timer(float(tick), lambda: self._handle(Tick(now=self._now())))
+        self._publish_state(self.machine.state.value)
+
+    # --- plumbing -----------------------------------------------------------------------------
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _publish_state(self, state: str) -> None:
+        self._state_pub.publish(String(data=state))
+        self.publish_counters()
+
+    def publish_counters(self) -> None:
+        c = dict(self.machine.counters, dropped_frames=self.dropped_frames, state=self.machine.state.value)
+        self._counters_pub.publish(String(data=json.dumps(c)))
+
+    def _handle(self, event) -> None:
+        for a in self.machine.handle(event):
+            if isinstance(a, Send):
+                self._tx.publish(encode_uint8_multiarray(encode(a.msg)))
+            elif isinstance(a, StateChanged):
+                self.get_logger().info(f"{a.old} → {a.new} at {a.now:.2f} s")
+                self._publish_state(a.new)
+            elif isinstance(a, MissingSlaves):
+                self.get_logger().warning(f"slaves not answering: {list(a.ids)}")
+            elif isinstance(a, Log):
+                getattr(self.get_logger(), {"warn": "warning"}.get(a.level, a.level), self.get_logger().info)(a.text)
+            else:  # the master never flies its vehicle
+                self.get_logger().debug(f"ignoring vehicle action {a}")
+
+    # --- callbacks ----------------------------------------------------------------------------
+    def _on_odom(self, data: bytes) -> None:
+        try:
+            odom = parse_odometry_cdr(data)
+        except (ValueError, IndexError) as exc:
+            self.get_logger().warning(f"bad odometry: {exc}")
+            return
+        now = self._now()
+        if not self._ready_sent:
+            self._ready_sent = True
+            self._handle(VehicleReady(now=now))
+        self._handle(vehicle_state(now, odom, self._status))
+
+    def _on_status(self, msg: String) -> None:
+        try:
+            st = VehicleStatus.from_json(msg.data)
+        except (ValueError, TypeError, AttributeError):
+            return
+        prev = self._status
+        self._status = st
+        if self._land_on_vehicle and st.mode == "LAND" and (prev is None or prev.mode != "LAND"):
+            self._handle(OperatorLand(now=self._now()))
+
+    def _on_rx(self, data: bytes) -> None:
+        try:
+            msg = decode(carrier_payload(data))
+        except (DecodeError, ValueError, IndexError):
+            self.dropped_frames += 1
+            return
+        self._handle(Received(now=self._now(), msg=msg))
+
+
+def _carrier_type():
+    from std_msgs.msg import UInt8MultiArray
+
+    return UInt8MultiArray
+
+
+def _odom_type():
+    from nav_msgs.msg import Odometry
+
+    return Odometry
+
+
+def main(argv=None) -> int:
+    return node_main(lambda **kw: MasterNode(**kw), argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,140 @@
+"""The recorder node (``followme_nodes recorder``, and inside ``followme fly``): writes topics to a
+rosbag2-compatible mcap through :class:`followme_msgs_py.bag.BagWriter`.
+
+Subscriptions are ``raw=True`` (the CDR goes to the bag untouched) with each topic's QoS: the
+FollowMe profile of :mod:`followme_msgs_py.qos` for known names, otherwise what the publishers
+offer.  Topics: ``topics`` (``name`` or ``name:pkg/msg/Type``, subscribed at once) plus whatever
+the graph shows matching ``regex`` (checked every ``discovery_period`` wall seconds).  Log times
+are the node clock (sim time with ``use_sim_time``).  ``mission`` (JSON) is written as the
+mission record ``{"mission": ..., "engine": ...}``.  SIGINT/SIGTERM close the bag cleanly.
+"""
+from __future__ import annotations
+
+import json
+import re
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from followme_msgs_py import qos, topics
+from followme_msgs_py.bag import BagWriter
+
+from .executors import declare, node_main
+
+DEFAULT_REGEX = [r"/followme/.*", r"/uav[0-9]+/.*", r"/clock"]
+
+
+def qos_for(topic: str) -> QoSProfile | None:
+    """The FollowMe QoS profile of a topic name, or None if it is not a FollowMe topic."""
+    if topic == topics.CLOCK:
+        return qos.CLOCK_QOS
+    if topic in (topics.DOWNLINK, topics.UPLINK):
+        return qos.PROTOCOL_QOS
+    if topic in (topics.ORIGIN, topics.MISSION):
+        return qos.ORIGIN_QOS
+    m = re.fullmatch(r"/uav[0-9]+/(.+)", topic)
+    if not m:
+        return None
+    rel = m.group(1)
+    if rel in (topics.PROTOCOL_TX, topics.PROTOCOL_RX):
+        return qos.PROTOCOL_QOS
+    if rel in (topics.ODOM, topics.FIX, topics.VEHICLE_STATUS, topics.RC):
+        return qos.STATE_QOS
+    if rel == topics.SETPOINT:
+        return qos.SETPOINT_QOS
+    if rel.startswith("cmd/"):
+        return qos.COMMAND_QOS
+    if rel == topics.FM_STATE or rel.endswith("/counters"):
+        return qos.ORIGIN_QOS
+    return None
+
+
+def _subscription_qos(offered: QoSProfile) -> QoSProfile:
+    """Same reliability/durability as offered, but a deep queue so a busy recorder drops nothing."""
+    return QoSProfile(history=offered.history, depth=max(offered.depth, 1000), reliability=offered.reliability,
+                      durability=offered.durability)
+
+
+class RecorderNode(Node):
+    def __init__(self, *, node_name: str = "recorder", writer: BagWriter | None = None, **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        bag = declare(self, "bag", "out.mcap", "output mcap file (overwritten)")
+        explicit = declare(self, "topics", [""], "topics to record at once: 'name' or 'name:pkg/msg/Type'")
+        regex = declare(self, "regex", list(DEFAULT_REGEX), "record every topic matching one of these (full match)")
+        period = declare(self, "discovery_period", 0.5, "how often the graph is searched for new topics, wall s")
+        self._mission_json = declare(self, "mission", "", "Mission JSON written as the bag's mission record")
+        self._engine = declare(self, "engine", "ros", "engine name stored with the mission record")
+        self.writer = writer if writer is not None else BagWriter(bag)
+        self._regex = [re.compile(r) for r in regex if r]
+        self._subs: dict[str, object] = {}
+        self.counts: dict[str, int] = {}
+        self._closed = False
+        if self._mission_json:
+            self.writer.write_mission({"mission": json.loads(self._mission_json), "engine": self._engine})
+        for spec in explicit:
+            if not spec:
+                continue
+            name, _, typ = spec.partition(":")
+            self.add(name, typ or topics.type_of(name))
+        self.discover()
+        from rclpy.clock import Clock, ClockType
+
+        self.create_timer(float(period), self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def add(self, topic: str, msgtype: str, offered: QoSProfile | None = None) -> None:
+        """Subscribe ``topic`` (absolute) of ``msgtype`` now."""
+        if topic in self._subs or self._closed:
+            return
+        from followme_msgs_py.bag import get_message
+
+        prof = offered or qos_for(topic)
+        if prof is None:
+            prof = self._offered_qos(topic)
+        self.writer.add_topic(topic, msgtype, prof)
+        self.counts[topic] = 0
+        self._subs[topic] = self.create_subscription(get_message(msgtype), topic,
+                                                     lambda data, t=topic: self._write(t, data),
+                                                     _subscription_qos(prof), raw=True)
+
+    def _offered_qos(self, topic: str) -> QoSProfile:
+        infos = self.get_publishers_info_by_topic(topic)
+        if not infos:
+            return QoSProfile(depth=10)
+        ps = [i.qos_profile for i in infos]
+        rel = (ReliabilityPolicy.RELIABLE if all(p.reliability == ReliabilityPolicy.RELIABLE for p in ps)
+               else ReliabilityPolicy.BEST_EFFORT)
+        dur = (DurabilityPolicy.TRANSIENT_LOCAL if all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in ps)
+               else DurabilityPolicy.VOLATILE)
+        return QoSProfile(depth=max(p.depth for p in ps) or 10, reliability=rel, durability=dur,
+                          history=ps[0].history)
+
+    def discover(self) -> None:
+        if self._closed or not self._regex:
+            return
+        for name, types in self.get_topic_names_and_types():
+            if name in self._subs or not types or not any(r.fullmatch(name) for r in self._regex):
+                continue
+            if name.startswith("/rosout") or name == "/parameter_events":
+                continue
+            self.add(name, types[0])
+
+    def _write(self, topic: str, data: bytes) -> None:
+        if self._closed:
+            return
+        self.counts[topic] += 1
+        self.writer.write_raw(topic, max(self.get_clock().now().nanoseconds, 0), data)
+
+    def close(self) -> None:
+        """Close the bag (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self.writer.close()
+
+
+def main(argv=None) -> int:
+    return node_main(lambda **kw: RecorderNode(**kw), argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

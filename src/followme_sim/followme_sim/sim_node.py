@@ -1,0 +1,293 @@
+"""The sim node (``followme_sim sim``): one :class:`followme_sim.world.World` behind the vehicle
+interface of every UAV, the radio medium between them, and the ``/clock``.
+
+Time: the world steps ``mission.dt_s`` at a time; every ``clock_period`` of sim time (a *tick*,
+a whole number of steps) the node publishes ``/clock``, and when due the vehicles' ``odom``
+(``odom_rate``, default the mission's record rate), ``fix`` (``fix_rate``) and ``vehicle_status``
+(on change, and every ``status_period``).  ``rtf`` paces ticks against the wall clock (0: as fast as
+possible: a zero-period wall timer, so every message already queued is handled between ticks).
+The sim node is the clock source and itself runs on wall time.
+
+Per vehicle ``/uav{i}`` (i = 0 master, 1..N−1 slaves):
+
+* pub ``odom`` (ENU, frame ``map``, child ``uav{i}/base_link``, ENU yaw = π/2 − compass),
+  ``fix`` (WGS84 via MissionFrame), ``vehicle_status`` (JSON mode/armed/landed/link_ok),
+  ``protocol_rx`` (what the radio delivered to i);
+* sub ``setpoint``, ``cmd/arm``, ``cmd/takeoff``, ``cmd/land``, ``cmd/mode`` and ``protocol_tx``:
+  every frame i transmits goes through ``World.transmit`` (loss and delay of the channel model for
+  the current positions) and comes out on the receivers' ``protocol_rx`` when due (checked after
+  every step).  Malformed frames are carried like any other: receivers count and drop them.
+
+Pilot: the master's pilot starts when ``/uav0/fm_state`` reaches ``taking_off``.  When the trace
+ends (or ``mission.duration_s`` of pilot time has passed) the sim switches the master's vehicle to
+LAND — the pilot lands — and its ``vehicle_status`` mode LAND is what tells the master node to send
+Land (``land_on_vehicle_land``).  Also latched ``/followme/origin`` (NavSatFix of the mission origin).
+
+Start-up: ticks begin once ``/clock`` has ``wait_subscribers`` subscribers and every
+``/uav{i}/protocol_tx`` has a publisher (or after ``wait_timeout`` wall seconds).
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Bool, Empty, Float64, String
+
+from followme_msgs_py import qos, topics
+from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_uint8_multiarray
+
+from .mission import Mission
+from .vehicle import Mode
+from .world import World
+
+MODE_NAMES = {int(m): m.name for m in Mode}
+
+
+def _declare(node, name, default, description):
+    from followme_nodes.executors import declare
+
+    return declare(node, name, default, description)
+
+
+class SimNode(Node):
+    def __init__(self, *, mission: Mission | None = None, node_name: str = "sim", **kwargs) -> None:
+        super().__init__(node_name, **kwargs)
+        mjson = _declare(self, "mission", (mission or Mission()).to_json(),
+                         "the flight as Mission JSON (followme_sim.mission.Mission.to_json)")
+        self.mission = Mission.from_dict(json.loads(mjson))
+        m = self.mission
+        self.rtf = float(_declare(self, "rtf", 0.0, "real-time factor of /clock; 0 = as fast as possible"))
+        clock_period = _declare(self, "clock_period", 0.1,
+                                "sim time between /clock messages (a tick, rounded to whole steps), s")
+        odom_rate = _declare(self, "odom_rate", 0.0, "odometry rate, Hz of sim time (0: the mission's record rate)")
+        fix_rate = _declare(self, "fix_rate", 1.0, "NavSatFix rate, Hz of sim time")
+        status_period = _declare(self, "status_period", 1.0, "vehicle_status is republished this often, s")
+        self._wait_subs = int(_declare(self, "wait_subscribers", 0, "start once /clock has this many subscribers"))
+        self._wait_timeout = float(_declare(self, "wait_timeout", 60.0, "start anyway after this many wall seconds"))
+        self.max_time = float(_declare(self, "max_time", 0.0, "stop stepping at this sim time, s (0: never)"))
+        self.world = World(m)
+        w = self.world
+        n = m.uavs
+        self.n = n
+        self.steps_per_tick = max(1, int(round(float(clock_period) / m.dt_s)))
+        self.tick_s = self.steps_per_tick * m.dt_s
+        self._odom_every = 1.0 / (odom_rate or m.record_rate_hz)
+        self._fix_every = 1.0 / fix_rate if fix_rate > 0 else np.inf
+        self._status_every = float(status_period)
+        self._next_odom = self._next_fix = self._next_status = 0.0
+        self._last_status: list[str | None] = [None] * n
+        self._pending_takeoff: dict[int, float] = {}
+        self.collisions = []
+        self.pilot_started_at: float | None = None
+        self.pilot_ended_at: float | None = None
+        self.finished = False
+        self.started = False
+        self._wall0 = time.monotonic()
+        self._sim_wall0 = 0.0
+        self.ticks = 0
+
+        from nav_msgs.msg import Odometry
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import NavSatFix
+        from std_msgs.msg import UInt8MultiArray
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        self._clock = self.create_publisher(Clock, topics.CLOCK, qos.CLOCK_QOS)
+        self._origin = self.create_publisher(NavSatFix, topics.ORIGIN, qos.ORIGIN_QOS)
+        lat, lon, alt = m.origin
+        self._origin.publish(encode_navsatfix(0, "map", float(lat), float(lon), float(alt), status=0, service=1))
+        self._odom, self._fix, self._status, self._rx = [], [], [], []
+        for i in range(n):
+            u = topics.ns(i)
+            self._odom.append(self.create_publisher(Odometry, f"{u}/{topics.ODOM}", qos.STATE_QOS))
+            self._fix.append(self.create_publisher(NavSatFix, f"{u}/{topics.FIX}", qos.STATE_QOS))
+            self._status.append(self.create_publisher(String, f"{u}/{topics.VEHICLE_STATUS}", qos.STATE_QOS))
+            self._rx.append(self.create_publisher(UInt8MultiArray, f"{u}/{topics.PROTOCOL_RX}", qos.PROTOCOL_QOS))
+            self.create_subscription(UInt8MultiArray, f"{u}/{topics.PROTOCOL_TX}",
+                                     lambda d, i=i: self._on_tx(i, d), qos.PROTOCOL_QOS, raw=True)
+            self.create_subscription(MultiDOFJointTrajectory, f"{u}/{topics.SETPOINT}",
+                                     lambda msg, i=i: self._on_setpoint(i, msg), qos.SETPOINT_QOS)
+            self.create_subscription(Bool, f"{u}/{topics.CMD_ARM}", lambda msg, i=i: self._on_arm(i, msg),
+                                     qos.COMMAND_QOS)
+            self.create_subscription(Float64, f"{u}/{topics.CMD_TAKEOFF}",
+                                     lambda msg, i=i: self._on_takeoff(i, msg), qos.COMMAND_QOS)
+            self.create_subscription(Empty, f"{u}/{topics.CMD_LAND}", lambda _m, i=i: w.land(i), qos.COMMAND_QOS)
+            self.create_subscription(String, f"{u}/{topics.CMD_MODE}", lambda msg, i=i: self._on_mode(i, msg),
+                                     qos.COMMAND_QOS)
+        self.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), self._on_master_state, qos.ORIGIN_QOS)
+        period = 0.0 if self.rtf <= 0 else min(self.tick_s / self.rtf, 0.02)
+        self._timer = self.create_timer(period, self._on_timer, clock=_wall_clock())
+        self._publish_clock()
+
+    # --- stepping ---------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self.world.time
+
+    def _ready_to_start(self) -> bool:
+        if time.monotonic() - self._wall0 > self._wait_timeout:
+            self.get_logger().warning("starting although not every node is up (wait_timeout)")
+            return True
+        if self._clock.get_subscription_count() < self._wait_subs:
+            return False
+        return all(self.count_publishers(topics.uav_topic(i, topics.PROTOCOL_TX)) > 0 for i in range(self.n))
+
+    def _on_timer(self) -> None:
+        if self.finished:
+            return
+        if not self.started:
+            if not self._ready_to_start():
+                if time.monotonic() - self._sim_wall0 > 0.2:
+                    self._sim_wall0 = time.monotonic()
+                    self._publish_clock()
+                return
+            self.started = True
+            self._sim_wall0 = time.monotonic()
+            self._publish_status(force=True)
+            self._publish_odom()
+        if self.rtf <= 0:
+            self.tick()
+            return
+        target = self.rtf * (time.monotonic() - self._sim_wall0)
+        for _ in range(5):
+            if self.world.time + self.tick_s > target + 1e-9 or self.finished:
+                break
+            self.tick()
+
+    def tick(self) -> None:
+        """Advance one tick (``steps_per_tick`` world steps) and publish what is due."""
+        w = self.world
+        m = self.mission
+        for _ in range(self.steps_per_tick):
+            for i in list(self._pending_takeoff):
+                if w.model.armed[i]:
+                    w.takeoff(i, self._pending_takeoff.pop(i))
+            new = w.step()
+            if new:
+                self.collisions.extend(new)
+                if m.stop_on_collision:
+                    self.finished = True
+            for rx, _tx, frame in w.deliveries():
+                self._rx[rx].publish(encode_uint8_multiarray(frame))
+            if self.pilot_started_at is not None and self.pilot_ended_at is None:
+                flown = w.time - self.pilot_started_at
+                if w.pilot_finished() or (m.duration_s is not None and flown >= m.duration_s):
+                    self.pilot_ended_at = w.time
+                    w.land(0)  # the pilot lands the master: its LAND mode tells the master node
+                    self.get_logger().info(f"pilot trace ended at {w.time:.1f} s: master lands")
+        self.ticks += 1
+        t = w.time
+        self._publish_clock()
+        if t + 1e-9 >= self._next_odom:
+            self._next_odom = max(self._next_odom + self._odom_every, t - 0.5 * self._odom_every)
+            self._publish_odom()
+        if t + 1e-9 >= self._next_fix:
+            self._next_fix = t + self._fix_every
+            self._publish_fix()
+        self._publish_status(force=t + 1e-9 >= self._next_status)
+        if self.max_time and t >= self.max_time:
+            self.finished = True
+
+    # --- publishing -------------------------------------------------------------------------
+    def _publish_clock(self) -> None:
+        self._clock.publish(encode_clock(int(round(self.world.time * 1e9))))
+
+    def _publish_odom(self) -> None:
+        from followme_nodes.vehicle_io import odometry_cdr_batch
+
+        mdl = self.world.model
+        rows = odometry_cdr_batch(self.world.time, np.arange(self.n), mdl.measured_pos(), mdl.vel,
+                                  self.world.heading(), mdl.yaw_rate)
+        for pub, data in zip(self._odom, rows):
+            pub.publish(data)
+
+    def _publish_fix(self) -> None:
+        lat, lon, alt = self.world.frame.enu_to_wgs84(self.world.model.measured_pos())
+        tn = int(round(self.world.time * 1e9))
+        for i, pub in enumerate(self._fix):
+            pub.publish(encode_navsatfix(tn, f"uav{i}/gps", float(lat[i]), float(lon[i]), float(alt[i])))
+
+    def _publish_status(self, force: bool = False) -> None:
+        mdl = self.world.model
+        if force:
+            self._next_status = self.world.time + self._status_every
+        modes, armed, landed = mdl.mode.tolist(), mdl.armed.tolist(), mdl.landed.tolist()
+        for i in range(self.n):
+            text = json.dumps({"mode": MODE_NAMES.get(modes[i], str(modes[i])), "armed": armed[i],
+                               "landed": landed[i], "link_ok": True}, separators=(",", ":"))
+            if force or text != self._last_status[i]:
+                self._last_status[i] = text
+                self._status[i].publish(String(data=text))
+
+    # --- commands ---------------------------------------------------------------------------
+    def _on_tx(self, sender: int, data: bytes) -> None:
+        from followme_nodes.executors import carrier_payload
+
+        try:
+            frame = carrier_payload(data)
+        except Exception:  # not even a carrier: nothing to put on the air
+            return
+        self.world.transmit(sender, frame)
+
+    def _on_setpoint(self, i: int, msg) -> None:
+        from followme_nodes.vehicle_io import setpoint_from_msg
+
+        try:
+            sp = setpoint_from_msg(msg)
+        except ValueError as exc:
+            self.get_logger().warning(f"uav{i}: bad setpoint ignored: {exc}")
+            return
+        mdl = self.world.model
+        if mdl.mode[i] == Mode.BRAKE and mdl.armed[i]:
+            mdl.set_mode(i, Mode.GUIDED)  # a new target after a hold resumes GUIDED, as the MAVLink bridge does
+        self.world.goto(i, sp)
+
+    def _on_arm(self, i: int, msg) -> None:
+        if msg.data:
+            self.world.arm(i)
+        else:
+            self.world.model.disarm(i)
+
+    def _on_takeoff(self, i: int, msg) -> None:
+        if self.world.model.armed[i]:
+            self.world.takeoff(i, float(msg.data))
+        else:  # arm and takeoff travel on different topics: take off once armed
+            self._pending_takeoff[i] = float(msg.data)
+
+    def _on_mode(self, i: int, msg) -> None:
+        name = msg.data.strip().upper()
+        w = self.world
+        if name == "BRAKE":
+            w.hold(i)
+        elif name == "RTL":
+            w.rtl(i)
+        elif name == "LAND":
+            w.land(i)
+        elif name in Mode.__members__:
+            w.model.set_mode(i, Mode[name])
+        else:
+            self.get_logger().warning(f"uav{i}: unknown mode {msg.data!r}")
+
+    def _on_master_state(self, msg) -> None:
+        if msg.data == "taking_off" and self.pilot_started_at is None:
+            self.pilot_started_at = self.world.time
+            self.world.start_pilot()
+            self.get_logger().info(f"pilot starts at {self.world.time:.1f} s")
+
+
+def _wall_clock():
+    from rclpy.clock import Clock, ClockType
+
+    return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def main(argv=None) -> int:
+    from followme_nodes.executors import node_main
+
+    return node_main(lambda **kw: SimNode(**kw), argv)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
