@@ -121,6 +121,10 @@ class World:
         idx = np.flatnonzero(self._sp_mask)
         if idx.size == 0:
             return
+        # a setpoint after a hold (BRAKE) resumes GUIDED, as a companion computer would
+        resume = idx[(self.model.mode[idx] != Mode.GUIDED) & self.model.armed[idx]]
+        if resume.size:
+            self.model.set_mode(resume, Mode.GUIDED)
         vel = self._sp_vel[idx]
         yaw = self._sp_yaw[idx]
         has_v = ~np.isnan(vel[:, 0])

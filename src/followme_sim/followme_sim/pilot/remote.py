@@ -138,9 +138,9 @@ def scripted_sticks(kind: str, duration_s: float = 180.0, rate_hz: float = 5.0
             if kind == "straight":
                 rows[k] = _pwm(pitch=0.8 if (s % 40.0) < 30.0 else 0.0)
             elif kind == "yaw_turns":
-                rows[k] = _pwm(pitch=0.6, yaw=0.5 if (s % 30.0) < 12.0 else 0.0)
+                rows[k] = _pwm(pitch=0.6, yaw=0.15 if (s % 30.0) < 6.0 else 0.0)  # ~160° turns
             elif kind == "figure_eight":
-                rows[k] = _pwm(pitch=0.6, yaw=0.45 if (s % 60.0) < 30.0 else -0.45)
+                rows[k] = _pwm(pitch=0.6, yaw=0.1 if (s % 56.0) < 28.0 else -0.1)  # one loop each way
             elif kind == "sudden_stop":
                 rows[k] = _pwm(pitch=1.0 if (s % 25.0) < 15.0 else 0.0)
             else:

@@ -1,0 +1,102 @@
+"""World pieces: radio medium statistics, collisions, the pilot remote and scripted pilots."""
+import numpy as np
+import pytest
+
+from followme_core.channel import ChannelModel, wifi_5ghz_loss
+from followme_sim.collisions import CollisionMonitor, close_pairs
+from followme_sim.mission import Mission
+from followme_sim.pilot.remote import StickPilot, TelemetryPilot, scripted_sticks
+from followme_sim.radio import RadioMedium
+from followme_sim.world import World
+
+
+def test_radio_loss_rate_matches_p_of_d():
+    n = 301
+    radio = RadioMedium(ChannelModel("wifi_5ghz", seed=11), n)
+    pos = np.zeros((n, 3))
+    pos[1:, 0] = 700.0
+    for t in range(60):
+        radio.send(0, b"x" * 54, pos, float(t))
+    rate = radio.stats.lost[1:].sum() / radio.stats.offered[1:].sum()
+    p = float(wifi_5ghz_loss(700.0))
+    assert rate == pytest.approx(p, abs=0.03)
+
+
+def test_radio_delivers_after_airtime_and_extra_latency():
+    radio = RadioMedium(ChannelModel("unrestricted", extra_latency_s=0.2), 3)
+    radio.send(0, b"abc", np.zeros((3, 3)), 10.0)
+    assert radio.deliver_due(10.1) == []
+    got = radio.deliver_due(10.3)
+    assert sorted(rx for rx, _, _ in got) == [1, 2] and all(tx == 0 for _, tx, _ in got)
+
+
+def test_collision_pairs_spatial_hash_matches_brute_force():
+    rng = np.random.default_rng(0)
+    p = np.column_stack([rng.uniform(0, 400, 500), rng.uniform(0, 400, 500), rng.uniform(0, 30, 500)])
+    a, b, dh, dv = close_pairs(p, 10.0, 20.0)
+    got = set(zip(a.tolist(), b.tolist()))
+    d = p[:, None] - p[None]
+    h = np.hypot(d[..., 0], d[..., 1])
+    v = np.abs(d[..., 2])
+    want = {(i, j) for i, j in zip(*np.nonzero((h < 10) & (v < 20))) if i < j}
+    assert got == want and len(want) > 10
+
+
+def test_collision_monitor_records_onsets_once():
+    mon = CollisionMonitor(10.0, 20.0)
+    far = np.array([[0, 0, 20.0], [50, 0, 20.0]])
+    near = np.array([[0, 0, 20.0], [5, 0, 20.0]])
+    assert mon.check(0.0, far) == []
+    assert len(mon.check(1.0, near)) == 1
+    assert mon.check(2.0, near) == []
+    mon.check(3.0, far)
+    assert len(mon.check(4.0, near)) == 1 and len(mon.events) == 2
+
+
+def test_stick_replay_holds_each_sample_until_the_next():
+    pilot = StickPilot(np.array([0.0, 0.2, 0.4]), np.array([[1500, 1500, 1000, 1500], [1600, 1500, 1000, 1500],
+                                                           [1700, 1500, 1000, 1500]], float))
+    assert pilot.sticks_at(-1.0)[0] == 1500
+    assert pilot.sticks_at(0.19)[0] == 1500 and pilot.sticks_at(0.2)[0] == 1600 and pilot.sticks_at(5.0)[0] == 1700
+
+
+def test_master_replaying_real_sticks_reproduces_the_real_flight_shape():
+    w = World(Mission(uavs=2, pilot="sticks"))
+    w.start_pilot()
+    trace_speed = []
+    for _ in range(int(120 / w.mission.dt_s)):
+        w.step()
+        trace_speed.append(np.hypot(*w.model.vel[0, :2]))
+    speed = np.asarray(trace_speed)
+    # the real pilot flew at ≤ 5.8 m/s, about 4.25 m/s on average once airborne; LOIT_SPEED 500
+    assert 4.0 < speed[int(40 / w.mission.dt_s):].mean() < 5.5
+    assert speed.max() < 6.5
+    assert 15.0 < w.model.pos[0, 2] < 25.0
+
+
+def test_telemetry_pilot_puts_the_master_on_the_recorded_track():
+    t = np.array([0.0, 10.0, 20.0])
+    enu = np.array([[0, 0, 0], [0, 50, 20], [50, 50, 20.0]])
+    pilot = TelemetryPilot(t, enu, np.array([0.0, 0.0, np.pi / 2]))
+    pos, vel, h, _ = pilot.state_at(15.0)
+    assert pos == pytest.approx([25.0, 50.0, 20.0]) and h == pytest.approx(np.pi / 4)
+
+
+@pytest.mark.parametrize("kind", ["straight", "yaw_turns", "figure_eight", "sudden_stop"])
+def test_scripted_pilots_fly(kind):
+    w = World(Mission(uavs=2, pilot=kind, duration_s=90.0))
+    w.start_pilot()
+    yaw0 = None
+    moved = 0.0
+    for k in range(int(60 / w.mission.dt_s)):
+        w.step()
+        moved = max(moved, float(np.hypot(*w.model.pos[0, :2])))
+        if k == int(10 / w.mission.dt_s):
+            yaw0 = float(w.model.yaw[0])
+    assert w.model.pos[0, 2] > 5.0
+    assert moved > 20.0
+    turned = abs((float(w.model.yaw[0]) - yaw0 + np.pi) % (2 * np.pi) - np.pi)
+    if kind in ("yaw_turns", "figure_eight"):
+        assert turned > 0.3 or np.ptp(w.model.yaw) > 0.3
+    with pytest.raises(ValueError):
+        scripted_sticks("loop_the_loop")
