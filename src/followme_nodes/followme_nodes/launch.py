@@ -168,8 +168,11 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         sim = SimNode(mission=mission, context=ctx, parameter_overrides=overrides(sim_over), **node_kw)
         nodes.append(sim)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
-                    "mission": mission.to_json(), "use_sim_time": True}
+                    "use_sim_time": True}
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), **node_kw)
+        from followme_sim.batch import mission_record
+
+        recorder.writer.write_mission(mission_record(mission, "ros"))
         nodes.append(recorder)
         mon_node = rclpy.create_node("followme_launch", context=ctx, **node_kw)
         nodes.append(mon_node)
@@ -195,9 +198,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         for nd in nodes:
             executor.add_node(nd)
 
-        pilot_len = float(sim.world.pilot.duration_s)
-        if mission.duration_s is not None:
-            pilot_len = min(pilot_len, float(mission.duration_s))
+        pilot_len = sim.pilot_length_s
         if progress:
             from tqdm import tqdm
 

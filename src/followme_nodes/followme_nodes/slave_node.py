@@ -147,7 +147,10 @@ class SlaveNode(Node):
     def _on_rx(self, data: bytes) -> None:
         try:
             msg = decode(carrier_payload(data))
-        except (DecodeError, ValueError, IndexError, TypeError):
+        except DecodeError:
+            self.dropped_frames += 1
+            return
+        except Exception:  # not even a valid carrier: still a counted drop, never a crash
             self.dropped_frames += 1
             return
         self._handle(Received(now=self._now(), msg=msg))

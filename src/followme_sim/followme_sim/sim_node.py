@@ -15,11 +15,12 @@ Per vehicle ``/uav{i}`` (i = 0 master, 1..N−1 slaves):
   ``protocol_rx`` (what the radio delivered to i);
 * sub ``setpoint``, ``cmd/arm``, ``cmd/takeoff``, ``cmd/land``, ``cmd/mode`` and ``protocol_tx``:
   every frame i transmits goes through ``World.transmit`` (loss and delay of the channel model for
-  the current positions) and comes out on the receivers' ``protocol_rx`` when due (checked after
+  the current positions; the master (0) broadcasts, a slave's uplink is addressed to the master) and
+  comes out on the receivers' ``protocol_rx`` when due (checked after
   every step).  Malformed frames are carried like any other: receivers count and drop them.
 
-Pilot: the master's pilot starts when ``/uav0/fm_state`` reaches ``taking_off``.  When the trace
-ends (or ``mission.duration_s`` of pilot time has passed) the sim switches the master's vehicle to
+Pilot: the master's pilot starts when ``/uav0/fm_state`` reaches ``taking_off``.  After
+``mission.duration_s`` of pilot time (default: the whole trace) the sim switches the master's vehicle to
 LAND — the pilot lands — and its ``vehicle_status`` mode LAND is what tells the master node to send
 Land (``land_on_vehicle_land``).  Also latched ``/followme/origin`` (NavSatFix of the mission origin).
 
@@ -87,6 +88,8 @@ class SimNode(Node):
         self._wall0 = time.monotonic()
         self._sim_wall0 = 0.0
         self.ticks = 0
+        self._to_master = np.array([0])
+        self.pilot_length_s = float(m.duration_s if m.duration_s is not None else self.world.pilot.duration_s)
 
         from nav_msgs.msg import Odometry
         from rosgraph_msgs.msg import Clock
@@ -173,7 +176,7 @@ class SimNode(Node):
                 self._rx[rx].publish(encode_uint8_multiarray(frame))
             if self.pilot_started_at is not None and self.pilot_ended_at is None:
                 flown = w.time - self.pilot_started_at
-                if w.pilot_finished() or (m.duration_s is not None and flown >= m.duration_s):
+                if flown >= self.pilot_length_s:
                     self.pilot_ended_at = w.time
                     w.land(0)  # the pilot lands the master: its LAND mode tells the master node
                     self.get_logger().info(f"pilot trace ended at {w.time:.1f} s: master lands")
@@ -229,7 +232,8 @@ class SimNode(Node):
             frame = carrier_payload(data)
         except Exception:  # not even a carrier: nothing to put on the air
             return
-        self.world.transmit(sender, frame)
+        # the master broadcasts; a slave's uplink is addressed to the master (as the batch engine does)
+        self.world.transmit(sender, frame, None if sender == 0 else self._to_master)
 
     def _on_setpoint(self, i: int, msg) -> None:
         from followme_nodes.vehicle_io import setpoint_from_msg
