@@ -26,6 +26,8 @@ $(PY):
 $(STAMP): requirements/constraints.txt requirements/requirements.txt $(addsuffix /setup.py,$(PACKAGES)) $(addsuffix /package.xml,$(PACKAGES)) | $(PY)
 	$(PIP) install --quiet -c requirements/constraints.txt -r requirements/requirements.txt
 	$(PIP) install --quiet --no-build-isolation --no-deps -c requirements/constraints.txt $(addprefix -e ,$(PACKAGES))
+	@# setup.cfg puts entry points in lib/<pkg>/ (where `ros2 run` looks); the CLI also goes on the venv's PATH
+	ln -sf ../lib/followme_nodes/followme $(VENV)/bin/followme
 	touch $@
 
 venv: $(STAMP)
