@@ -1,0 +1,295 @@
+"""The ROS side of the MAVLink bridge: the FollowMe vehicle interface for one autopilot.
+
+Two ways to run it:
+
+* per process: ``bridge --ros-args -p connection:=tcp:127.0.0.1:5760 -p uav_id:=1 ...`` (entry
+  point :func:`main`, node :class:`BridgeNode`);
+* in process (the launcher): ``MavlinkBridge(node, BridgeConfig(...), "tcp:127.0.0.1:5770")`` on any
+  rclpy Node (several bridges may share one node and executor; each uses absolute
+  ``/uav{id}/…`` topics), and ``bridge.close()`` when done.
+
+Topics (absolute, ``/uav{id}/``): publishes odom, fix, rc, vehicle_status; subscribes setpoint,
+cmd/arm, cmd/takeoff, cmd/land, cmd/mode, and ``/followme/origin`` (latched) when no origin
+parameter is given.  A setpoint's yaw is used when its quaternion is non-zero (an all-zero
+quaternion means "no yaw"); its velocity when ``velocities`` is non-empty.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from typing import Any, Callable, Optional, Union
+
+from followme_msgs_py import topics
+from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
+
+from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status, make_core
+from .connection import MavlinkLink
+
+def _status_qos():
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    # reliable + transient local offers to every kind of subscriber, and late joiners get the last one
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def yaw_of_quaternion(x: float, y: float, z: float, w: float) -> Optional[float]:
+    """ENU yaw of a quaternion, or None for the all-zero "no yaw" quaternion."""
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if n < 0.5 or not math.isfinite(n):
+        return None
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+class MavlinkBridge:
+    """One autopilot's bridge attached to an existing rclpy node.
+
+    Args:
+        node: any rclpy Node (its clock stamps the messages, its logger gets the log lines).
+        cfg: the bridge configuration.
+        link: a pymavlink URL (see :mod:`.connection`) or an open :class:`MavlinkLink`.
+        poll_period_s: how often the link is read and the state machine ticked.
+        clock: monotonic seconds for link supervision (default wall ``time.monotonic``; the
+            autopilot runs in real time whatever ROS time does).
+    """
+
+    def __init__(self, node: Any, cfg: BridgeConfig, link: Union[str, MavlinkLink], poll_period_s: float = 0.01,
+                 clock: Callable[[], float] = time.monotonic, source_system: int = 255) -> None:
+        from geometry_msgs.msg import Quaternion  # noqa: F401  (import check early)
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import Joy, NavSatFix
+        from std_msgs.msg import Bool, Empty, Float64, String
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        self.node = node
+        self.cfg = cfg
+        self.core = make_core(cfg)
+        self.clock = clock
+        self.link = link if isinstance(link, MavlinkLink) else MavlinkLink(link, source_system=source_system)
+        self._own_link = not isinstance(link, MavlinkLink)
+        self.last_status: Optional[dict] = None
+        uid = int(cfg.uav_id)
+        t = lambda name: topics.uav_topic(uid, name)  # noqa: E731
+        self._Odometry, self._NavSatFix, self._Joy, self._String = Odometry, NavSatFix, Joy, String
+        self.pub_odom = node.create_publisher(Odometry, t(topics.ODOM), STATE_QOS)
+        self.pub_fix = node.create_publisher(NavSatFix, t(topics.FIX), STATE_QOS)
+        self.pub_rc = node.create_publisher(Joy, t(topics.RC), STATE_QOS)
+        self.pub_status = node.create_publisher(String, t(topics.VEHICLE_STATUS), _status_qos())
+        self._subs = [
+            node.create_subscription(MultiDOFJointTrajectory, t(topics.SETPOINT), self._on_setpoint, SETPOINT_QOS),
+            node.create_subscription(Bool, t(topics.CMD_ARM), lambda m: self._run(self.core.arm, bool(m.data)),
+                                     COMMAND_QOS),
+            node.create_subscription(Float64, t(topics.CMD_TAKEOFF),
+                                     lambda m: self._run(self.core.takeoff, float(m.data)), COMMAND_QOS),
+            node.create_subscription(Empty, t(topics.CMD_LAND), lambda m: self._run(self.core.land), COMMAND_QOS),
+            node.create_subscription(String, t(topics.CMD_MODE), lambda m: self._run(self.core.set_mode, m.data),
+                                     COMMAND_QOS),
+        ]
+        if cfg.origin is None:
+            self._subs.append(node.create_subscription(NavSatFix, topics.ORIGIN, self._on_origin, ORIGIN_QOS))
+        self._timer = node.create_timer(poll_period_s, self.spin_once)
+        self._frame_id = "map"
+        self._child = f"uav{uid}/base_link"
+
+    # ------------------------------------------------------------------ plumbing
+    def _run(self, fn: Callable, *args: Any) -> None:
+        self._execute(fn(self.clock(), *args))
+
+    def spin_once(self) -> None:
+        """Read the link, feed the state machine, tick it, carry out the actions."""
+        now = self.clock()
+        actions = []
+        for msg in self.link.poll():
+            actions += self.core.handle(msg, now)
+        actions += self.core.tick(now)
+        self._execute(actions)
+
+    def _execute(self, actions: list) -> None:
+        for a in actions:
+            if isinstance(a, Send):
+                self.link.send(a.msg)
+            elif isinstance(a, Odom):
+                self._publish_odom(a)
+            elif isinstance(a, Fix):
+                self._publish_fix(a)
+            elif isinstance(a, Rc):
+                m = self._Joy()
+                m.header.stamp = self.node.get_clock().now().to_msg()
+                m.axes = [float(x) for x in a.axes]
+                m.buttons = [int(b) for b in a.buttons]
+                self.pub_rc.publish(m)
+            elif isinstance(a, Status):
+                self.last_status = a.fields
+                self.pub_status.publish(self._String(data=json.dumps(a.fields, sort_keys=True)))
+            elif isinstance(a, Log):
+                lg = self.node.get_logger()
+                {"debug": lg.debug, "info": lg.info, "warn": lg.warning, "error": lg.error}.get(a.level, lg.info)(
+                    a.text)
+
+    def _publish_odom(self, a: Odom) -> None:
+        m = self._Odometry()
+        m.header.stamp = self.node.get_clock().now().to_msg()
+        m.header.frame_id = self._frame_id
+        m.child_frame_id = self._child
+        p, v, q, w = a.pos_enu, a.vel_enu, a.quat_xyzw, a.ang_vel_flu
+        m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = p
+        (m.pose.pose.orientation.x, m.pose.pose.orientation.y, m.pose.pose.orientation.z,
+         m.pose.pose.orientation.w) = q
+        m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = v
+        m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z = w
+        self.pub_odom.publish(m)
+
+    def _publish_fix(self, a: Fix) -> None:
+        from sensor_msgs.msg import NavSatStatus
+        m = self._NavSatFix()
+        m.header.stamp = self.node.get_clock().now().to_msg()
+        m.header.frame_id = self._child
+        m.status.status = NavSatStatus.STATUS_FIX if a.ok else NavSatStatus.STATUS_NO_FIX
+        m.status.service = NavSatStatus.SERVICE_GPS
+        m.latitude, m.longitude, m.altitude = a.lat_deg, a.lon_deg, a.alt_m
+        m.position_covariance_type = self._NavSatFix.COVARIANCE_TYPE_UNKNOWN
+        self.pub_fix.publish(m)
+
+    def _on_setpoint(self, msg: Any) -> None:
+        if not msg.points or not msg.points[0].transforms:
+            self.core.stats["setpoints_invalid"] += 1
+            return
+        pt = msg.points[0]
+        tr = pt.transforms[0]
+        pos = (tr.translation.x, tr.translation.y, tr.translation.z)
+        r = tr.rotation
+        yaw = yaw_of_quaternion(r.x, r.y, r.z, r.w)
+        vel = None
+        if pt.velocities:
+            lv = pt.velocities[0].linear
+            vel = (lv.x, lv.y, lv.z)
+        self._run(self.core.setpoint, pos, vel, yaw)
+
+    def _on_origin(self, msg: Any) -> None:
+        if all(math.isfinite(x) for x in (msg.latitude, msg.longitude, msg.altitude)):
+            self._run(lambda now, *a: self.core.set_origin(*a), msg.latitude, msg.longitude, msg.altitude)
+
+    def close(self) -> None:
+        """Stop the timer, drop the subscriptions and publishers, close the link."""
+        try:
+            self.node.destroy_timer(self._timer)
+            for s in self._subs:
+                self.node.destroy_subscription(s)
+            for p in (self.pub_odom, self.pub_fix, self.pub_rc, self.pub_status):
+                self.node.destroy_publisher(p)
+        finally:
+            if self._own_link:
+                self.link.close()
+
+
+# ---------------------------------------------------------------------------------- parameters
+
+def _descriptor(text: str):
+    from rcl_interfaces.msg import ParameterDescriptor
+    return ParameterDescriptor(description=text)
+
+
+PARAMETERS: list[tuple[str, Any, str]] = [
+    ("connection", "tcp:127.0.0.1:5760", "pymavlink URL: udpin:[HOST]:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
+                                         "tcpin:[HOST]:PORT or a serial device /dev/ttyACM0:BAUD (host defaults "
+                                         "to 127.0.0.1)"),
+    ("uav_id", 1, "FollowMe UAV id: topics under /uav{id}/"),
+    ("target_system", 0, "autopilot MAVLink system id (SYSID_THISMAV); 0 = uav_id"),
+    ("target_component", 1, "autopilot component id (1); 0 = take it from the heartbeat"),
+    ("source_system", 255, "our MAVLink system id (255 is ArduPilot's default SYSID_MYGCS)"),
+    ("autopilot", "ardupilot", "ardupilot (Copter, GUIDED) or px4 (OFFBOARD)"),
+    ("heartbeat_timeout_s", 3.0, "no autopilot HEARTBEAT for this long: link_ok false (VehicleFault)"),
+    ("heartbeat_period_s", 1.0, "period of our own companion-computer HEARTBEAT, s"),
+    ("arm_retry_s", 2.0, "arming (and the mode request) is retried this often while pre-arm checks fail, s"),
+    ("arm_timeout_s", 60.0, "give up arming after this long, s"),
+    ("command_retry_s", 1.0, "an unacknowledged command is resent after this long, s"),
+    ("command_attempts", 5, "attempts per command"),
+    ("origin", [0.0], "mission origin [lat deg, lon deg, alt m]; leave [0.0] to take it from /followme/origin"),
+    ("home_alt_m", 0.0, "the vehicle's home height above the mission origin, m"),
+    ("setpoint_rate_hz", 10.0, "PX4: OFFBOARD setpoint stream rate, Hz (> 2)"),
+    ("poll_period_s", 0.01, "link poll period, s"),
+] + [(f"rate.{name.lower()}", hz, f"{name} stream rate requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz "
+                                  "(0 = leave the autopilot's own rate)")
+     for name, hz in DEFAULT_STREAMS.items()]
+
+
+def config_from_parameters(get: Callable[[str], Any]) -> tuple[BridgeConfig, str, float, int]:
+    """(config, connection URL, poll period, source system) from a parameter getter."""
+    uid = int(get("uav_id"))
+    origin = [float(x) for x in get("origin")]
+    rates = {name: float(get(f"rate.{name.lower()}")) for name in DEFAULT_STREAMS}
+    cfg = BridgeConfig(
+        uav_id=uid, target_system=int(get("target_system")) or uid, target_component=int(get("target_component")),
+        autopilot=str(get("autopilot")).strip().lower(),
+        stream_rates_hz={k: v for k, v in rates.items() if v > 0},
+        heartbeat_timeout_s=float(get("heartbeat_timeout_s")), heartbeat_period_s=float(get("heartbeat_period_s")),
+        arm_retry_s=float(get("arm_retry_s")), arm_timeout_s=float(get("arm_timeout_s")),
+        command_retry_s=float(get("command_retry_s")), command_attempts=int(get("command_attempts")),
+        origin=tuple(origin) if len(origin) == 3 else None, home_alt_m=float(get("home_alt_m")),
+        setpoint_rate_hz=float(get("setpoint_rate_hz")))
+    return cfg, str(get("connection")), float(get("poll_period_s")), int(get("source_system"))
+
+
+_NODE_CLASS: Any = None
+
+
+def _node_class():
+    global _NODE_CLASS
+    if _NODE_CLASS is not None:
+        return _NODE_CLASS
+    from rclpy.node import Node
+
+    class BridgeNode(Node):
+        """Per-process bridge node: declares the parameters (see :data:`PARAMETERS`) and runs one
+        :class:`MavlinkBridge`.  Takes the usual rclpy Node keyword arguments (``context``,
+        ``parameter_overrides``, ``namespace`` …)."""
+
+        def __init__(self, node_name: str = "mavlink_bridge", **kwargs: Any) -> None:
+            super().__init__(node_name, **kwargs)
+            for name, default, text in PARAMETERS:
+                self.declare_parameter(name, default, _descriptor(text))
+            cfg, url, period, src = config_from_parameters(lambda n: self.get_parameter(n).value)
+            self.get_logger().info(f"bridge uav{cfg.uav_id} ({cfg.autopilot}, system {cfg.target_system}) "
+                                   f"on {url}")
+            self.bridge = MavlinkBridge(self, cfg, url, poll_period_s=period, source_system=src)
+
+        def destroy_node(self) -> None:
+            try:
+                self.bridge.close()
+            finally:
+                super().destroy_node()
+
+    _NODE_CLASS = BridgeNode
+    return BridgeNode
+
+
+def __getattr__(name: str) -> Any:
+    if name == "BridgeNode":
+        return _node_class()
+    raise AttributeError(name)
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    from followme_nodes.env import ensure_localhost_discovery
+    ensure_localhost_discovery()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    rclpy.init(args=argv if argv is not None else sys.argv)
+    node = None
+    try:
+        node = _node_class()()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
