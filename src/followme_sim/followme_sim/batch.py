@@ -145,6 +145,8 @@ class BatchEngine:
         pilot_len = m.duration_s if m.duration_s is not None else w.pilot.duration_s
         hard_stop = pilot_len + 600.0
         next_watch = 0.0
+        next_telemetry = 0.0
+        telemetry_period = 1.0 / m.telemetry_hz if m.telemetry_hz else 0.0
         bar = _progress(progress, pilot_len)
         land_sent = False
         try:
@@ -155,7 +157,9 @@ class BatchEngine:
                     self.logs.append(f"{now:8.2f} stopped at the first collision")
                     break
                 self._deliver(now)
-                self._do(0, self.master.handle(self._vehicle_state(0, now)), now)
+                if now + 1e-9 >= next_telemetry:
+                    next_telemetry = now + telemetry_period
+                    self._do(0, self.master.handle(self._vehicle_state(0, now)), now)
                 if now >= next_watch:
                     next_watch = now + VEHICLE_STATE_PERIOD_S
                     for k, s in enumerate(self.slaves, start=1):

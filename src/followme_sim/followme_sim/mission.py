@@ -57,6 +57,7 @@ class Mission:
     radio_range_m: float = 800.0
     dt_s: float = 0.05
     record_rate_hz: float = 10.0
+    telemetry_hz: float | None = None
     collision_horizontal_m: float = 10.0
     collision_vertical_m: float = 20.0
     stop_on_collision: bool = False
@@ -100,6 +101,8 @@ class Mission:
             raise MissionError(f"unknown firmware '{self.firmware}' (choose {', '.join(FIRMWARES)})")
         if self.pilot not in PILOTS:
             raise MissionError(f"unknown pilot '{self.pilot}' (choose {', '.join(PILOTS)})")
+        if self.telemetry_hz is not None and not (math.isfinite(self.telemetry_hz) and self.telemetry_hz > 0):
+            raise MissionError(f"telemetry rate must be a positive number of Hz, got {self.telemetry_hz}")
         if self.extra_latency_s < 0 or self.gps_noise_m < 0:
             raise MissionError("extra latency and GPS noise must be ≥ 0")
         if self.start_layout not in ("formation", "grid"):

@@ -15,6 +15,7 @@ from numpy.typing import NDArray
 from followme_core.headings import compass_to_enu_yaw
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag import BagWriter
+from followme_msgs_py.bag.qos_yaml import dump_qos, qos_dict_from_profile
 from followme_msgs_py.bag.cdr import (encode_clock, encode_navsatfix, encode_setpoint, encode_string,
                                       encode_uint8_multiarray)
 
@@ -66,17 +67,19 @@ class FlightRecorder:
     def __post_init__(self) -> None:
         self.writer = BagWriter(str(self.path))
         w = self.writer
+        names = ("STATE_QOS", "ORIGIN_QOS", "PROTOCOL_QOS", "SETPOINT_QOS", "CLOCK_QOS")
+        q = {name: dump_qos([qos_dict_from_profile(getattr(qos, name))]) for name in names}
         self._odom = [topics.uav_topic(i, topics.ODOM) for i in range(self.n)]
         for i in range(self.n):
-            w.add_topic(self._odom[i], topics.TYPES[topics.ODOM], qos.STATE_QOS)
-            w.add_topic(topics.uav_topic(i, topics.FIX), topics.TYPES[topics.FIX], qos.STATE_QOS)
-            w.add_topic(topics.uav_topic(i, topics.FM_STATE), topics.TYPES[topics.FM_STATE], qos.ORIGIN_QOS)
-            w.add_topic(topics.uav_topic(i, topics.PROTOCOL_TX), topics.TYPES[topics.PROTOCOL_TX], qos.PROTOCOL_QOS)
-            w.add_topic(topics.uav_topic(i, topics.PROTOCOL_RX), topics.TYPES[topics.PROTOCOL_RX], qos.PROTOCOL_QOS)
+            w.add_topic(self._odom[i], topics.TYPES[topics.ODOM], q["STATE_QOS"])
+            w.add_topic(topics.uav_topic(i, topics.FIX), topics.TYPES[topics.FIX], q["STATE_QOS"])
+            w.add_topic(topics.uav_topic(i, topics.FM_STATE), topics.TYPES[topics.FM_STATE], q["ORIGIN_QOS"])
+            w.add_topic(topics.uav_topic(i, topics.PROTOCOL_TX), topics.TYPES[topics.PROTOCOL_TX], q["PROTOCOL_QOS"])
+            w.add_topic(topics.uav_topic(i, topics.PROTOCOL_RX), topics.TYPES[topics.PROTOCOL_RX], q["PROTOCOL_QOS"])
             if i:
-                w.add_topic(topics.uav_topic(i, topics.SETPOINT), topics.TYPES[topics.SETPOINT], qos.SETPOINT_QOS)
-        w.add_topic(topics.CLOCK, topics.TYPES[topics.CLOCK], qos.CLOCK_QOS)
-        w.add_topic(topics.ORIGIN, topics.TYPES[topics.ORIGIN], qos.ORIGIN_QOS)
+                w.add_topic(topics.uav_topic(i, topics.SETPOINT), topics.TYPES[topics.SETPOINT], q["SETPOINT_QOS"])
+        w.add_topic(topics.CLOCK, topics.TYPES[topics.CLOCK], q["CLOCK_QOS"])
+        w.add_topic(topics.ORIGIN, topics.TYPES[topics.ORIGIN], q["ORIGIN_QOS"])
 
     # --- continuous state ------------------------------------------------------------------
     def sample(self, t: float, pos: NDArray, vel: NDArray, heading: NDArray, yaw_rate: NDArray) -> None:

@@ -26,6 +26,9 @@ from .radio import RadioMedium
 from .vehicle import Mode, SwarmModel, load_profile
 
 
+COLLISION_CHECK_PERIOD_S = 0.1
+
+
 def ground_layout(n: int, spacing_m: float) -> NDArray[np.float64]:
     """Start positions (n, 3) ENU m: the master at the origin, the others on a square grid
     ``spacing_m`` apart south of it (behind the trace's north-west heading, clear of its path)."""
@@ -103,6 +106,7 @@ class World:
         self.radio = RadioMedium(m.channel(), n)
         self.collisions = CollisionMonitor(m.collision_horizontal_m, m.collision_vertical_m)
         self.pilot = make_pilot(m, self.frame)
+        self._next_collision_check = 0.0
         self._reset_pending()
 
     # --- time ------------------------------------------------------------------------------
@@ -148,6 +152,10 @@ class World:
         self.model.step()
         if isinstance(self.pilot, TelemetryPilot):
             self.pilot.apply(self.model, self.time)
+        if self.time + 1e-9 < self._next_collision_check:
+            return []
+        # 10 Hz is enough: at ≤ 15 m/s two UAVs close < 3 m between checks against a 10 m threshold
+        self._next_collision_check = self.time + COLLISION_CHECK_PERIOD_S
         airborne = ~self.model.landed
         return self.collisions.check(self.time, self.model.pos, airborne)
 

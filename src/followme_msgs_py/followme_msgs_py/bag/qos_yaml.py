@@ -18,6 +18,10 @@ from typing import Any
 
 import yaml
 
+# libyaml when present: the pure-Python emitter dominates writing a many-topic bag
+SafeDumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+SafeLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
 from .errors import BagError
 
 INFINITE = {"sec": 9223372036, "nsec": 854775807}
@@ -62,7 +66,7 @@ def qos_dict_from_profile(profile: Any) -> dict[str, Any]:
 
 def dump_qos(profiles: list[dict[str, Any]]) -> str:
     """YAML text of a list of profiles (the channel metadata value)."""
-    return yaml.safe_dump(profiles, default_flow_style=False, sort_keys=False)
+    return yaml.dump(profiles, Dumper=SafeDumper, default_flow_style=False, sort_keys=False)
 
 
 def default_qos_yaml() -> str:
@@ -73,7 +77,7 @@ def default_qos_yaml() -> str:
 def parse_qos_yaml(text: str) -> list[dict[str, Any]]:
     """Parse and validate an ``offered_qos_profiles`` string; raise BagError when malformed."""
     try:
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=SafeLoader)
     except yaml.YAMLError as exc:
         raise BagError(f"offered_qos_profiles is not YAML: {exc}".replace("\n", " ")) from None
     if not isinstance(data, list):

@@ -35,7 +35,7 @@ import zstandard
 from . import _records as R
 from .cdr import encode_odometry_batch, heading_to_quaternion
 from .errors import BagError
-from .qos_yaml import default_qos_yaml, dump_qos, parse_qos_yaml, qos_dict_from_profile
+from .qos_yaml import SafeDumper, SafeLoader, default_qos_yaml, dump_qos, parse_qos_yaml, qos_dict_from_profile
 from .schemas import get_message, message_definition, msgtype_of, normalize_type, type_hash
 
 LIBRARY = "followme_msgs_py.bag 0.1.0 (rosbag2_storage_mcap layout)"
@@ -439,7 +439,7 @@ class BagWriter:
         topics = [{
             "topic_metadata": {
                 "name": c.topic, "type": c.msgtype, "serialization_format": "cdr",
-                "offered_qos_profiles": yaml.safe_load(c.qos) or [], "type_description_hash": c.hash},
+                "offered_qos_profiles": yaml.load(c.qos, Loader=SafeLoader) or [], "type_description_hash": c.hash},
             "message_count": c.count} for c in self._channels.values()]
         return {
             "version": 9, "storage_identifier": "mcap",
@@ -460,7 +460,7 @@ class BagWriter:
                 return
             try:
                 self._flush_chunk()
-                meta_yaml = yaml.safe_dump(self._bag_metadata(), default_flow_style=False, sort_keys=False)
+                meta_yaml = yaml.dump(self._bag_metadata(), Dumper=SafeDumper, default_flow_style=False, sort_keys=False)
                 rec = R.metadata("rosbag2", {"serialized_metadata": meta_yaml, "ROS_DISTRO": ROS_DISTRO})
                 off = self._emit(rec)
                 self._metadata_index_recs.append(R.metadata_index(off, len(rec), "rosbag2"))

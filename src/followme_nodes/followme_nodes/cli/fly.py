@@ -32,6 +32,10 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--altitude", type=float, default=d.altitude_m, help="slaves' take-off altitude, m")
     g.add_argument("--speed", type=float, default=None, help="slaves' WPNAV_SPEED, m/s (default: firmware's)")
     g.add_argument("--dt", type=float, default=d.dt_s, help="simulation step, s (default %(default)s)")
+    g.add_argument("--telemetry-hz", type=float, default=None,
+                   help="rate at which the protocol reads vehicle state (ArduSim: 4 Hz; default every step)")
+    g.add_argument("--start-layout", choices=("formation", "grid"), default="formation",
+                   help="slaves start under their slots, or on a grid behind the master")
     g.add_argument("--gps-noise", type=float, default=d.gps_noise_m, help="GPS noise std, m")
     g.add_argument("--stop-on-collision", action="store_true", help="end the flight at the first collision")
 
@@ -43,7 +47,8 @@ def mission_from_args(args: argparse.Namespace) -> Mission:
                        extra_latency_s=args.extra_latency, seed=args.seed, duration_s=args.duration,
                        trace=str(pathlib.Path(args.trace).resolve()) if args.trace else None, pilot=args.pilot,
                        firmware=args.firmware, altitude_m=args.altitude, speed_mps=args.speed, dt_s=args.dt,
-                       gps_noise_m=args.gps_noise, stop_on_collision=args.stop_on_collision)
+                       gps_noise_m=args.gps_noise, stop_on_collision=args.stop_on_collision,
+                       telemetry_hz=args.telemetry_hz, start_layout=args.start_layout)
     except MissionError as exc:
         raise UserError(str(exc)) from None
 
