@@ -149,7 +149,10 @@ def load_flight(path: str | os.PathLike[str]) -> FlightTracks:
     try:
         reader = BagReader(p)
     except BagError as exc:
-        raise AnalysisError(str(exc)) from None
+        msg = str(exc)
+        if "truncated" in msg:
+            msg = msg.split("; run ")[0] + f"; repair it with: followme bag recover {p} FIXED.mcap"
+        raise AnalysisError(msg) from None
     try:
         return _load(reader, p)
     except BagError as exc:
