@@ -3,9 +3,10 @@
 Messages go out as the recorded CDR bytes (``Publisher.publish(bytes)`` publishes a serialized
 message), on publishers of the recorded types, with the recorded offered QoS (reliability,
 durability, history/depth; the first offered profile of each topic).  ``/clock``
-(rosgraph_msgs/Clock) is published from the bag's log time, every ``clock_period_s`` of bag
-time and right before each message, so nodes with ``use_sim_time`` follow the replay; a
-recorded ``/clock`` topic is then not republished.
+(rosgraph_msgs/Clock) is published from the bag's log time every ``clock_period_s`` of bag
+time (as ``ros2 bag play --clock``: a message never goes out before the clock tick at or before
+its log time), so nodes with ``use_sim_time`` follow the replay; a recorded ``/clock`` topic is
+then not republished.
 
 Timing: message with log time t goes out at wall time ``w0 + (t - t_first) / rate``, where
 ``t_first`` is the replay's first instant (bag start + ``start_s``).  ``loop`` restarts from
@@ -70,7 +71,9 @@ def select_topics(available: Sequence[str], patterns: Sequence[str] | None) -> l
             raise ReplayError(f"--topics {pat!r} is neither a topic of the bag nor a valid regex: {exc}") from None
         hits = [t for t in available if rx.fullmatch(t)]
         if not hits:
-            raise ReplayError(f"no topic of the bag matches {pat!r} (topics: {', '.join(sorted(available))})")
+            names = sorted(available)
+            shown = ", ".join(names[:8]) + (f", ... ({len(names)} in all)" if len(names) > 8 else "")
+            raise ReplayError(f"no topic of the bag matches {pat!r} (topics: {shown})")
         out.update(hits)
     return sorted(out)
 
@@ -189,9 +192,6 @@ def replay(path: str, node: Any, options: ReplayOptions | None = None, stop: thr
                     break
                 if not wait_until(t_ns):
                     break
-                if clock_pub is not None:  # the clock never lags the message it precedes
-                    clock_pub.publish(encode_clock(t_ns))
-                    stats.clock_messages += 1
                 pubs[tp].publish(bytes(data))
                 stats.messages += 1
                 stats.per_topic[tp] += 1
