@@ -1,7 +1,7 @@
 """Load a FollowMe bag into synchronised tracks.
 
 * Odometry of ``/uav{id}/odom`` through ``BagReader.odometry_arrays`` (the vectorised path).
-* Time base: each Odometry's header stamp when the stamps are usable (positive, non-decreasing),
+* Time base: each Odometry's header stamp when the stamps are usable (≥ 0, non-decreasing, not constant),
   else its log time.  Events that only have a log time (``fm_state`` changes, protocol carriers)
   are mapped onto the stamp time line through the master's (log time → stamp) pairs, so a
   recorder that logs in wall time while the simulation runs faster than real time still lines up.
@@ -86,7 +86,7 @@ class FlightTracks:
 
 def _stamps_usable(o) -> bool:
     s = o.stamp_ns
-    return len(s) > 1 and bool(np.all(s > 0)) and bool(np.all(np.diff(s) >= 0)) and s[-1] > s[0]
+    return len(s) > 1 and bool(np.all(s >= 0)) and bool(np.all(np.diff(s) >= 0)) and s[-1] > s[0]
 
 
 def _dedupe(t: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
