@@ -100,3 +100,20 @@ def test_scripted_pilots_fly(kind):
         assert turned > 0.3 or np.ptp(w.model.yaw) > 0.3
     with pytest.raises(ValueError):
         scripted_sticks("loop_the_loop")
+
+
+def test_master_on_real_sticks_stays_on_the_real_gps_path_for_two_minutes():
+    """The paper's MasterRemote, open loop: with LOIT_SPEED 500 real ArduCopter 4.7 SITL stays
+    within 3.8 m (mean) of the real GPS path over the first 120 s; we allow 6 m for our model."""
+    import importlib.util
+    import pathlib
+
+    spec = importlib.util.spec_from_file_location(
+        "pilot_fidelity", pathlib.Path(__file__).resolve().parents[2] / "bench" / "pilot_fidelity.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    r = mod.fidelity(500.0, dt_s=0.05, until_s=120.0)
+    assert r["path_error_m"]["mean"] < 6.0
+    assert r["altitude_error_m"]["mean"] < 3.0
+    assert abs(r["distance_m"]["sim"] - r["distance_m"]["real"]) < 0.1 * r["distance_m"]["real"]
+    assert r["speed_mps"]["correlation"] > 0.9

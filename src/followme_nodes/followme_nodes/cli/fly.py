@@ -75,7 +75,7 @@ def load_mission_from_bag(path: str) -> Mission:
     from followme_msgs_py.bag import BagReader
 
     with BagReader(path) as reader:
-        data = reader.mission()
+        data = reader.mission
     return Mission.from_dict(data.get("mission", data))
 
 
