@@ -109,7 +109,7 @@ def test_master_on_real_sticks_stays_on_the_real_gps_path_for_two_minutes():
     import pathlib
 
     spec = importlib.util.spec_from_file_location(
-        "pilot_fidelity", pathlib.Path(__file__).resolve().parents[2] / "bench" / "pilot_fidelity.py")
+        "pilot_fidelity", pathlib.Path(__file__).resolve().parents[2] / "bench" / "bench_pilot_fidelity.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     r = mod.fidelity(500.0, dt_s=0.05, until_s=120.0)

@@ -4,7 +4,7 @@ Flies vehicle 0 in LOITER from the shipped trace's RC rows (open loop, as ArduSi
 compares it with the trace's own GPS telemetry: horizontal path error at the GPS sample times,
 altitude error, speed profile and distance flown.  Writes bench/results/pilot_fidelity.json.
 
-    .venv/bin/python bench/pilot_fidelity.py
+    .venv/bin/python bench/bench_pilot_fidelity.py
 """
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def main() -> None:
     runs = [fidelity(500.0, until_s=120.0), fidelity(500.0), fidelity(1250.0)]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps({"machine": {"python": platform.python_version(), "node": platform.machine()},
-                               "command": "python bench/pilot_fidelity.py", "wall_s": round(time.perf_counter() - t0, 1),
+                               "command": "python bench/bench_pilot_fidelity.py", "wall_s": round(time.perf_counter() - t0, 1),
                                "runs": runs}, indent=2))
     print(OUT.read_text())
 
