@@ -55,7 +55,7 @@ class Mission:
     follow_altitude_m: float = 10.0
     extra_latency_s: float = 0.0
     radio_range_m: float = 800.0
-    dt_s: float = 0.05
+    dt_s: float = 0.02  # the vehicle model's calibration step (50 Hz, as the SITL recordings); 0.05 drifts 4-20 %
     record_rate_hz: float = 10.0
     telemetry_hz: float | None = None
     collision_horizontal_m: float = 10.0
