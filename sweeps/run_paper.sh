@@ -1,11 +1,18 @@
 #!/usr/bin/env bash
-# The paper-reproduction campaign: paper controller first, then predictive; resumable (re-run it).
+# The paper-reproduction campaign into sweeps/paper/ (resumable: re-run it and finished runs are skipped).
+# Pass 1: the paper's follower (equation 1) on both firmware profiles, every experiment.
+# Pass 2: our predictive follower: Tables 1 and 2 on both profiles, the figures on arducopter-4.7 only
+#         (3.5's position controller has no velocity feed-forward, so half of the law is ignored there).
 set -e
 cd "$(dirname "$0")/.."
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 JOBS=${JOBS:-2}
-for ctl in paper predictive; do
-  for g in table1 table2 fig12 fig14 fig15; do
-    .venv/bin/followme sweep sweeps/$g.yaml --controller $ctl --jobs "$JOBS" --no-progress
-  done
+for g in table1 table2 fig12 fig14 fig15; do
+  .venv/bin/followme sweep sweeps/$g.yaml --controller paper --jobs "$JOBS" --no-progress
+done
+for g in table1 table2; do
+  .venv/bin/followme sweep sweeps/$g.yaml --controller predictive --jobs "$JOBS" --no-progress
+done
+for g in fig12 fig14 fig15; do
+  .venv/bin/followme sweep sweeps/$g.yaml --controller predictive --firmware arducopter-4.7 --jobs "$JOBS" --no-progress
 done
