@@ -18,10 +18,12 @@ Structure (per step, all vehicles at once, no per-vehicle Python loop):
 """
 from __future__ import annotations
 
+import os
 from typing import Mapping, Optional, Sequence, Union
 
 import numpy as np
 
+from . import kernels as K
 from .modes import Mode
 from .noise import GpsNoise, Wind
 from .params import FirmwareProfile, load_profile
@@ -35,6 +37,25 @@ _GUIDED = int(Mode.GUIDED)
 
 # planner group ids
 _G_NONE, _G_GUIDED, _G_TAKEOFF, _G_LOITER, _G_BRAKE, _G_LAND, _G_RTL = range(7)
+
+
+BACKENDS = ("auto", "numpy", "numba")
+
+# column views of the packed state (kernels.py layout): (attribute, first column, width)
+_F_VIEWS = (("pos", K.POS, 3), ("vel", K.VEL, 3), ("yaw", K.YAW, 1), ("yaw_rate", K.YAW_RATE, 1),
+            ("ground_z", K.GROUND_Z, 1), ("home", K.HOME, 3), ("_acc_thr", K.ACC_THR, 2),
+            ("_acc_f", K.ACC_F, 2), ("_vi", K.VI, 2), ("_lim", K.LIM, 2), ("pd", K.PD, 2),
+            ("vd", K.VD, 2), ("ad", K.AD, 2), ("zd", K.ZD, 1), ("vzd", K.VZD, 1), ("tgt", K.TGT, 3),
+            ("tgt_v", K.TGT_V, 3), ("tgt_t", K.TGT_T, 1), ("tgt_yaw", K.TGT_YAW, 1),
+            ("_org", K.ORG, 2), ("_u", K.U, 2), ("_L", K.LEN, 1), ("_tdes", K.TDES, 1),
+            ("_lspd", K.LSPD, 1), ("_wp_upd", K.WP_UPD, 1), ("rc", K.RC, 4),
+            ("_pred_acc", K.PRED_ACC, 2), ("_brk_acc", K.BRK_ACC, 1), ("_brk_t", K.BRK_T, 1),
+            ("_noise", K.NOISE, 3), ("_gps_x", K.GPS_X, 3), ("_wind_mean", K.WIND_MEAN, 3),
+            ("_gust_x", K.GUST_X, 2), ("_w", K.WIND, 3))
+_B_VIEWS = (("armed", K.ARMED), ("landed", K.LANDED), ("has_yaw", K.HAS_YAW))
+_I_VIEWS = (("mode", K.MODE), ("sub", K.SUB))
+_VIEW_NAMES = frozenset([v[0] for v in _F_VIEWS] + [v[0] for v in _B_VIEWS] + [v[0] for v in _I_VIEWS])
+_R_CHUNK = 32768          # random draws buffered per kernel call: steps * n <= this
 
 
 def _pos_part(v: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -64,6 +85,16 @@ class SwarmModel:
         wind_enu_mps: constant wind ``(3,)`` or ``(n, 3)`` ENU m/s (direction the air moves to).
         params_override: ArduCopter parameters (firmware units) to override.
         wind_gust_std_mps, wind_gust_tau_s: horizontal gust std and correlation time.
+        backend: ``"numba"`` (compiled per-step kernel, ``kernels.py``), ``"numpy"`` (the
+            vectorised reference implementation) or ``"auto"`` (default: numba if it
+            imports; the environment variable ``FOLLOWME_VEHICLE_BACKEND`` = numpy/numba
+            overrides ``"auto"``).  Both give the same trajectories (to ~1e-12 m).
+
+    The state arrays (``pos``, ``vel``, ``yaw``, ``yaw_rate``, ``armed``, ``landed``,
+    ``mode``, ...) are plain writable numpy arrays (column views of packed
+    per-vehicle arrays); writes into them between steps are used by the next step.
+    Assigning a new array to one of them copies the values in.  The firmware
+    constants are read once, at construction.
     """
 
     def __init__(self, n: int, profile: Optional[FirmwareProfile] = None, dt: float = 0.02,
@@ -71,7 +102,8 @@ class SwarmModel:
                  initial_yaw: Optional[np.ndarray] = None, gps_noise_std_m: float = 0.0,
                  wind_enu_mps: Optional[np.ndarray] = None,
                  params_override: Optional[Mapping[str, float]] = None,
-                 wind_gust_std_mps: float = 0.0, wind_gust_tau_s: float = 5.0) -> None:
+                 wind_gust_std_mps: float = 0.0, wind_gust_tau_s: float = 5.0,
+                 backend: str = "auto") -> None:
         self.n = int(n)
         self.dt = float(dt)
         prof = profile if profile is not None else load_profile()
@@ -81,55 +113,148 @@ class SwarmModel:
         self._load_constants()
 
         n = self.n
-        self.pos = np.zeros((n, 3)) if initial_positions is None else np.array(initial_positions, float).reshape(n, 3)
-        self.vel = np.zeros((n, 3))
-        self.yaw = np.zeros(n) if initial_yaw is None else np.array(initial_yaw, float).reshape(n) % (2 * np.pi)
-        self.yaw_rate = np.zeros(n)
-        self.ground_z = np.zeros(n)
-        self.home = self.pos.copy()
+        # Packed per-vehicle state (layout in kernels.py): the public and private arrays
+        # below are column views of F (float64), B (bool) and I (int64), so that the
+        # compiled kernel gets three arrays and callers' in-place writes are seen by it.
+        self._F = np.zeros((n, K.NF))
+        self._B = np.zeros((n, K.NB), bool)
+        self._I = np.zeros((n, K.NI), np.int64)
+        F, B, I = self._F, self._B, self._I
+        for name, col, w in _F_VIEWS:
+            object.__setattr__(self, name, F[:, col:col + w] if w > 1 else F[:, col])
+        for name, col in _B_VIEWS:
+            object.__setattr__(self, name, B[:, col])
+        for name, col in _I_VIEWS:
+            object.__setattr__(self, name, I[:, col])
+        if initial_positions is not None:
+            self.pos[:] = np.array(initial_positions, float).reshape(n, 3)
+        if initial_yaw is not None:
+            self.yaw[:] = np.array(initial_yaw, float).reshape(n) % (2 * np.pi)
+        self.home[:] = self.pos
         air = self.pos[:, 2] > 0.5
-        self.armed = air.copy()
-        self.landed = ~air
-        self.mode = np.where(air, int(Mode.GUIDED), int(Mode.STABILIZE)).astype(np.int64)
+        self.armed[:] = air
+        self.landed[:] = ~air
+        self.mode[:] = np.where(air, int(Mode.GUIDED), int(Mode.STABILIZE))
 
-        self._acc_thr = np.zeros((n, 2))   # horizontal thrust acceleration (tilt), ENU m/s^2
-        self._acc_f = np.zeros((n, 2))     # filtered acceleration command (3.5 PSC)
-        self._vi = np.zeros((n, 2))        # velocity-loop integrator, m/s^2
-        self._lim = np.zeros((n, 2))       # unit direction of lean saturation (0 if none)
+        # _acc_thr: horizontal thrust acceleration (tilt), ENU m/s^2; _acc_f: filtered
+        # acceleration command (3.5 PSC); _vi: velocity-loop integrator, m/s^2; _lim: unit
+        # direction of lean saturation (0 if none)
         self._any_lim = False
         self._lim_was = False
-        self.pd = self.pos[:, :2].copy()   # desired (kinematic) position/velocity/accel, ENU
-        self.vd = np.zeros((n, 2))
-        self.ad = np.zeros((n, 2))
-        self.zd = self.pos[:, 2].copy()
-        self.vzd = np.zeros(n)
-        self.tgt = self.pos.copy()         # GUIDED target ENU m
-        self.tgt_v = np.zeros((n, 3))
-        self.tgt_t = np.zeros(n)
-        self.tgt_yaw = self.yaw.copy()
-        self.has_yaw = np.zeros(n, bool)
-        self.sub = np.zeros(n, np.int64)   # GUIDED sub-mode: 0 position, 1 takeoff
+        # desired (kinematic) position/velocity/accel pd, vd, ad, zd, vzd; GUIDED target tgt,
+        # tgt_v, tgt_t, tgt_yaw, has_yaw; sub: GUIDED sub-mode (0 position, 1 takeoff)
+        self.pd[:] = self.pos[:, :2]
+        self.zd[:] = self.pos[:, 2]
+        self.tgt[:] = self.pos
+        self.tgt_yaw[:] = self.yaw
         # 3.5 AC_WPNav leg state
-        self._org = self.pos[:, :2].copy()
-        self._u = np.zeros((n, 2))
-        self._L = np.zeros(n)
-        self._tdes = np.zeros(n)
-        self._lspd = np.zeros(n)
-        self._wp_upd = np.full(n, -1e9)
-        # LOITER state
-        self.rc = np.full((n, 4), 1500.0)
-        self.rc[:, 2] = 1500.0
-        self._pred_acc = np.zeros((n, 2))
-        self._brk_acc = np.zeros(n)
-        self._brk_t = np.zeros(n)
-        # noise and wind
+        self._org[:] = self.pos[:, :2]
+        self._wp_upd[:] = -1e9
+        # LOITER state: RC override PWM (roll, pitch, throttle, yaw)
+        self.rc[:] = 1500.0
+        # noise and wind: the Gauss-Markov states live in F too
         self._gps = GpsNoise(n, gps_noise_std_m, self._rng)
         self._gps_on = gps_noise_std_m > 0
-        self._noise = np.zeros((n, 3))
         self._wind = Wind(n, wind_enu_mps, wind_gust_std_mps, wind_gust_tau_s, self._rng)
-        self._w = np.zeros((n, 3))
+        self._gps_x[:] = self._gps.proc.x
+        self._gps.proc.x = self._gps_x
+        self._wind_mean[:] = self._wind.mean
+        self._wind.mean = self._wind_mean
+        self._gust_x[:] = self._wind.gust.x
+        self._wind.gust.x = self._gust_x
         self._dirty = True
         self._groups: dict = {}
+        self._snap_B = None
+        self._snap_I = None
+        self._init_backend(backend)
+
+    def __setattr__(self, name, value) -> None:
+        # the state arrays are views into the packed arrays the kernel reads: assigning
+        # a new array copies it in instead of detaching the attribute from the kernel
+        if name in _VIEW_NAMES:
+            cur = self.__dict__.get(name)
+            if cur is not None:
+                if value is not cur:
+                    cur[...] = value
+                return
+        object.__setattr__(self, name, value)
+
+    # ------------------------------------------------------------------ backend
+    def _init_backend(self, backend: str) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, not {backend!r}")
+        if backend == "auto":
+            env = os.environ.get("FOLLOWME_VEHICLE_BACKEND", "").strip().lower()
+            backend = env if env in ("numpy", "numba") else ("numba" if K.AVAILABLE else "numpy")
+        if backend == "numba" and not K.AVAILABLE:
+            raise ImportError("backend='numba' needs numba (pip install numba)")
+        self.backend = backend
+        self._kern = K.step_kernel if backend == "numba" else None
+        self._P = self._kernel_params()
+        self._S = np.zeros(K.NS)
+        self._gust_on = self._wind.active and self._wind.gust.std > 0
+        self._random = bool(self._gps_on or self._gust_on)
+        self._R0 = np.zeros((1, 1, 5))
+        self._R_steps = max(1, _R_CHUNK // max(self.n, 1))
+        self._R = np.zeros((self._R_steps, self.n, 5)) if self._random and self._kern is not None else self._R0
+
+    def _kernel_params(self) -> np.ndarray:
+        """The constants vector ``P`` of kernels.py, computed with the same float operations as
+        the numpy backend (so both backends use bit-identical constants)."""
+        P = np.zeros(K.NP)
+        p = self.profile.p
+        P[K.P_DT] = self.dt
+        for idx, name in ((K.P_V_MAX, "v_max"), (K.P_A_MAX, "a_max"), (K.P_JERK, "jerk"),
+                          (K.P_V_UP, "v_up"), (K.P_V_DN, "v_dn"), (K.P_A_Z, "a_z"),
+                          (K.P_KP_POS, "kp_pos"), (K.P_KP_VEL, "kp_vel"), (K.P_KI_VEL, "ki_vel"),
+                          (K.P_I_MAX, "i_max"), (K.P_KP_Z, "kp_z"), (K.P_A_LEAN, "a_lean"),
+                          (K.P_LOIT_SPEED, "loit_speed"), (K.P_LOIT_ACC, "loit_acc"),
+                          (K.P_BRK_ACC, "brk_acc"), (K.P_BRK_JERK, "brk_jerk"),
+                          (K.P_BRK_DELAY, "brk_delay"), (K.P_LOIT_ANG, "loit_ang"),
+                          (K.P_PILOT_YRATE, "pilot_yrate"), (K.P_LAND_SPEED, "land_speed"),
+                          (K.P_LAND_SPEED_HIGH, "land_speed_high"), (K.P_LAND_ALT_LOW, "land_alt_low"),
+                          (K.P_YAW_SLEW, "yaw_slew"), (K.P_YAW_ACC, "yaw_acc"), (K.P_YAW_P, "yaw_p"),
+                          (K.P_GUID_TIMEOUT, "guid_timeout"), (K.P_WP_YAW, "wp_yaw"),
+                          (K.P_RTL_ALT, "rtl_alt"), (K.P_C1, "c1"), (K.P_C2, "c2"),
+                          (K.P_ATT_ALPHA, "att_alpha"), (K.P_Z_ALPHA, "z_alpha"),
+                          (K.P_TC_ALPHA, "tc_alpha"), (K.P_ACCF_ALPHA, "accf_alpha"),
+                          (K.P_LEASH, "leash"), (K.P_SLOW_DIST, "slow_dist")):
+            P[idx] = getattr(self, name)
+        P[K.P_WPNAV35] = 1.0 if self.wpnav35 else 0.0
+        P[K.P_LEASH2] = self.leash ** 2
+        P[K.P_LOIT_DRAG] = GRAVITY * np.tan(self.loit_ang)
+        P[K.P_VT_LO] = -max(self.v_dn, self.land_speed_high) - 1.0
+        P[K.P_VT_HI] = self.v_up + 1.0
+        for ch, (ia, idup, ib, iddn) in ((1, (K.P_RC1_A, K.P_RC1_DUP, K.P_RC1_B, K.P_RC1_DDN)),
+                                         (2, (K.P_RC2_A, K.P_RC2_DUP, K.P_RC2_B, K.P_RC2_DDN)),
+                                         (4, (K.P_RC4_A, K.P_RC4_DUP, K.P_RC4_B, K.P_RC4_DDN))):
+            lo, trim, hi, dz = (p(f"RC{ch}_MIN"), p(f"RC{ch}_TRIM"), p(f"RC{ch}_MAX"), p(f"RC{ch}_DZ"))
+            P[ia] = trim + dz
+            P[idup] = max(hi - (trim + dz), 1.0)
+            P[ib] = trim - dz
+            P[iddn] = max((trim - dz) - lo, 1.0)
+        lo, hi, dz3 = p("RC3_MIN"), p("RC3_MAX"), p("RC3_DZ")
+        P[K.P_RC3_A] = lo + dz3
+        P[K.P_RC3_D] = max(hi - (lo + dz3), 1.0)
+        up = p("PILOT_SPEED_UP") / 100.0
+        P[K.P_CL_UP] = up
+        P[K.P_CL_DN] = p("PILOT_SPEED_DN") / 100.0 or up
+        dz = p("THR_DZ") / 1000.0
+        P[K.P_CL_HI_A] = 0.5 + dz
+        P[K.P_CL_HI_D] = 1.0 - (0.5 + dz)
+        P[K.P_CL_LO_A] = 0.5 - dz
+        gm = self._gps.proc
+        P[K.P_GPS_ON] = 1.0 if self._gps_on else 0.0
+        phi = np.exp(-self.dt / gm.tau)
+        P[K.P_GPS_PHI] = phi
+        P[K.P_GPS_C] = gm.std * np.sqrt(1.0 - phi * phi)
+        gu = self._wind.gust
+        P[K.P_WIND_ON] = 1.0 if self._wind.active else 0.0
+        P[K.P_GUST_ON] = 1.0 if (self._wind.active and gu.std > 0) else 0.0
+        phi = np.exp(-self.dt / gu.tau)
+        P[K.P_GUST_PHI] = phi
+        P[K.P_GUST_C] = gu.std * np.sqrt(1.0 - phi * phi)
+        return P
 
     # ------------------------------------------------------------------ constants
     def _load_constants(self) -> None:
@@ -462,21 +587,54 @@ class SwarmModel:
         self._falling = sel(~self.armed & ~self.landed)
         self._any_vel = True
         self._dirty = False
+        self._snap_B = self._B[:, :2].copy()
+        self._snap_I = self._I.copy()
 
     # ------------------------------------------------------------------ step
     def step(self, k: int = 1) -> None:
         """Advance ``k`` fixed steps of ``dt`` seconds."""
-        for _ in range(int(k)):
-            self._step_once()
+        k = int(k)
+        kern = self._kern
+        if kern is None:
+            for _ in range(k):
+                self._step_once()
+        elif not self._random:
+            self.time = kern(k, self.time, self._F, self._B, self._I, self._P, self._S, self._R0)
+        else:
+            while k > 0:
+                kk = min(k, self._R_steps)
+                self.time = kern(kk, self.time, self._F, self._B, self._I, self._P, self._S, self._draw(kk))
+                k -= kk
+
+    def _draw(self, k: int) -> np.ndarray:
+        """Standard normal draws for ``k`` steps, ``(k, n, 5)``, in the numpy backend's order
+        (per step: GPS ``(n, 3)`` then gusts ``(n, 2)``)."""
+        R = self._R[:k]
+        n, rng = self.n, self._rng
+        if self._gps_on and self._gust_on:
+            for s in range(k):
+                R[s, :, :3] = rng.standard_normal((n, 3))
+                R[s, :, 3:] = rng.standard_normal((n, 2))
+        elif self._gps_on:
+            R[:, :, :3] = rng.standard_normal((k, n, 3))
+        else:
+            R[:, :, 3:] = rng.standard_normal((k, n, 2))
+        return R
+
+    def _flags_changed(self) -> bool:
+        """Did armed/landed/mode/sub change since the groups were built (e.g. a caller wrote
+        ``landed[i] = False`` for a LOITER take-off)?"""
+        return not (np.array_equal(self._B[:, :2], self._snap_B) and np.array_equal(self._I, self._snap_I))
 
     def _step_once(self) -> None:
-        if self._dirty:
+        """One step of the numpy reference backend."""
+        if self._dirty or self._flags_changed():
             self._regroup()
         dt = self.dt
         if self._gps_on:
-            self._noise = self._gps.step(dt)
+            self._noise[:] = self._gps.step(dt)
         if self._wind.active:
-            self._w = self._wind.step(dt)
+            self._w[:] = self._wind.step(dt)
         G = self._groups
         est_xy = self.pos[:, :2] + self._noise[:, :2] if self._gps_on else self.pos[:, :2]
         vz_cmd = None
