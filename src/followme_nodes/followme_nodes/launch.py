@@ -233,7 +233,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                 done.set_result(reason)
 
         mon_node.create_timer(0.1, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        executor.spin_until_future_complete(done)
+        executor.spin_until_future_complete(done, timeout_sec=None if wall_timeout_s is None else wall_timeout_s + 30)
+        if not done.done():
+            state["reason"] = "executor stopped without reaching the end"
         if state["reason"] != "all slaves landed":
             notes.append(f"ended early: {state['reason']}")
         # let the last fm_state / counters arrive

@@ -120,8 +120,9 @@ class SimNode(Node):
             self.create_subscription(String, f"{u}/{topics.CMD_MODE}", lambda msg, i=i: self._on_mode(i, msg),
                                      qos.COMMAND_QOS)
         self.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), self._on_master_state, qos.ORIGIN_QOS)
-        period = 0.0 if self.rtf <= 0 else min(self.tick_s / self.rtf, 0.02)
-        self._timer = self.create_timer(period, self._on_timer, clock=_wall_clock())
+        # A zero-period wall timer in both modes: every message already queued is handled between two
+        # calls.  (Finite-period timers next to many sim-time timers stalled the EventsExecutor here.)
+        self._timer = self.create_timer(0.0, self._on_timer, clock=_wall_clock())
         self._publish_clock()
 
     # --- stepping ---------------------------------------------------------------------------
@@ -142,6 +143,7 @@ class SimNode(Node):
             return
         if not self.started:
             if not self._ready_to_start():
+                time.sleep(0.001)
                 if time.monotonic() - self._sim_wall0 > 0.2:
                     self._sim_wall0 = time.monotonic()
                     self._publish_clock()
@@ -154,6 +156,9 @@ class SimNode(Node):
             self.tick()
             return
         target = self.rtf * (time.monotonic() - self._sim_wall0)
+        if self.world.time + self.tick_s > target + 1e-9:
+            time.sleep(min(0.001, (self.world.time + self.tick_s - target) / self.rtf))  # paced: yield the CPU
+            return
         for _ in range(5):
             if self.world.time + self.tick_s > target + 1e-9 or self.finished:
                 break

@@ -1,0 +1,132 @@
+"""Benchmark of the ROS engine (not a test): real-time factor, peak RSS and the
+master-publish → slave-setpoint latency of the whole graph in one process.
+
+    .venv/bin/python -m bench.bench_ros            # N = 9 (whole trace), 100 (120 s), 1000 (60 s)
+    .venv/bin/python -m bench.bench_ros --sizes 9 --duration 0
+
+Each size runs in its own subprocess (clean peak RSS).  Writes bench/results/ros.json.
+RTF "stepping" = sim time advanced / wall time while the sim steps (bring-up excluded);
+RTF "total" = FlightResult.rtf (bring-up, discovery and bag writing included).
+Latency: wall time from the probe's receipt of the master's Coordinates on /uav0/protocol_tx to its
+receipt of each slave's setpoint (one probe node on the same executor; radio delay + one sim step
+of queueing included, since the medium releases frames after a world step).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "ros.json"
+DEFAULT = {9: None, 100: 120.0, 1000: 60.0}
+
+
+def make_probe(n: int, store: dict):
+    def probe(ctx):
+        import rclpy
+        from nav_msgs.msg import Odometry  # noqa: F401
+        from rosgraph_msgs.msg import Clock
+        from std_msgs.msg import UInt8MultiArray
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        from followme_msgs_py import qos
+        from followme_msgs_py.codec import decode
+        from followme_msgs_py.messages import Coordinates
+        from followme_nodes.executors import carrier_payload
+
+        node = rclpy.create_node("bench_probe", context=ctx, start_parameter_services=False, enable_rosout=False)
+        store.update(lat=[], coord=None, clock0=None, clock1=None)
+
+        def on_tx(data):
+            try:
+                msg = decode(carrier_payload(data))
+            except Exception:
+                return
+            if isinstance(msg, Coordinates):
+                store["coord"] = time.perf_counter()
+
+        def on_sp(_data):
+            if store["coord"] is not None:
+                store["lat"].append(time.perf_counter() - store["coord"])
+
+        def on_clock(data):
+            import struct
+
+            sec, nsec = struct.unpack_from("<iI", data, 4)
+            t = sec + nsec * 1e-9
+            if t > 0 and store["clock0"] is None:
+                store["clock0"] = (t, time.perf_counter())
+            store["clock1"] = (t, time.perf_counter())
+
+        node.create_subscription(UInt8MultiArray, "/uav0/protocol_tx", on_tx, qos.PROTOCOL_QOS, raw=True)
+        for i in range(1, n):
+            node.create_subscription(MultiDOFJointTrajectory, f"/uav{i}/setpoint", on_sp, qos.SETPOINT_QOS, raw=True)
+        node.create_subscription(Clock, "/clock", on_clock, qos.CLOCK_QOS, raw=True)
+        return node
+    return probe
+
+
+def one(n: int, duration: float | None) -> dict:
+    from followme_nodes.env import ensure_localhost_discovery
+
+    ensure_localhost_discovery()
+    import numpy as np
+
+    from followme_nodes.launch import run_ros
+    from followme_sim.mission import Mission
+
+    m = Mission(uavs=n, formation="matrix", duration_s=duration, loss="wifi_5ghz", seed=1)
+    store: dict = {}
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as d:
+        r = run_ros(m, pathlib.Path(d) / "bench.mcap", progress=False, probe=make_probe(n, store),
+                    wall_timeout_s=3600)
+    wall = time.perf_counter() - t0
+    lat = np.asarray(store["lat"]) * 1e3
+    (s0, w0), (s1, w1) = store["clock0"], store["clock1"]
+    return {"uavs": n, "duration_s": duration, "ok": r.ok, "sim_time_s": round(r.sim_time_s, 1),
+            "wall_time_s": round(wall, 2), "rtf_total": round(r.sim_time_s / wall, 1),
+            "rtf_stepping": round((s1 - s0) / (w1 - w0), 1), "bringup_s": round(wall - (w1 - w0), 2),
+            "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+            "latency_ms": {"p50": round(float(np.percentile(lat, 50)), 3), "p99": round(float(np.percentile(lat, 99)), 3),
+                           "samples": int(lat.size)} if lat.size else None,
+            "sigma_mean": r.errors.sigma_overall.mean if r.errors else None,
+            "epsilon_mean": r.errors.epsilon_overall.mean if r.errors else None,
+            "collisions": len(r.collisions), "notes": r.notes}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", type=int, nargs="*", default=list(DEFAULT))
+    ap.add_argument("--duration", type=float, default=None, help="pilot seconds for every size (0: whole trace)")
+    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--one-duration", type=float, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--no-write", action="store_true")
+    a = ap.parse_args()
+    if a.one:
+        print(json.dumps(one(a.one, a.one_duration or None)))
+        return 0
+    results = []
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    for n in a.sizes:
+        dur = DEFAULT.get(n) if a.duration is None else (a.duration or None)
+        cmd = [sys.executable, "-m", "bench.bench_ros", "--one", str(n)] + (["--one-duration", str(dur)] if dur else [])
+        p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=RESULTS.parent.parent.parent)
+        line = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+        res = json.loads(line[-1]) if line else {"uavs": n, "error": p.stderr[-2000:]}
+        print(json.dumps(res), flush=True)
+        results.append(res)
+    if not a.no_write:
+        RESULTS.parent.mkdir(parents=True, exist_ok=True)
+        RESULTS.write_text(json.dumps({"machine": {"cpus": os.cpu_count()}, "results": results}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
