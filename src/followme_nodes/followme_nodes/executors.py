@@ -24,6 +24,18 @@ def declare(node, name: str, default: Any, description: str, *, read_only: bool 
     return node.get_parameter(name).value
 
 
+def log_text(logger, level: str, text: str) -> None:
+    """Log at a core Log action's level (rclpy wants one severity per call site, hence the branches)."""
+    if level == "error":
+        logger.error(text)
+    elif level in ("warn", "warning"):
+        logger.warning(text)
+    elif level == "debug":
+        logger.debug(text)
+    else:
+        logger.info(text)
+
+
 def load_params_file(path: str | pathlib.Path | None) -> dict[str, dict[str, Any]]:
     """Read a ros2 param YAML (``node: ros__parameters: {...}``) into {node pattern: {name: value}}.
 

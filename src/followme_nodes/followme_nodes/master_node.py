@@ -30,7 +30,7 @@ from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_uint8_multiarray
 from followme_msgs_py.codec import DecodeError, decode, encode
 
-from .executors import carrier_payload, declare, node_main
+from .executors import carrier_payload, declare, log_text, node_main
 from .vehicle_io import VehicleStatus, parse_odometry_cdr, vehicle_state
 
 
@@ -105,7 +105,7 @@ class MasterNode(Node):
             elif isinstance(a, MissingSlaves):
                 self.get_logger().warning(f"slaves not answering: {list(a.ids)}")
             elif isinstance(a, Log):
-                getattr(self.get_logger(), {"warn": "warning"}.get(a.level, a.level), self.get_logger().info)(a.text)
+                log_text(self.get_logger(), a.level, a.text)
             else:  # the master never flies its vehicle
                 self.get_logger().debug(f"ignoring vehicle action {a}")
 

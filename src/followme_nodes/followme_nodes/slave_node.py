@@ -27,7 +27,7 @@ from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_uint8_multiarray
 from followme_msgs_py.codec import DecodeError, decode, encode
 
-from .executors import carrier_payload, declare, node_main
+from .executors import carrier_payload, declare, log_text, node_main
 from .vehicle_io import VehicleStatus, parse_odometry_cdr, setpoint_cdr, vehicle_state
 
 
@@ -120,7 +120,7 @@ class SlaveNode(Node):
             elif isinstance(a, ReturnToLaunch):
                 self._mode.publish(String(data="RTL"))
             elif isinstance(a, Log):
-                getattr(self.get_logger(), {"warn": "warning"}.get(a.level, a.level), self.get_logger().info)(a.text)
+                log_text(self.get_logger(), a.level, a.text)
 
     # --- callbacks ----------------------------------------------------------------------------
     def _on_odom(self, data: bytes) -> None:
