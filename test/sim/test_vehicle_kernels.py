@@ -497,3 +497,33 @@ def test_backend_selection_and_views(monkeypatch):
     m.pos = np.c_[np.zeros((3, 2)), np.full(3, 40.0)]
     m.step()
     assert np.all(m.pos[:, 2] > 39.0) and np.shares_memory(m.pos, m._F)
+
+
+@pytest.mark.parametrize("profile", ["arducopter-4.7", "arducopter-3.5"])
+def test_set_position_target_edge_cases(profile):
+    """The compiled set_position_target against the numpy one: index forms, repeated indices
+    (3.5 legs computed from the pre-call state), non-GUIDED vehicles skipped, yaw wrapping,
+    takeoff sub-mode cleared."""
+    n = 5
+    a, b = pair(n, initial_positions=airborne(n), profile=load_profile(profile))
+    calls = [
+        (np.arange(n), airborne(n, seed=3, spread=80.0), None, None),
+        (2, np.array([10.0, 20.0, 30.0]), np.array([1.0, 0.0, 0.0]), np.array([7.0])),
+        (-1, [[5.0, 5.0, 15.0]], None, [-1.0]),
+        (slice(1, 4), airborne(3, seed=4), airborne(3, seed=5) * 0.1, np.array([0.0, 6.5, -7.0])),
+        ([3, 3, 1], np.array([[1.0, 2, 15], [40, -40, 20], [0, 0, 15]]), None, None),   # repeated index
+        ([0, 4], np.zeros((2, 3)), None, None),
+    ]
+    for j, (idx, p, v, y) in enumerate(calls):
+        if j == 4:
+            for m in (a, b):
+                m.hold(0)                 # vehicle 0 not GUIDED: skipped below
+                m.takeoff(4, 25.0)        # takeoff sub-mode, cleared by a position target
+        for m in (a, b):
+            m.set_position_target(idx, p, v, y)
+        compare(a, b, f"call {j}")
+        for _ in range(60):
+            a.step()
+            b.step()
+        compare(a, b, f"after call {j}")
+    assert b.mode[0] == Mode.BRAKE and b.sub[4] == 0

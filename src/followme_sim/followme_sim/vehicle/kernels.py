@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 try:  # pragma: no cover - exercised by whichever environment runs the tests
     import numba as _numba
     AVAILABLE = True
@@ -110,7 +112,10 @@ def sign(x):
 
 @_jit
 def py_mod(a, b):
-    """Python / numpy float modulo (result has the sign of ``b``; numba's ``%`` is CPython's)."""
+    """Python / numpy float modulo for b > 0 (numba's ``%`` is CPython's); ``a`` already in
+    [0, b) is returned as is, which is exactly what fmod-based modulo gives."""
+    if 0.0 <= a < b:
+        return a
     return a % b
 
 
@@ -613,3 +618,82 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
     if changed:
         S[S_CHANGED] = 1.0
     return t
+
+
+@_jit
+def set_target_kernel(idx, pos, vel, yaw, has_vel, with_yaw, t, F, B, I, P):
+    """SwarmModel.set_position_target for vehicles ``idx`` (rows of ``pos``/``vel``/``yaw``);
+    vehicles not in GUIDED are skipped.  On the 3.5 profile every target starts a new
+    AC_WPNav leg (model._new_leg), computed from the state before this call for all
+    vehicles first, then written (as the vectorised reference does, so repeated indices
+    agree too).  Returns 1 if a GUIDED sub-mode (takeoff) was cleared, else 0."""
+    k = idx.shape[0]
+    sub_any = False
+    for j in range(k):
+        i = idx[j]
+        if I[i, MODE] != M_GUIDED:
+            continue
+        if I[i, SUB] != 0:
+            sub_any = True
+    wpnav35 = P[P_WPNAV35] != 0.0
+    if wpnav35:
+        a_max = P[P_A_MAX]
+        v_max = P[P_V_MAX]
+        leg = np.empty((k, 6))
+        for j in range(k):
+            i = idx[j]
+            if I[i, MODE] != M_GUIDED:
+                continue
+            vx = F[i, VEL]
+            vy = F[i, VEL + 1]
+            sp = math.hypot(vx, vy)
+            if (t - F[i, WP_UPD]) < 1.0:
+                ox = F[i, PD]
+                oy = F[i, PD + 1]
+            else:
+                q = sp / (2.0 * a_max)
+                ox = (F[i, POS] + F[i, NOISE]) + vx * q
+                oy = (F[i, POS + 1] + F[i, NOISE + 1]) + vy * q
+            dx = pos[j, 0] - ox
+            dy = pos[j, 1] - oy
+            L = math.hypot(dx, dy)
+            q = max(L, 1e-9)
+            ux = dx / q
+            uy = dy / q
+            leg[j, 0] = ox
+            leg[j, 1] = oy
+            leg[j, 2] = ux
+            leg[j, 3] = uy
+            leg[j, 4] = L
+            leg[j, 5] = clip(vx * ux + vy * uy, 0.0, v_max)
+    for j in range(k):
+        i = idx[j]
+        if I[i, MODE] != M_GUIDED:
+            continue
+        for c in range(3):
+            F[i, TGT + c] = pos[j, c]
+            F[i, TGT_V + c] = vel[j, c] if has_vel else 0.0
+        F[i, TGT_T] = t
+        if with_yaw:
+            F[i, TGT_YAW] = py_mod(yaw[j], TWO_PI)
+            B[i, HAS_YAW] = True
+        else:
+            B[i, HAS_YAW] = False
+        if sub_any:
+            I[i, SUB] = 0
+        if wpnav35:
+            F[i, ORG] = leg[j, 0]
+            F[i, ORG + 1] = leg[j, 1]
+            F[i, U] = leg[j, 2]
+            F[i, U + 1] = leg[j, 3]
+            F[i, LEN] = leg[j, 4]
+            F[i, TDES] = 0.0
+            F[i, LSPD] = leg[j, 5]
+            F[i, WP_UPD] = t
+            F[i, PD] = leg[j, 0]
+            F[i, PD + 1] = leg[j, 1]
+            F[i, VD] = 0.0
+            F[i, VD + 1] = 0.0
+            F[i, AD] = 0.0
+            F[i, AD + 1] = 0.0
+    return 1 if sub_any else 0

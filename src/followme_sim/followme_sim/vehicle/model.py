@@ -164,8 +164,7 @@ class SwarmModel:
         self._wind.gust.x = self._gust_x
         self._dirty = True
         self._groups: dict = {}
-        self._snap_B = None
-        self._snap_I = None
+        self._snap = b""
         self._init_backend(backend)
 
     def __setattr__(self, name, value) -> None:
@@ -195,6 +194,7 @@ class SwarmModel:
         self._gust_on = self._wind.active and self._wind.gust.std > 0
         self._random = bool(self._gps_on or self._gust_on)
         self._R0 = np.zeros((1, 1, 5))
+        self._no_yaw = np.zeros(0)
         self._R_steps = max(1, _R_CHUNK // max(self.n, 1))
         self._R = np.zeros((self._R_steps, self.n, 5)) if self._random and self._kern is not None else self._R0
 
@@ -410,6 +410,16 @@ class SwarmModel:
         Ignored for vehicles not in GUIDED.  On the 3.5 profile every target
         restarts the AC_WPNav leg from the current position target.
         """
+        if self._kern is not None:
+            i = np.ascontiguousarray(self._idx(idx))
+            k = i.shape[0]
+            pos = np.ascontiguousarray(pos_enu, dtype=float).reshape(k, 3)
+            vel = pos if vel_enu is None else np.ascontiguousarray(vel_enu, dtype=float).reshape(k, 3)
+            yw = self._no_yaw if yaw is None else np.ascontiguousarray(yaw, dtype=float).reshape(k)
+            if K.set_target_kernel(i, pos, vel, yw, vel_enu is not None, yaw is not None, self.time,
+                                   self._F, self._B, self._I, self._P):
+                self._dirty = True
+            return
         i = self._idx(idx)
         g = self.mode[i] == _GUIDED
         if not g.all():
@@ -587,8 +597,7 @@ class SwarmModel:
         self._falling = sel(~self.armed & ~self.landed)
         self._any_vel = True
         self._dirty = False
-        self._snap_B = self._B[:, :2].copy()
-        self._snap_I = self._I.copy()
+        self._snap = self._B[:, :2].tobytes() + self._I.tobytes()
 
     # ------------------------------------------------------------------ step
     def step(self, k: int = 1) -> None:
@@ -624,7 +633,7 @@ class SwarmModel:
     def _flags_changed(self) -> bool:
         """Did armed/landed/mode/sub change since the groups were built (e.g. a caller wrote
         ``landed[i] = False`` for a LOITER take-off)?"""
-        return not (np.array_equal(self._B[:, :2], self._snap_B) and np.array_equal(self._I, self._snap_I))
+        return self._B[:, :2].tobytes() + self._I.tobytes() != self._snap
 
     def _step_once(self) -> None:
         """One step of the numpy reference backend."""
