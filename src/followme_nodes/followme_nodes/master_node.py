@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 from std_msgs.msg import Empty, String
 
 from followme_core.protocol import (Log, MasterConfig, MasterMachine, MissingSlaves, OperatorLand, OperatorProceed,
@@ -75,7 +76,12 @@ class MasterNode(Node):
         self._counters_pub = self.create_publisher(String, "~/counters", qos.ORIGIN_QOS)
         self.create_subscription(_odom_type(), topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
         self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
-        self.create_subscription(_carrier_type(), topics.PROTOCOL_RX, self._on_rx, qos.PROTOCOL_QOS, raw=True)
+        # Every slave's Hello/Ready can arrive in one burst: PROTOCOL_QOS with its depth raised to the
+        # swarm size, else a keep-last-10 history drops all but 10 of them (the same 10 every time).
+        rx_qos = QoSProfile(history=qos.PROTOCOL_QOS.history, reliability=qos.PROTOCOL_QOS.reliability,
+                            durability=qos.PROTOCOL_QOS.durability,
+                            depth=max(qos.PROTOCOL_QOS.depth, 2 * (self.config.expected_slaves or 0) + 10))
+        self.create_subscription(_carrier_type(), topics.PROTOCOL_RX, self._on_rx, rx_qos, raw=True)
         for name, event in (("~/land", OperatorLand), ("~/setup", OperatorSetup), ("~/start", OperatorStart),
                             ("~/proceed", OperatorProceed)):
             self.create_subscription(Empty, name, lambda _m, ev=event: self._handle(ev(now=self._now())),
