@@ -112,10 +112,13 @@ def sign(x):
 
 @_jit
 def py_mod(a, b):
-    """Python / numpy float modulo for b > 0 (numba's ``%`` is CPython's); ``a`` already in
-    [0, b) is returned as is, which is exactly what fmod-based modulo gives."""
+    """Python / numpy float modulo for b > 0 (numba's ``%`` is CPython's).  Fast paths with the
+    identical result: ``a`` in [0, b) is returned as is, ``a`` in (-b, 0) gives ``a + b``
+    (fmod(a, b) is then ``a`` itself, and CPython/numpy add ``b`` to it)."""
     if 0.0 <= a < b:
         return a
+    if -b < a < 0.0:
+        return a + b
     return a % b
 
 
