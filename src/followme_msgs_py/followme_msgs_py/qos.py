@@ -34,3 +34,18 @@ ORIGIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def uplink_rx_qos(n_slaves: int) -> QoSProfile:
+    """The master's receive queue on the shared uplink: the setup profile, deep enough for one
+    burst of every slave's Hello and Ready (2 per slave), or keep-last would drop all but the
+    last few slaves of each burst and setup would never complete."""
+    return QoSProfile(history=SETUP_QOS.history, depth=max(SETUP_QOS.depth, 2 * max(n_slaves, 0) + 10),
+                      reliability=SETUP_QOS.reliability, durability=SETUP_QOS.durability)
+
+
+def recorder_qos(offered: QoSProfile, depth: int = 1000) -> QoSProfile:
+    """A recorder's subscription: the offered reliability and durability (so it matches every
+    publisher), with a deep queue so a busy recorder drops nothing."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(offered.depth, depth),
+                      reliability=offered.reliability, durability=offered.durability)

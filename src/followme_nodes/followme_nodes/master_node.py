@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
 from std_msgs.msg import Empty, String
 
 from followme_core.protocol import (Log, MasterConfig, MasterMachine, MissingSlaves, OperatorLand, OperatorProceed,
@@ -78,9 +77,7 @@ class MasterNode(Node):
         self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
         # Every slave's Hello/Ready can arrive in one burst: PROTOCOL_QOS with its depth raised to the
         # swarm size, else a keep-last-10 history drops all but 10 of them (the same 10 every time).
-        rx_qos = QoSProfile(history=qos.PROTOCOL_QOS.history, reliability=qos.PROTOCOL_QOS.reliability,
-                            durability=qos.PROTOCOL_QOS.durability,
-                            depth=max(qos.PROTOCOL_QOS.depth, 2 * (self.config.expected_slaves or 0) + 10))
+        rx_qos = qos.uplink_rx_qos(self.config.expected_slaves or 0)
         self.create_subscription(_carrier_type(), topics.PROTOCOL_RX, self._on_rx, rx_qos, raw=True)
         for name, event in (("~/land", OperatorLand), ("~/setup", OperatorSetup), ("~/start", OperatorStart),
                             ("~/proceed", OperatorProceed)):

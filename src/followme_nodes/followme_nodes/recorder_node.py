@@ -50,9 +50,7 @@ def qos_for(topic: str) -> QoSProfile | None:
 
 
 def _subscription_qos(offered: QoSProfile) -> QoSProfile:
-    """Same reliability/durability as offered, but a deep queue so a busy recorder drops nothing."""
-    return QoSProfile(history=offered.history, depth=max(offered.depth, 1000), reliability=offered.reliability,
-                      durability=offered.durability)
+    return qos.recorder_qos(offered)
 
 
 class RecorderNode(Node):
