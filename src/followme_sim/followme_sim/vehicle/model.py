@@ -116,9 +116,18 @@ class SwarmModel:
         # Packed per-vehicle state (layout in kernels.py): the public and private arrays
         # below are column views of F (float64), B (bool) and I (int64), so that the
         # compiled kernel gets three arrays and callers' in-place writes are seen by it.
-        self._F = np.zeros((n, K.NF))
-        self._B = np.zeros((n, K.NB), bool)
-        self._I = np.zeros((n, K.NI), np.int64)
+        self.backend = self._resolve_backend(backend)
+        if self.backend == "numba":
+            # row per vehicle (C order): the kernel's loop reads one vehicle's state contiguously
+            self._F = np.zeros((n, K.NF))
+            self._B = np.zeros((n, K.NB), bool)
+            self._I = np.zeros((n, K.NI), np.int64)
+        else:
+            # column per quantity (Fortran order): numpy's whole-swarm operations run on
+            # contiguous columns, as with separate arrays
+            self._F = np.zeros((K.NF, n)).T
+            self._B = np.zeros((K.NB, n), bool).T
+            self._I = np.zeros((K.NI, n), np.int64).T
         F, B, I = self._F, self._B, self._I
         for name, col, w in _F_VIEWS:
             object.__setattr__(self, name, F[:, col:col + w] if w > 1 else F[:, col])
@@ -165,7 +174,7 @@ class SwarmModel:
         self._dirty = True
         self._groups: dict = {}
         self._snap = b""
-        self._init_backend(backend)
+        self._init_backend()
 
     def __setattr__(self, name, value) -> None:
         # the state arrays are views into the packed arrays the kernel reads: assigning
@@ -179,7 +188,8 @@ class SwarmModel:
         object.__setattr__(self, name, value)
 
     # ------------------------------------------------------------------ backend
-    def _init_backend(self, backend: str) -> None:
+    @staticmethod
+    def _resolve_backend(backend: str) -> str:
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, not {backend!r}")
         if backend == "auto":
@@ -187,8 +197,10 @@ class SwarmModel:
             backend = env if env in ("numpy", "numba") else ("numba" if K.AVAILABLE else "numpy")
         if backend == "numba" and not K.AVAILABLE:
             raise ImportError("backend='numba' needs numba (pip install numba)")
-        self.backend = backend
-        self._kern = K.step_kernel if backend == "numba" else None
+        return backend
+
+    def _init_backend(self) -> None:
+        self._kern = K.step_kernel if self.backend == "numba" else None
         self._P = self._kernel_params()
         self._S = np.zeros(K.NS)
         self._gust_on = self._wind.active and self._wind.gust.std > 0
