@@ -527,3 +527,18 @@ def test_set_position_target_edge_cases(profile):
             b.step()
         compare(a, b, f"after call {j}")
     assert b.mode[0] == Mode.BRAKE and b.sub[4] == 0
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_copy_keeps_views_bound(backend):
+    import copy
+    import pickle
+    m = SwarmModel(3, backend=backend, initial_positions=airborne(3), gps_noise_std_m=0.5, wind_gust_std_mps=1.0)
+    m.set_position_target(np.arange(3), airborne(3, seed=7, spread=60.0))
+    m.step(20)
+    copies = [copy.deepcopy(m), pickle.loads(pickle.dumps(m))]
+    m.step(50)
+    for c in copies:
+        assert np.shares_memory(c.pos, c._F) and np.shares_memory(c._gps.proc.x, c._F)
+        c.step(50)
+        assert np.array_equal(c._F, m._F) and c.time == m.time

@@ -128,13 +128,7 @@ class SwarmModel:
             self._F = np.zeros((K.NF, n)).T
             self._B = np.zeros((K.NB, n), bool).T
             self._I = np.zeros((K.NI, n), np.int64).T
-        F, B, I = self._F, self._B, self._I
-        for name, col, w in _F_VIEWS:
-            object.__setattr__(self, name, F[:, col:col + w] if w > 1 else F[:, col])
-        for name, col in _B_VIEWS:
-            object.__setattr__(self, name, B[:, col])
-        for name, col in _I_VIEWS:
-            object.__setattr__(self, name, I[:, col])
+        self._bind_views()
         if initial_positions is not None:
             self.pos[:] = np.array(initial_positions, float).reshape(n, 3)
         if initial_yaw is not None:
@@ -175,6 +169,28 @@ class SwarmModel:
         self._groups: dict = {}
         self._snap = b""
         self._init_backend()
+
+    def _bind_views(self) -> None:
+        F, B, I = self._F, self._B, self._I
+        for name, col, w in _F_VIEWS:
+            object.__setattr__(self, name, F[:, col:col + w] if w > 1 else F[:, col])
+        for name, col in _B_VIEWS:
+            object.__setattr__(self, name, B[:, col])
+        for name, col in _I_VIEWS:
+            object.__setattr__(self, name, I[:, col])
+
+    def __getstate__(self) -> dict:
+        # views would be pickled as independent copies: rebuild them from the packed arrays
+        d = {k: v for k, v in self.__dict__.items() if k not in _VIEW_NAMES and k != "_kern"}
+        return d
+
+    def __setstate__(self, d: dict) -> None:
+        self.__dict__.update(d)
+        self._bind_views()
+        self._gps.proc.x = self._gps_x
+        self._wind.mean = self._wind_mean
+        self._wind.gust.x = self._gust_x
+        object.__setattr__(self, "_kern", K.step_kernel if self.backend == "numba" else None)
 
     def __setattr__(self, name, value) -> None:
         # the state arrays are views into the packed arrays the kernel reads: assigning
