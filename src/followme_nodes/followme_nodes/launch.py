@@ -62,7 +62,8 @@ def master_params(mission: Mission) -> dict[str, Any]:
 
 
 def slave_params(mission: Mission, uav_id: int) -> dict[str, Any]:
-    return {"uav_id": int(uav_id), "controller": mission.controller, "link_timeout": float(mission.link_timeout_s),
+    return {"uav_id": int(uav_id), "controller": mission.controller, "lead_time": float(mission.lead_time_s),
+            "link_timeout": float(mission.link_timeout_s),
             "abort_timeout": float(mission.abort_timeout_s), "abort_action": mission.abort_action,
             "use_sim_time": True}
 

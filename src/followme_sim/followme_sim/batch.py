@@ -59,7 +59,7 @@ class BatchEngine:
             uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
             expected_slaves=m.n_slaves, auto_setup=True, auto_start=True, follow_altitude_m=m.follow_altitude_m,
             origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else ()))
-        law = make_control_law(m.controller)
+        law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller == "predictive" else {}))
         self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
                                                 abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action),
                                     law=law) for i in range(1, m.uavs)]

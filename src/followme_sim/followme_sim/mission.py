@@ -31,7 +31,9 @@ class Mission:
     """All parameters of one flight.
 
     ``uavs`` counts every UAV, master included (the paper's "9 UAVs" = master + 8 slaves).
-    ``period_s`` is the Coordinates period.  ``controller`` is a followme_core control law.
+    ``period_s`` is the Coordinates period.  ``controller`` is a followme_core control law;
+    ``lead_time_s`` is the predictive law's extra horizon (it helps firmware that only takes
+    position targets, such as the 3.5 profile).
     ``loss`` is a followme_core channel model.  ``pilot`` chooses how the master is flown:
     ``sticks`` (replay the trace's RC into LOITER), ``telemetry`` (follow the recorded GPS track
     exactly) or a scripted pilot.  ``duration_s`` limits the flight (None: the whole trace).
@@ -45,6 +47,7 @@ class Mission:
     distance_m: float = 75.0
     period_s: float = 1.0
     controller: str = "paper"
+    lead_time_s: float = 0.0
     loss: str = "wifi_5ghz"
     seed: int = 1
     duration_s: float | None = None
@@ -103,6 +106,8 @@ class Mission:
             raise MissionError(f"unknown pilot '{self.pilot}' (choose {', '.join(PILOTS)})")
         if self.telemetry_hz is not None and not (math.isfinite(self.telemetry_hz) and self.telemetry_hz > 0):
             raise MissionError(f"telemetry rate must be a positive number of Hz, got {self.telemetry_hz}")
+        if not (math.isfinite(self.lead_time_s) and 0.0 <= self.lead_time_s <= 10.0):
+            raise MissionError(f"lead time must be between 0 and 10 s, got {self.lead_time_s}")
         if self.extra_latency_s < 0 or self.gps_noise_m < 0:
             raise MissionError("extra latency and GPS noise must be ≥ 0")
         if self.start_layout not in ("formation", "grid"):
