@@ -134,10 +134,16 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
 
     ``probe``: optional callable(context) → node added to the executor (benchmarks, tests).
     """
+    if vehicles == "mavlink":
+        from .launch_mavlink import run_mavlink
+
+        return run_mavlink(mission, bag, connect=connect, processes=processes, rtf=rtf, progress=progress,
+                           params_file=params_file, wall_timeout_s=wall_timeout_s, clock_period=clock_period,
+                           probe=probe)
     if vehicles != "sim":
         from .cli import UserError
 
-        raise UserError(f"--vehicles {vehicles} is not yet supported by the ROS engine (only sim)")
+        raise UserError(f"--vehicles {vehicles} is not supported by the ROS engine (sim or mavlink)")
     ensure_localhost_discovery()
     import rclpy
 

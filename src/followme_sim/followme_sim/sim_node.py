@@ -26,6 +26,16 @@ Land (``land_on_vehicle_land``).  Also latched ``/followme/origin`` (NavSatFix o
 
 Start-up: ticks begin once ``/clock`` has ``wait_subscribers`` subscribers and every
 ``/uav{i}/protocol_tx`` has a publisher (or after ``wait_timeout`` wall seconds).
+
+MAVLink (``mavlink`` parameter, ``followme_sim sim --mavlink``): every vehicle is served as an
+ArduCopter-like MAVLink 2 endpoint (:class:`followme_sim.mavlink_endpoint.MavlinkEndpoints`, TCP
+``127.0.0.1:mavlink_base_port + mavlink_port_step * i``, system id ``mavlink_sysid_base + i``),
+polled after every world step, and the sim publishes no vehicle interface (odom, fix,
+vehicle_status, setpoint, cmd/*): the MAVLink bridges do.  It stays the radio medium and the
+``/clock``, and (``pilot``, default on) replays the pilot into the master's RC.  An armed vehicle
+in LOITER on the ground lifts off when its throttle (from the pilot or RC_CHANNELS_OVERRIDE) passes
+mid-stick.  ``vehicle_interface:=false`` without ``mavlink``: the vehicles are elsewhere (SITL):
+only the radio medium and ``/clock``, with the radio's positions taken from ``/uav{i}/odom``.
 """
 from __future__ import annotations
 
@@ -40,6 +50,7 @@ from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_uint8_multiarray
 
 from .mission import Mission
+from .pilot.remote import LIFTOFF_MARGIN_US
 from .vehicle import Mode
 from .world import World
 
@@ -68,6 +79,19 @@ class SimNode(Node):
         self._wait_subs = int(_declare(self, "wait_subscribers", 0, "start once /clock has this many subscribers"))
         self._wait_timeout = float(_declare(self, "wait_timeout", 60.0, "start anyway after this many wall seconds"))
         self.max_time = float(_declare(self, "max_time", 0.0, "stop stepping at this sim time, s (0: never)"))
+        self.mavlink = bool(_declare(self, "mavlink", False, "serve every vehicle as a MAVLink 2 endpoint "
+                                     "(ArduCopter-like) instead of the ROS vehicle interface; bridges publish that"))
+        mav_port = int(_declare(self, "mavlink_base_port", 5760,
+                                "MAVLink: vehicle i listens on base + step * i (0: free ports)"))
+        mav_step = int(_declare(self, "mavlink_port_step", 10, "MAVLink: port step between vehicles"))
+        mav_transport = str(_declare(self, "mavlink_transport", "tcp", "MAVLink: tcp (a server per vehicle) or udp"))
+        mav_host = str(_declare(self, "mavlink_host", "127.0.0.1", "MAVLink: address the endpoints bind to"))
+        mav_sysid = int(_declare(self, "mavlink_sysid_base", 1, "MAVLink: vehicle i is system sysid_base + i"))
+        self.vehicle_interface = bool(_declare(
+            self, "vehicle_interface", True, "publish the ROS vehicle interface of every vehicle (off with mavlink; "
+            "off alone: only the radio medium and /clock, radio positions from /uav{i}/odom)")) and not self.mavlink
+        self.pilot_enabled = bool(_declare(self, "pilot", True, "fly the master from the mission's pilot once its "
+                                           "fm_state is taking_off (off: it is flown from outside, e.g. RC override)"))
         self.world = World(m)
         w = self.world
         n = m.uavs
@@ -102,14 +126,26 @@ class SimNode(Node):
         lat, lon, alt = m.origin
         self._origin.publish(encode_navsatfix(0, "map", float(lat), float(lon), float(alt), status=0, service=1))
         self._odom, self._fix, self._status, self._rx = [], [], [], []
+        self.endpoints = None
+        if self.mavlink:
+            from .mavlink_endpoint import MavlinkEndpoints
+
+            self.endpoints = MavlinkEndpoints(w, transport=mav_transport, host=mav_host, base_port=mav_port,
+                                              port_step=mav_step, sysid_base=mav_sysid)
+            self.get_logger().info("MAVLink vehicles on " + ", ".join(self.endpoints.url(k) for k in range(n)))
         for i in range(n):
             u = topics.ns(i)
-            self._odom.append(self.create_publisher(Odometry, f"{u}/{topics.ODOM}", qos.STATE_QOS))
-            self._fix.append(self.create_publisher(NavSatFix, f"{u}/{topics.FIX}", qos.STATE_QOS))
-            self._status.append(self.create_publisher(String, f"{u}/{topics.VEHICLE_STATUS}", qos.STATE_QOS))
             self._rx.append(self.create_publisher(UInt8MultiArray, f"{u}/{topics.PROTOCOL_RX}", qos.PROTOCOL_QOS))
             self.create_subscription(UInt8MultiArray, f"{u}/{topics.PROTOCOL_TX}",
                                      lambda d, i=i: self._on_tx(i, d), qos.PROTOCOL_QOS, raw=True)
+            if not self.vehicle_interface:
+                if not self.mavlink:  # vehicles elsewhere: the radio needs their positions
+                    self.create_subscription(Odometry, f"{u}/{topics.ODOM}", lambda d, i=i: self._on_odom(i, d),
+                                             qos.STATE_QOS, raw=True)
+                continue
+            self._odom.append(self.create_publisher(Odometry, f"{u}/{topics.ODOM}", qos.STATE_QOS))
+            self._fix.append(self.create_publisher(NavSatFix, f"{u}/{topics.FIX}", qos.STATE_QOS))
+            self._status.append(self.create_publisher(String, f"{u}/{topics.VEHICLE_STATUS}", qos.STATE_QOS))
             self.create_subscription(MultiDOFJointTrajectory, f"{u}/{topics.SETPOINT}",
                                      lambda msg, i=i: self._on_setpoint(i, msg), qos.SETPOINT_QOS)
             self.create_subscription(Bool, f"{u}/{topics.CMD_ARM}", lambda msg, i=i: self._on_arm(i, msg),
@@ -150,8 +186,9 @@ class SimNode(Node):
                 return
             self.started = True
             self._sim_wall0 = time.monotonic()
-            self._publish_status(force=True)
-            self._publish_odom()
+            if self.vehicle_interface:
+                self._publish_status(force=True)
+                self._publish_odom()
         if self.rtf <= 0:
             self.tick()
             return
@@ -173,6 +210,9 @@ class SimNode(Node):
                 if w.model.armed[i]:
                     w.takeoff(i, self._pending_takeoff.pop(i))
             new = w.step()
+            if self.endpoints is not None:
+                self.endpoints.poll()
+                self._loiter_liftoff()
             if new:
                 self.collisions.extend(new)
                 if m.stop_on_collision:
@@ -188,6 +228,10 @@ class SimNode(Node):
         self.ticks += 1
         t = w.time
         self._publish_clock()
+        if not self.vehicle_interface:
+            if self.max_time and t >= self.max_time:
+                self.finished = True
+            return
         if t + 1e-9 >= self._next_odom:
             self._next_odom = max(self._next_odom + self._odom_every, t - 0.5 * self._odom_every)
             self._publish_odom()
@@ -197,6 +241,20 @@ class SimNode(Node):
         self._publish_status(force=t + 1e-9 >= self._next_status)
         if self.max_time and t >= self.max_time:
             self.finished = True
+
+    def _loiter_liftoff(self) -> None:
+        """ArduCopter's LOITER take-off: an armed copter on the ground leaves it once the throttle
+        (the pilot's, or an RC_CHANNELS_OVERRIDE) passes mid-stick."""
+        mdl = self.world.model
+        lift = (mdl.mode == Mode.LOITER) & mdl.armed & mdl.landed & (mdl.rc[:, 2] > 1500.0 + LIFTOFF_MARGIN_US)
+        if lift.any():
+            mdl.landed[lift] = False
+
+    def close(self) -> None:
+        """Close the MAVLink endpoints (if any)."""
+        if self.endpoints is not None:
+            self.endpoints.close()
+            self.endpoints = None
 
     # --- publishing -------------------------------------------------------------------------
     def _publish_clock(self) -> None:
@@ -279,7 +337,18 @@ class SimNode(Node):
         else:
             self.get_logger().warning(f"uav{i}: unknown mode {msg.data!r}")
 
+    def _on_odom(self, i: int, data: bytes) -> None:
+        from followme_nodes.vehicle_io import parse_odometry_cdr
+
+        try:
+            odom = parse_odometry_cdr(data)
+        except (ValueError, IndexError):
+            return
+        self.world.model.pos[i] = odom.position
+
     def _on_master_state(self, msg) -> None:
+        if not self.pilot_enabled:
+            return
         if msg.data == "taking_off" and self.pilot_started_at is None:
             self.pilot_started_at = self.world.time
             self.world.start_pilot()
@@ -292,10 +361,42 @@ def _wall_clock():
     return Clock(clock_type=ClockType.STEADY_TIME)
 
 
-def main(argv=None) -> int:
-    from followme_nodes.executors import node_main
+def cli_overrides(argv: list[str]) -> tuple[dict, list[str]]:
+    """``followme_sim sim`` options before ``--ros-args`` → (parameter values, the other args).
 
-    return node_main(lambda **kw: SimNode(**kw), argv)
+    ``--mavlink`` serves the vehicles over MAVLink (parameter ``mavlink``); ``--mavlink-base-port``,
+    ``--mavlink-transport`` and ``--no-pilot`` set ``mavlink_base_port``, ``mavlink_transport`` and
+    ``pilot:=false``.
+    """
+    import argparse
+
+    cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
+    p = argparse.ArgumentParser(prog="followme_sim sim", add_help=True)
+    p.add_argument("--mavlink", action="store_true", help="serve every vehicle as a MAVLink 2 endpoint")
+    p.add_argument("--mavlink-base-port", type=int, default=None, help="vehicle i on port BASE + 10 i (default 5760)")
+    p.add_argument("--mavlink-transport", choices=("tcp", "udp"), default=None)
+    p.add_argument("--no-pilot", action="store_true", help="do not fly the master (it is flown over MAVLink)")
+    args, rest = p.parse_known_args(argv[1:cut])
+    values: dict = {}
+    if args.mavlink:
+        values["mavlink"] = True
+    if args.mavlink_base_port is not None:
+        values["mavlink_base_port"] = args.mavlink_base_port
+    if args.mavlink_transport is not None:
+        values["mavlink_transport"] = args.mavlink_transport
+    if args.no_pilot:
+        values["pilot"] = False
+    return values, argv[:1] + rest + argv[cut:]
+
+
+def main(argv=None) -> int:
+    import sys
+
+    from followme_nodes.executors import node_main, overrides
+
+    values, args = cli_overrides(list(sys.argv if argv is None else argv))
+    extra = overrides(values)
+    return node_main(lambda **kw: SimNode(**kw, parameter_overrides=extra), args)
 
 
 if __name__ == "__main__":
