@@ -30,6 +30,7 @@ from .world import World
 
 VEHICLE_STATE_PERIOD_S = 0.2   # how often watching slaves hear their own vehicle's state
 LANDING_GRACE_S = 180.0        # after the pilot ends, how long the swarm may take to land
+MAX_ADVANCE_S = 0.1            # the master's own state is read at least this often
 
 
 def custom_offsets(mission: Mission) -> np.ndarray | None:
@@ -70,6 +71,7 @@ class BatchEngine:
         self.logs: list[str] = []
         self.follow_window: list[float] = [math.nan, math.nan]
         self._decoded: dict[int, object] = {}
+        self._watching = True
 
     # --- action dispatch -------------------------------------------------------------------
     def _do(self, uav: int, actions: list, now: float) -> None:
@@ -149,9 +151,22 @@ class BatchEngine:
         telemetry_period = 1.0 / m.telemetry_hz if m.telemetry_hz else 0.0
         bar = _progress(progress, pilot_len)
         land_sent = False
+        dt = m.dt_s
+        rec = self.recorder
         try:
             while True:
-                w.step()
+                # Step the physics straight to the next moment anything can happen: a machine's
+                # deadline, a delivery, a stick change, a record sample, a state check.
+                now = w.time
+                t_next = min(float(self.deadline.min()), w.next_event_time(), now + MAX_ADVANCE_S,
+                             rec.next_sample_time() if rec else np.inf)
+                if telemetry_period:
+                    t_next = min(t_next, next_telemetry)
+                if self._watching:
+                    t_next = min(t_next, next_watch)
+                if w.pilot.start_time is not None and not land_sent:
+                    t_next = min(t_next, w.pilot.start_time + pilot_len)
+                w.step(max(1, int(np.ceil((t_next - now) / dt - 1e-6))))
                 now = w.time
                 if m.stop_on_collision and w.collisions.events:
                     self.logs.append(f"{now:8.2f} stopped at the first collision")
@@ -160,11 +175,13 @@ class BatchEngine:
                 if now + 1e-9 >= next_telemetry:
                     next_telemetry = now + telemetry_period
                     self._do(0, self.master.handle(self._vehicle_state(0, now)), now)
-                if now >= next_watch:
+                if now + 1e-9 >= next_watch:
                     next_watch = now + VEHICLE_STATE_PERIOD_S
+                    self._watching = False
                     for k, s in enumerate(self.slaves, start=1):
                         if s.needs_vehicle_state:
                             self._do(k, s.handle(self._vehicle_state(k, now)), now)
+                            self._watching = self._watching or s.needs_vehicle_state
                 for k in np.flatnonzero(self.deadline <= now + 1e-9).tolist():
                     self._do(k, self.machines[k].handle(Tick(now)), now)
                 if self.recorder:

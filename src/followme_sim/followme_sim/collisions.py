@@ -8,11 +8,17 @@ collision when its horizontal distance is < ``horizontal_m`` and its vertical di
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
 
 from followme_core.metrics import CollisionEvent
+
+
+@lru_cache(maxsize=8)
+def _all_pairs(n: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    return np.triu_indices(n, 1)
 
 
 def close_pairs(positions: NDArray[np.float64], horizontal_m: float, vertical_m: float
@@ -24,7 +30,7 @@ def close_pairs(positions: NDArray[np.float64], horizontal_m: float, vertical_m:
         e = np.empty(0, np.int64)
         return e, e, np.empty(0), np.empty(0)
     if n <= 64:
-        a, b = np.triu_indices(n, 1)
+        a, b = _all_pairs(n)
     else:
         cell = np.floor(p[:, :2] / horizontal_m).astype(np.int64)
         # keys of the 3x3 neighbourhood; pair (a, b) is generated from a's cell to b's cell
@@ -73,6 +79,8 @@ class CollisionMonitor:
         p = np.asarray(positions, dtype=float)
         idx = np.arange(len(p)) if airborne is None else np.flatnonzero(airborne)
         a, b, dh, dv = close_pairs(p[idx], self.horizontal_m, self.vertical_m)
+        if a.size == 0 and not self._active:
+            return []
         a, b = idx[a], idx[b]
         now = set(zip(a.tolist(), b.tolist()))
         new = []

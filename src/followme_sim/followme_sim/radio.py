@@ -71,6 +71,10 @@ class RadioMedium:
             out.append((rx, tx, frame))
         return out
 
+    def next_delivery_time(self) -> float:
+        """Delivery time (s) of the next message in flight, inf if none."""
+        return self._queue[0][0] if self._queue else float("inf")
+
     @property
     def in_flight(self) -> int:
         return len(self._queue)

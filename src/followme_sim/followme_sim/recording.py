@@ -82,6 +82,9 @@ class FlightRecorder:
         w.add_topic(topics.ORIGIN, topics.TYPES[topics.ORIGIN], q["ORIGIN_QOS"])
 
     # --- continuous state ------------------------------------------------------------------
+    def next_sample_time(self) -> float:
+        return self._next_sample
+
     def sample(self, t: float, pos: NDArray, vel: NDArray, heading: NDArray, yaw_rate: NDArray) -> None:
         """Offer the state at time ``t``; kept if a record-rate sample is due."""
         if t + 1e-9 < self._next_sample:

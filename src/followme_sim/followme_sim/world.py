@@ -144,20 +144,30 @@ class World:
         self._sp_vel[idx] = np.nan
         self._sp_yaw[idx] = np.nan
 
-    def step(self) -> list[CollisionEvent]:
-        """Advance one step; returns the collisions that started during it."""
+    def step(self, k: int = 1) -> list[CollisionEvent]:
+        """Advance ``k`` steps of ``dt`` with the commands as they are now (setpoints, sticks held);
+        returns the collisions that started.  Collisions are checked at the end, and at most every
+        ``COLLISION_CHECK_PERIOD_S``: at ≤ 15 m/s two UAVs close < 3 m between checks, against a
+        10 m threshold."""
         self._flush_setpoints()
         if isinstance(self.pilot, StickPilot):
             self.pilot.apply(self.model, self.time)
-        self.model.step()
+        self.model.step(k)
         if isinstance(self.pilot, TelemetryPilot):
             self.pilot.apply(self.model, self.time)
         if self.time + 1e-9 < self._next_collision_check:
             return []
-        # 10 Hz is enough: at ≤ 15 m/s two UAVs close < 3 m between checks against a 10 m threshold
         self._next_collision_check = self.time + COLLISION_CHECK_PERIOD_S
         airborne = ~self.model.landed
         return self.collisions.check(self.time, self.model.pos, airborne)
+
+    def next_event_time(self) -> float:
+        """When the world next needs attention (s): a radio delivery, a new stick sample, or a
+        collision check.  Stepping straight to it changes nothing in the physics."""
+        t = min(self.radio.next_delivery_time(), self._next_collision_check)
+        if isinstance(self.pilot, StickPilot):
+            t = min(t, self.pilot.next_change(self.time))
+        return t
 
     # --- vehicle commands (ids are vehicle indices) -----------------------------------------
     def start_pilot(self) -> None:

@@ -47,6 +47,13 @@ class StickPilot:
         k = int(np.searchsorted(self.rc_t, t, side="right")) - 1
         return NEUTRAL if k < 0 else self.rc_pwm[k]
 
+    def next_change(self, now: float) -> float:
+        """Time (s) at which the held stick sample next changes; inf if never."""
+        if self.start_time is None:
+            return float("inf")
+        k = int(np.searchsorted(self.rc_t, now - self.start_time, side="right"))
+        return self.start_time + float(self.rc_t[k]) if k < len(self.rc_t) else float("inf")
+
     def apply(self, model: SwarmModel, now: float) -> None:
         if self.start_time is None:
             return
