@@ -10,7 +10,9 @@ with ``processes=True``), and the recorder writes the same bag as a simulated fl
 Who carries the radio and the clock:
 
 * a ``followme_sim sim`` already publishing ``/clock`` (e.g. ``followme_sim sim --mavlink``, which
-  also serves the autopilots): it is the radio medium and the clock, nothing more is started;
+  also serves the autopilots), looked for during ``DISCOVERY_WAIT_S``: it is the radio medium and
+  the clock, nothing more is started (run it paced, e.g. ``rtf:=10``: it does not wait for the
+  nodes of another process);
 * otherwise a sim node of this process: the radio medium between ``/uav{i}/protocol_tx`` and
   ``protocol_rx`` and ``/clock``.  With the params file's ``sim: mavlink: true`` it also serves
   the autopilots itself (the in-process equivalent of ``followme_sim sim --mavlink``; on the ports
@@ -45,7 +47,7 @@ from .executors import load_params_file, overrides, params_for
 LAND_TIMEOUT_S = 240.0     # sim s after the pilot's time is up for every slave to land
 SETUP_ALLOWANCE_S = 300.0  # sim s for hello / take-off / slots before the pilot starts
 MASTER_LAND_WAIT_S = 60.0  # sim s to wait, once the slaves landed, for the master's vehicle to land
-DISCOVERY_WAIT_S = 1.5     # wall s to look for a sim that already publishes /clock
+DISCOVERY_WAIT_S = 5.0     # wall s to look for a sim that already publishes /clock (DDS discovery takes ~3 s)
 RC_SEND_PERIOD_S = 0.5     # RC_CHANNELS_OVERRIDE is repeated at least this often (RC_OVERRIDE_TIME 3 s)
 COMMAND_RETRY_S = 1.0
 ARM_TIMEOUT_S = 60.0
@@ -180,6 +182,41 @@ class MasterRemote:
 
 # ------------------------------------------------------------------------------------ bring-up
 
+class _SiteLogger:
+    """rclpy wants one severity per logging call site; the bridge logs every severity from one line.
+    Each severity gets its own line here."""
+
+    def __init__(self, logger: Any) -> None:
+        self._lg = logger
+
+    def debug(self, text: str) -> Any:
+        return self._lg.debug(text)
+
+    def info(self, text: str) -> Any:
+        return self._lg.info(text)
+
+    def warning(self, text: str) -> Any:
+        return self._lg.warning(text)
+
+    def error(self, text: str) -> Any:
+        return self._lg.error(text)
+
+    warn = warning
+
+
+def _bridge_host(context: Any) -> Any:
+    """The node every bridge of this process attaches to (use_sim_time: stamps on the sim clock)."""
+    from rclpy.node import Node
+
+    class BridgeHost(Node):
+        def get_logger(self):  # noqa: D102
+            return self._site_logger
+
+    node = BridgeHost("mavlink_bridges", context=context, parameter_overrides=overrides({"use_sim_time": True}))
+    node._site_logger = _SiteLogger(Node.get_logger(node))
+    return node
+
+
 def _bridge_values(params: dict, k: int, url: str, mission: Mission) -> dict[str, Any]:
     from .mavlink.bridge_node import PARAMETERS
 
@@ -259,7 +296,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         mon_node = rclpy.create_node("followme_launch", context=ctx)
         nodes.append(mon_node)
         executor.add_node(mon_node)
-        external = _external_clock(mon_node, executor, DISCOVERY_WAIT_S)
+        # a sim serving the autopilots in this process was asked for: no need to look for another one
+        external = not sim_p.get("mavlink", False) and _external_clock(mon_node, executor, DISCOVERY_WAIT_S)
         serve = False
         if external:
             if not connect:
@@ -287,8 +325,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
             if serve and not connect:
                 connect = [sim.endpoints.url(k) for k in range(n)]
         # the bridges: one node, every bridge on it (absolute /uav{k}/ topics), stamps on sim time
-        bnode = rclpy.create_node("mavlink_bridges", context=ctx,
-                                  parameter_overrides=overrides({"use_sim_time": True}))
+        bnode = _bridge_host(ctx)
         nodes.append(bnode)
         sim_clock = (lambda: bnode.get_clock().now().nanoseconds * 1e-9)
         link_clock = sim_clock if (serve or external) else time.monotonic  # simulated autopilots: sim time
@@ -305,9 +342,10 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
             pilot = make_pilot(mission, MissionFrame(*mission.origin))
             duration = float(mission.duration_s if mission.duration_s is not None else pilot.duration_s)
+            from .executors import log_text
+
             lg = bnode.get_logger()
-            remote = MasterRemote(bridges[0], pilot, duration, sim_clock,
-                                  lambda level, text: lg.error(text) if level == "error" else lg.info(text))
+            remote = MasterRemote(bridges[0], pilot, duration, sim_clock, lambda level, text: log_text(lg, level, text))
             bnode.create_timer(0.05, remote.tick)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
                     "use_sim_time": True}
@@ -395,6 +433,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                         notes.append("the master's vehicle had not landed")
             elif sim is not None and sim.finished:
                 reason = "simulation stopped (collision or max_time)"
+            elif sim is not None and mon_node.count_publishers(topics.CLOCK) > 1:
+                reason = "another node publishes /clock (a followme_sim sim started late?): two radios, two clocks"
             elif t > limit:
                 reason = f"sim time limit {limit:.0f} s"
             if not reason and wall_timeout_s is not None and time.monotonic() - wall0 > wall_timeout_s:
