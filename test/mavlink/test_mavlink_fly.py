@@ -151,6 +151,61 @@ def test_fly_against_followme_sim_sim_mavlink(tmp_path, monkeypatch):
         log.close()
 
 
+FAKE_SITL = """
+import json, sys, time
+import numpy as np
+from followme_sim.mavlink_endpoint import MavlinkEndpoints
+from followme_sim.mission import Mission
+from followme_sim.vehicle import Mode
+from followme_sim.world import World
+
+mission, base, speedup = Mission.from_dict(json.loads(sys.argv[1])), int(sys.argv[2]), float(sys.argv[3])
+world = World(mission)
+eps = MavlinkEndpoints(world, base_port=base, prearm_delay_s=2.0)
+print("listening", flush=True)
+wall0, m = time.monotonic(), world.model
+while world.time < 600:
+    ahead = world.time - speedup * (time.monotonic() - wall0)
+    if ahead > 0:
+        time.sleep(ahead / speedup)
+    m.step()   # the physics only: no pilot in this autopilot, it is flown over MAVLink
+    eps.poll()
+    lift = (m.mode == Mode.LOITER) & m.armed & m.landed & (m.rc[:, 2] > 1550)
+    m.landed[lift] = False
+"""
+
+
+def test_fly_sitl_like_swarm_radio_from_the_launcher(tmp_path):
+    """Autopilots elsewhere (a SITL-like process: MAVLink endpoints, no ROS, no pilot, running
+    ``speedup`` times real time): the launcher's sim is only the radio medium (positions from the
+    bridges' odometry) and the clock at ``rtf``; --trace flies the master over RC override."""
+    from followme_nodes.env import ensure_localhost_discovery
+    from followme_nodes.launch import run_ros
+    from followme_sim.pilot.trace import default_trace_path
+
+    n, speedup = 3, 8.0
+    base = free_base_port(n)
+    m = Mission(uavs=n, formation="linear", duration_s=40.0, seed=7, start_layout="grid",
+                trace=str(default_trace_path()))
+    script = tmp_path / "fake_sitl.py"
+    script.write_text(FAKE_SITL)
+    env = dict(os.environ)
+    ensure_localhost_discovery(env)
+    sitl = subprocess.Popen([sys.executable, str(script), m.to_json(), str(base), str(speedup)], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    try:
+        assert sitl.stdout.readline().strip() == b"listening"
+        bag = tmp_path / "sitl.mcap"
+        r = run_ros(m, bag, vehicles="mavlink", connect=[f"tcp:127.0.0.1:{base + 10 * k}" for k in range(n)],
+                    rtf=speedup, progress=False, wall_timeout_s=60)
+        assert not any("already running" in note for note in r.notes), r.notes
+        assert_flown(r, bag, n)
+        assert any("RC_CHANNELS_OVERRIDE sent" in note for note in r.notes), r.notes
+    finally:
+        sitl.kill()
+        sitl.wait()
+
+
 def test_sim_cli_flags():
     from followme_sim.sim_node import cli_overrides
 
