@@ -168,10 +168,8 @@ while world.time < 600:
     ahead = world.time - speedup * (time.monotonic() - wall0)
     if ahead > 0:
         time.sleep(ahead / speedup)
-    m.step()   # the physics only: no pilot in this autopilot, it is flown over MAVLink
+    m.step()   # the physics only (LOITER lift-off included): it is flown over MAVLink
     eps.poll()
-    lift = (m.mode == Mode.LOITER) & m.armed & m.landed & (m.rc[:, 2] > 1550)
-    m.landed[lift] = False
 """
 
 

@@ -199,7 +199,7 @@ def test_params_file_and_mavlink_refusal(tmp_path):
     p = load_params_file(f)
     assert params_for(p, "slave", "/uav3") == {"tick_period": 0.2, "controller": "predictive", "lead_time": 0.5}
     assert params_for(p, "master", "/uav0") == {"tick_period": 0.2}
-    with pytest.raises(UserError, match="not yet supported"):
+    with pytest.raises(UserError, match="without --connect"):
         run_ros(Mission(uavs=3), tmp_path / "x.mcap", vehicles="mavlink", progress=False)
 
 

@@ -182,39 +182,11 @@ class MasterRemote:
 
 # ------------------------------------------------------------------------------------ bring-up
 
-class _SiteLogger:
-    """rclpy wants one severity per logging call site; the bridge logs every severity from one line.
-    Each severity gets its own line here."""
-
-    def __init__(self, logger: Any) -> None:
-        self._lg = logger
-
-    def debug(self, text: str) -> Any:
-        return self._lg.debug(text)
-
-    def info(self, text: str) -> Any:
-        return self._lg.info(text)
-
-    def warning(self, text: str) -> Any:
-        return self._lg.warning(text)
-
-    def error(self, text: str) -> Any:
-        return self._lg.error(text)
-
-    warn = warning
-
-
 def _bridge_host(context: Any) -> Any:
     """The node every bridge of this process attaches to (use_sim_time: stamps on the sim clock)."""
     from rclpy.node import Node
 
-    class BridgeHost(Node):
-        def get_logger(self):  # noqa: D102
-            return self._site_logger
-
-    node = BridgeHost("mavlink_bridges", context=context, parameter_overrides=overrides({"use_sim_time": True}))
-    node._site_logger = _SiteLogger(Node.get_logger(node))
-    return node
+    return Node("mavlink_bridges", context=context, parameter_overrides=overrides({"use_sim_time": True}))
 
 
 def _bridge_values(params: dict, k: int, url: str, mission: Mission) -> dict[str, Any]:

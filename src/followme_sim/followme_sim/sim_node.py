@@ -32,9 +32,8 @@ ArduCopter-like MAVLink 2 endpoint (:class:`followme_sim.mavlink_endpoint.Mavlin
 ``127.0.0.1:mavlink_base_port + mavlink_port_step * i``, system id ``mavlink_sysid_base + i``),
 polled after every world step, and the sim publishes no vehicle interface (odom, fix,
 vehicle_status, setpoint, cmd/*): the MAVLink bridges do.  It stays the radio medium and the
-``/clock``, and (``pilot``, default on) replays the pilot into the master's RC.  An armed vehicle
-in LOITER on the ground lifts off when its throttle (from the pilot or RC_CHANNELS_OVERRIDE) passes
-mid-stick.  ``vehicle_interface:=false`` without ``mavlink``: the vehicles are elsewhere (SITL):
+``/clock``, and (``pilot``, default on) replays the pilot into the master's RC.  (An armed vehicle
+in LOITER on the ground lifts off when its throttle passes mid-stick: the vehicle model does it.)  ``vehicle_interface:=false`` without ``mavlink``: the vehicles are elsewhere (SITL):
 only the radio medium and ``/clock``, with the radio's positions taken from ``/uav{i}/odom``.
 """
 from __future__ import annotations
@@ -50,7 +49,6 @@ from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_uint8_multiarray
 
 from .mission import Mission
-from .pilot.remote import LIFTOFF_MARGIN_US
 from .vehicle import Mode
 from .world import World
 
@@ -212,7 +210,6 @@ class SimNode(Node):
             new = w.step()
             if self.endpoints is not None:
                 self.endpoints.poll()
-                self._loiter_liftoff()
             if new:
                 self.collisions.extend(new)
                 if m.stop_on_collision:
@@ -241,14 +238,6 @@ class SimNode(Node):
         self._publish_status(force=t + 1e-9 >= self._next_status)
         if self.max_time and t >= self.max_time:
             self.finished = True
-
-    def _loiter_liftoff(self) -> None:
-        """ArduCopter's LOITER take-off: an armed copter on the ground leaves it once the throttle
-        (the pilot's, or an RC_CHANNELS_OVERRIDE) passes mid-stick."""
-        mdl = self.world.model
-        lift = (mdl.mode == Mode.LOITER) & mdl.armed & mdl.landed & (mdl.rc[:, 2] > 1500.0 + LIFTOFF_MARGIN_US)
-        if lift.any():
-            mdl.landed[lift] = False
 
     def close(self) -> None:
         """Close the MAVLink endpoints (if any)."""

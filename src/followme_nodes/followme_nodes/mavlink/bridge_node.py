@@ -24,6 +24,7 @@ from typing import Any, Callable, Optional, Union
 from followme_msgs_py import topics
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
 
+from ..executors import log_text
 from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status, make_core
 from .connection import MavlinkLink
 
@@ -123,9 +124,7 @@ class MavlinkBridge:
                 self.last_status = a.fields
                 self.pub_status.publish(self._String(data=json.dumps(a.fields, sort_keys=True)))
             elif isinstance(a, Log):
-                lg = self.node.get_logger()
-                {"debug": lg.debug, "info": lg.info, "warn": lg.warning, "error": lg.error}.get(a.level, lg.info)(
-                    a.text)
+                log_text(self.node.get_logger(), a.level, a.text)
 
     def _publish_odom(self, a: Odom) -> None:
         m = self._Odometry()

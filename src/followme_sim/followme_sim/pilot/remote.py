@@ -20,7 +20,6 @@ from numpy.typing import NDArray
 from ..vehicle import Mode, SwarmModel
 
 NEUTRAL = np.array([1500.0, 1500.0, 1500.0, 1500.0])
-LIFTOFF_MARGIN_US = 50.0  # above the throttle deadzone (THR_DZ 100 = ±50 µs about mid)
 
 
 @dataclass
@@ -57,12 +56,7 @@ class StickPilot:
     def apply(self, model: SwarmModel, now: float) -> None:
         if self.start_time is None:
             return
-        pwm = self.sticks_at(now - self.start_time)
-        model.set_rc(self.index, pwm[None, :])
-        i = self.index
-        # LOITER take-off: an armed copter on the ground leaves it when the throttle passes mid-stick
-        if model.landed[i] and model.armed[i] and pwm[2] > 1500.0 + LIFTOFF_MARGIN_US:
-            model.landed[i] = False
+        model.set_rc(self.index, self.sticks_at(now - self.start_time)[None, :])
 
     def finished(self, now: float) -> bool:
         return self.start_time is not None and now - self.start_time >= self.duration_s

@@ -31,6 +31,7 @@ from .rc import climb_rate_demand, sticks
 from .shaping import limit_norm, norm2, sqrt_controller, wrap_pi
 
 GRAVITY = 9.80665
+LIFTOFF_MARGIN_US = 50.0
 Index = Union[int, Sequence[int], np.ndarray, slice]
 
 _GUIDED = int(Mode.GUIDED)
@@ -628,9 +629,17 @@ class SwarmModel:
         self._snap = self._B[:, :2].tobytes() + self._I.tobytes()
 
     # ------------------------------------------------------------------ step
+    def _loiter_liftoff(self) -> None:
+        """LOITER take-off: an armed copter on the ground leaves it once the throttle stick is
+        above the mid-stick deadzone (THR_DZ 100 = ±50 µs about 1500), as ArduCopter does."""
+        lift = (self.mode == Mode.LOITER) & self.armed & self.landed & (self.rc[:, 2] > 1500.0 + LIFTOFF_MARGIN_US)
+        if lift.any():
+            self.landed[lift] = False
+
     def step(self, k: int = 1) -> None:
-        """Advance ``k`` fixed steps of ``dt`` seconds."""
+        """Advance ``k`` fixed steps of ``dt`` seconds (commands and sticks held)."""
         k = int(k)
+        self._loiter_liftoff()
         kern = self._kern
         if kern is None:
             for _ in range(k):
