@@ -63,3 +63,8 @@ def test_bad_model_parameters():
         ChannelModel("lte")
     with pytest.raises(ValueError):
         ChannelModel("fixed_range", range_m=-5)
+
+
+def test_scalar_and_array_hash_paths_agree():
+    arr = hash_uniform(9, 4, np.arange(50), 17)
+    assert all(hash_uniform(9, 4, int(k), 17) == arr[k] for k in range(50))

@@ -33,8 +33,24 @@ def _splitmix64(x: NDArray[np.uint64]) -> NDArray[np.uint64]:
         return z ^ (z >> np.uint64(31))
 
 
-def hash_uniform(seed: int, *keys: ArrayLike) -> NDArray[np.float64]:
-    """Deterministic uniforms in [0, 1) from a seed and integer keys (broadcast together)."""
+_MASK = 0xFFFFFFFFFFFFFFFF
+
+
+def _splitmix64_int(z: int) -> int:
+    z = (z + 0x9E3779B97F4A7C15) & _MASK
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & _MASK
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & _MASK
+    return z ^ (z >> 31)
+
+
+def hash_uniform(seed: int, *keys: ArrayLike) -> NDArray[np.float64] | float:
+    """Deterministic uniforms in [0, 1) from a seed and integer keys (broadcast together).
+    All-scalar keys return a float (the same value the array path gives), without numpy."""
+    if all(isinstance(k, (int, np.integer)) for k in keys):
+        h = _splitmix64_int(seed & _MASK)
+        for k in keys:
+            h = _splitmix64_int(h ^ (int(k) & _MASK))
+        return (h >> 11) * (1.0 / 9007199254740992.0)
     arrays = np.broadcast_arrays(*[np.asarray(k).astype(np.int64).astype(np.uint64) for k in keys])
     h = _splitmix64(np.full(arrays[0].shape, np.uint64(seed & 0xFFFFFFFFFFFFFFFF), dtype=np.uint64))
     for a in arrays:
@@ -104,6 +120,9 @@ class ChannelModel:
             ok = np.ones(len(rx), dtype=bool)
         elif self.kind == "fixed_range":
             ok = d <= self.range_m
+        elif len(rx) == 1:  # the uplink: one receiver, no numpy round trip
+            u = hash_uniform(self.seed, int(sender_id), int(rx[0]), int(np.floor(t)))
+            ok = np.array([u >= float(wifi_5ghz_loss(d[0]))])
         else:
             u = hash_uniform(self.seed, sender_id, rx, int(np.floor(t)))
             ok = u >= wifi_5ghz_loss(d)

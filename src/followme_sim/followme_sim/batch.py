@@ -114,7 +114,7 @@ class BatchEngine:
 
     def _vehicle_state(self, i: int, now: float) -> VehicleState:
         mdl = self.world.model
-        pos = mdl.measured_pos()[i]
+        pos = mdl.measured_pos(i)
         return VehicleState(now=now, position=pos, velocity=mdl.vel[i].copy(), heading=float(mdl.yaw[i] % (2 * np.pi)),
                             yaw_rate=float(mdl.yaw_rate[i]), landed=bool(mdl.landed[i]), armed=bool(mdl.armed[i]))
 

@@ -65,7 +65,9 @@ class FlightRecorder:
     _next_fix: float = 0.0
 
     def __post_init__(self) -> None:
-        self.writer = BagWriter(str(self.path))
+        # a chunk holds ~1 s of a big swarm's odometry: fewer, larger chunks keep the per-chunk,
+        # per-channel index work down; the writer still flushes any chunk older than 1 s
+        self.writer = BagWriter(str(self.path), chunk_size=max(768 * 1024, 8 * 1024 * self.n))
         w = self.writer
         names = ("STATE_QOS", "ORIGIN_QOS", "PROTOCOL_QOS", "SETPOINT_QOS", "CLOCK_QOS")
         q = {name: dump_qos([qos_dict_from_profile(getattr(qos, name))]) for name in names}

@@ -356,9 +356,12 @@ class SwarmModel:
         self._pred_acc[i] = 0.0
         self._dirty = True
 
-    def measured_pos(self) -> np.ndarray:
-        """Position as the vehicle reports it (GPS/EKF estimate), ``(n, 3)`` ENU m."""
-        return self.pos + self._noise
+    def measured_pos(self, i: Optional[int] = None) -> np.ndarray:
+        """Position as the vehicle reports it (GPS/EKF estimate): ``(n, 3)`` ENU m, or ``(3,)``
+        for vehicle ``i``."""
+        if i is None:
+            return self.pos + self._noise
+        return self.pos[i] + self._noise[i]
 
     # ------------------------------------------------------------------ commands
     def arm(self, idx: Index) -> None:
