@@ -210,3 +210,15 @@ def test_slave_config_validation():
         SlaveConfig(uav_id=1, link_timeout_s=10, abort_timeout_s=5)
     with pytest.raises(ValueError):
         MasterConfig(formation="hexagon")
+
+
+def test_master_goes_on_after_the_discovery_timeout_with_the_slaves_it_heard():
+    m = MasterMachine(MasterConfig(expected_slaves=3, discovery_timeout_s=10.0))
+    m.handle(VehicleReady(0.0))
+    m.handle(vstate(0.0, [0, 0, 0]))
+    m.handle(Received(1.0, Hello(sender=2, seq=1, stamp=1.0)))
+    assert m.next_deadline() == pytest.approx(10.0)
+    assert m.handle(Tick(9.0)) == [] and m.state is MasterState.WAIT_SLAVES
+    out = m.handle(Tick(10.0))
+    assert m.state is MasterState.WAIT_TAKEOFF and m.slave_ids == (2,)
+    assert any(isinstance(a, Log) and "discovery timed out" in a.text for a in out)

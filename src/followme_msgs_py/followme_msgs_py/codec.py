@@ -79,7 +79,10 @@ class EncodeError(ValueError):
 
 def _finite(name: str, values: Any, bound: float | None = None) -> str | None:
     for v in values if isinstance(values, (tuple, list)) else (values,):
-        if not isinstance(v, numbers.Real) or isinstance(v, bool) or not math.isfinite(v):
+        t = type(v)
+        if t is not float and t is not int and (not isinstance(v, numbers.Real) or t is bool):
+            return f"{name} must be finite numbers, got {values!r}"
+        if not math.isfinite(v):
             return f"{name} must be finite numbers, got {values!r}"
         if bound is not None and abs(v) > bound:
             return f"{name} {values!r} exceeds ±{bound:g}"

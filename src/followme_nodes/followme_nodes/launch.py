@@ -52,7 +52,8 @@ def master_params(mission: Mission) -> dict[str, Any]:
     p: dict[str, Any] = {
         "formation": mission.formation, "distance": float(mission.distance_m), "altitude": float(mission.altitude_m),
         "follow_altitude": float(mission.follow_altitude_m), "period": float(mission.period_s),
-        "expected_slaves": int(mission.n_slaves), "origin": [float(x) for x in mission.origin],
+        "expected_slaves": int(mission.n_slaves), "discovery_timeout": float(mission.discovery_timeout_s),
+        "origin": [float(x) for x in mission.origin],
         "use_sim_time": True}
     if mission.custom_formation:
         from followme_core.formations import load_custom_offsets

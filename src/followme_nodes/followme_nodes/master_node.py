@@ -52,6 +52,8 @@ class MasterNode(Node):
                                 "a slave silent this long during setup is reported missing, s")
         expected = declare(self, "expected_slaves", -1,
                            "start the setup automatically once this many slaves said Hello (< 0: wait for ~/setup)")
+        discovery = declare(self, "discovery_timeout", -1.0,
+                            "with expected_slaves: go on with the slaves heard after this long, s (< 0: wait)")
         auto_start = declare(self, "auto_start", True, "start Taking off as soon as every slave is Ready")
         origin = declare(self, "origin", [0.0, 0.0, 0.0], "mission origin WGS84 [lat deg, lon deg, alt m]")
         custom = declare(self, "custom_offsets", [0.0], "custom formation: flat [x0, y0, x1, y1, ...] body offsets, m")
@@ -64,6 +66,7 @@ class MasterNode(Node):
             period_s=float(period), setup_period_s=float(setup_period), land_period_s=float(land_period),
             land_repeats=int(land_repeats), slave_timeout_s=float(slave_timeout),
             expected_slaves=None if expected < 0 else int(expected), auto_setup=expected >= 0,
+            discovery_timeout_s=None if discovery <= 0 else float(discovery),
             auto_start=bool(auto_start), follow_altitude_m=None if follow_alt < 0 else float(follow_alt),
             origin=tuple(float(x) for x in origin), custom_offsets=offsets)
         self.machine = MasterMachine(self.config)

@@ -58,7 +58,7 @@ class BatchEngine:
         offsets = custom_offsets(m)
         self.master = MasterMachine(MasterConfig(
             uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
-            expected_slaves=m.n_slaves, auto_setup=True, auto_start=True, follow_altitude_m=m.follow_altitude_m,
+            expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True, follow_altitude_m=m.follow_altitude_m,
             origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else ()))
         law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller == "predictive" else {}))
         self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
@@ -197,9 +197,9 @@ class BatchEngine:
                         self._do(0, self.master.handle(OperatorLand(now)), now)
                         if not bool(w.model.landed[0]):
                             w.land(0)  # the pilot lands the master at the end of the flight
-                if land_sent and all(s.state.value in ("landed", "fault") for s in self.slaves) \
-                        and self.master.state.value == "finished":
-                    break
+                if land_sent and self.master.state.value == "finished" and all(
+                        s.state.value in ("landed", "fault") or s.master_id is None for s in self.slaves):
+                    break  # slaves that never joined (out of range at discovery) stay on the ground
                 if now > hard_stop or (land_sent and now - started - pilot_len > LANDING_GRACE_S):
                     self.logs.append(f"{now:8.2f} timed out before every slave landed")
                     break
@@ -227,6 +227,9 @@ class BatchEngine:
                 window = (round(t0, 3), round(t1, 3))
             except ValueError as exc:
                 notes.append(str(exc))
+        left = [i for i, s in enumerate(self.slaves, start=1) if s.master_id is None]
+        if left:
+            notes.append(f"{len(left)} slaves never joined the swarm (not heard during discovery): {left[:10]}")
         result = FlightResult(mission=m, bag=self.recorder.path if self.recorder else None, engine="batch",
                               sim_time_s=w.time, wall_time_s=wall,
                               final_states={i: mch.state.value for i, mch in enumerate(self.machines)},

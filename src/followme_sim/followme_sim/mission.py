@@ -72,6 +72,7 @@ class Mission:
     origin: tuple[float, float, float] = DEFAULT_ORIGIN
     ground_spacing_m: float = 15.0
     start_layout: str = "formation"
+    discovery_timeout_s: float = 60.0
     link_timeout_s: float = 3.0
     abort_timeout_s: float = 15.0
     abort_action: str = "land"

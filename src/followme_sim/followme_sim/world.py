@@ -107,6 +107,8 @@ class World:
         self.collisions = CollisionMonitor(m.collision_horizontal_m, m.collision_vertical_m)
         self.pilot = make_pilot(m, self.frame)
         self._next_collision_check = 0.0
+        self._positions_at = -1.0
+        self._positions = np.zeros((n, 3))
         self._reset_pending()
 
     # --- time ------------------------------------------------------------------------------
@@ -205,7 +207,10 @@ class World:
 
     # --- radio -----------------------------------------------------------------------------
     def transmit(self, sender: int, frame: bytes, receivers: NDArray[np.int64] | None = None) -> int:
-        return self.radio.send(sender, frame, self.model.measured_pos(), self.time, receivers)
+        # every transmission of one instant sees the same positions: compute them once per instant
+        if self._positions_at != self.time:
+            self._positions, self._positions_at = self.model.measured_pos(), self.time
+        return self.radio.send(sender, frame, self._positions, self.time, receivers)
 
     def deliveries(self) -> list[tuple[int, int, bytes]]:
         return self.radio.deliver_due(self.time)

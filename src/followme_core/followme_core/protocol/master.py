@@ -40,6 +40,9 @@ class MasterConfig:
     ``expected_slaves``: with ``auto_setup`` the setup starts once this many slaves said Hello
     (None: only on :class:`OperatorSetup`).  ``follow_altitude_m``: the master's altitude at which
     Follow me starts (default 90% of ``altitude_m``, the slaves' flight altitude).
+    ``discovery_timeout_s``: with ``auto_setup``, start the setup with the slaves heard so far
+    once this long has passed in Wait slaves (slaves out of radio range never answer); None waits
+    for ``expected_slaves`` or the operator.
     """
 
     uav_id: int = 0
@@ -52,6 +55,7 @@ class MasterConfig:
     land_repeats: int = 6
     slave_timeout_s: float = 60.0  # slaves are silent while they take off and fly to their slots
     expected_slaves: int | None = None
+    discovery_timeout_s: float | None = None
     auto_setup: bool = True
     auto_start: bool = True
     follow_altitude_m: float | None = None
@@ -66,6 +70,8 @@ class MasterConfig:
                 raise ValueError(f"master parameter {name} must be > 0, got {v}")
         if self.expected_slaves is not None and self.expected_slaves < 0:
             raise ValueError("expected_slaves must be ≥ 0")
+        if self.discovery_timeout_s is not None and not self.discovery_timeout_s > 0:
+            raise ValueError("discovery_timeout_s must be > 0")
 
 
 @dataclass
@@ -89,6 +95,7 @@ class MasterMachine:
     _next_land: float = 0.0
     _reported_missing: tuple[int, ...] = ()
     _takeoff_msg: TakeOff | None = None
+    _waiting_since: float = 0.0
 
     # --- helpers ---------------------------------------------------------------------------
     def _next_seq(self) -> int:
@@ -144,6 +151,8 @@ class MasterMachine:
     def next_deadline(self) -> float:
         """Earliest time (s) at which a :class:`Tick` can produce an action; inf if none."""
         st = self.state
+        if st is MasterState.WAIT_SLAVES and self.config.auto_setup and self.config.discovery_timeout_s:
+            return self._waiting_since + self.config.discovery_timeout_s
         if st is MasterState.WAIT_TAKEOFF:
             return self._next_takeoff
         if st is MasterState.FOLLOW_ME:
@@ -160,6 +169,7 @@ class MasterMachine:
         if isinstance(event, VehicleReady):
             if self.state is MasterState.START:
                 self._goto(MasterState.WAIT_SLAVES, now, out)
+                self._waiting_since = now
         elif isinstance(event, VehicleState):
             self._vehicle = event
             if self.state is MasterState.TAKING_OFF and event.position[2] >= self.follow_altitude:
@@ -227,8 +237,13 @@ class MasterMachine:
     def _tick(self, now: float, out: list[Action]) -> None:
         c = self.config
         st = self.state
-        if st is MasterState.WAIT_SLAVES:
-            if c.auto_setup and c.expected_slaves is not None and len(self.discovered) >= c.expected_slaves:
+        if st is MasterState.WAIT_SLAVES and c.auto_setup:
+            if c.expected_slaves is not None and len(self.discovered) >= c.expected_slaves:
+                self._start_setup(now, out)
+            elif (c.discovery_timeout_s and self.discovered
+                  and now - self._waiting_since >= c.discovery_timeout_s - 1e-9):
+                missing = "" if c.expected_slaves is None else f" of {c.expected_slaves} expected"
+                out.append(Log(f"discovery timed out: going on with {len(self.discovered)} slaves{missing}", "warn"))
                 self._start_setup(now, out)
         elif st is MasterState.WAIT_TAKEOFF:
             active = self.active_slaves
