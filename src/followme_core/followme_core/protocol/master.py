@@ -230,7 +230,9 @@ class MasterMachine:
                 self.discovered[msg.sender] = now
                 if self.state is MasterState.WAIT_TAKEOFF:
                     self.ready.add(msg.sender)
-                    self._tick(now, out)
+                    # O(1) per Ready: the full check runs only once everyone may be in
+                    if len(self.ready) + len(self.dropped - self.ready) >= len(self.slave_ids):
+                        self._tick(now, out)
         else:
             self.counters["unexpected"] += 1
 
