@@ -117,3 +117,14 @@ def test_master_on_real_sticks_stays_on_the_real_gps_path_for_two_minutes():
     assert r["altitude_error_m"]["mean"] < 3.0
     assert abs(r["distance_m"]["sim"] - r["distance_m"]["real"]) < 0.1 * r["distance_m"]["real"]
     assert r["speed_mps"]["correlation"] > 0.9
+
+
+def test_close_pairs_in_a_dense_crowd_match_brute_force():
+    # more close pairs than the first pass has room for: the search must run again, complete
+    rng = np.random.default_rng(1)
+    p = rng.uniform(0, 30, (300, 3))
+    a, b, _, _ = close_pairs(p, 10.0, 20.0)
+    d = p[:, None] - p[None]
+    want = {(i, j) for i, j in zip(*np.nonzero((np.hypot(d[..., 0], d[..., 1]) < 10) & (np.abs(d[..., 2]) < 20)))
+            if i < j}
+    assert set(zip(a.tolist(), b.tolist())) == want and len(want) > 4 * len(p)

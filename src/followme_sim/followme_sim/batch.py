@@ -71,7 +71,7 @@ class BatchEngine:
         self.logs: list[str] = []
         self.follow_window: list[float] = [math.nan, math.nan]
         self._decoded: dict[int, object] = {}
-        self._watching = True
+        self._watch: set[int] = set(range(1, m.uavs))  # slaves whose state machine reads their vehicle
 
     # --- action dispatch -------------------------------------------------------------------
     def _do(self, uav: int, actions: list, now: float) -> None:
@@ -89,6 +89,11 @@ class BatchEngine:
                     rec.setpoint(now, uav, a.setpoint)
             elif isinstance(a, StateChanged):
                 self.states[uav].append((now, a.new))
+                if uav:
+                    if self.machines[uav].needs_vehicle_state:
+                        self._watch.add(uav)
+                    else:
+                        self._watch.discard(uav)
                 if rec:
                     rec.fm_state(now, uav, a.new)
                 if uav == 0 and a.new == "taking_off":
@@ -162,7 +167,7 @@ class BatchEngine:
                              rec.next_sample_time() if rec else np.inf)
                 if telemetry_period:
                     t_next = min(t_next, next_telemetry)
-                if self._watching:
+                if self._watch:
                     t_next = min(t_next, next_watch)
                 if w.pilot.start_time is not None and not land_sent:
                     t_next = min(t_next, w.pilot.start_time + pilot_len)
@@ -175,13 +180,10 @@ class BatchEngine:
                 if now + 1e-9 >= next_telemetry:
                     next_telemetry = now + telemetry_period
                     self._do(0, self.master.handle(self._vehicle_state(0, now)), now)
-                if now + 1e-9 >= next_watch:
+                if self._watch and now + 1e-9 >= next_watch:
                     next_watch = now + VEHICLE_STATE_PERIOD_S
-                    self._watching = False
-                    for k, s in enumerate(self.slaves, start=1):
-                        if s.needs_vehicle_state:
-                            self._do(k, s.handle(self._vehicle_state(k, now)), now)
-                            self._watching = self._watching or s.needs_vehicle_state
+                    for k in sorted(self._watch):
+                        self._do(k, self.machines[k].handle(self._vehicle_state(k, now)), now)
                 for k in np.flatnonzero(self.deadline <= now + 1e-9).tolist():
                     self._do(k, self.machines[k].handle(Tick(now)), now)
                 if self.recorder:

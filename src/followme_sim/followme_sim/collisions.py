@@ -16,6 +16,47 @@ from numpy.typing import NDArray
 from followme_core.metrics import CollisionEvent
 
 
+try:  # the compiled grid search; the numpy one below is the fallback and the reference
+    import numba as _nb
+except ImportError:  # pragma: no cover - numba is a pinned dependency
+    _nb = None
+
+if _nb is not None:
+    @_nb.njit(cache=True)
+    def _sweep(p, order, h, v, out_a, out_b):  # pragma: no cover - compiled
+        """Sweep and prune along x; fills out_a/out_b up to their length, returns the pair count."""
+        n = p.shape[0]
+        m = 0
+        for ii in range(n):
+            i = order[ii]
+            xi = p[i, 0]
+            yi = p[i, 1]
+            zi = p[i, 2]
+            for jj in range(ii + 1, n):
+                k = order[jj]
+                ex = p[k, 0] - xi
+                if ex >= h:
+                    break
+                ey = p[k, 1] - yi
+                ez = p[k, 2] - zi
+                if ex * ex + ey * ey < h * h and -v < ez < v:
+                    if m < out_a.shape[0]:
+                        out_a[m] = min(i, k)
+                        out_b[m] = max(i, k)
+                    m += 1
+        return m
+
+    def _sweep_pairs_kernel(p, h, v):
+        order = np.argsort(p[:, 0], kind="stable")
+        out_a = np.empty(4 * len(p), np.int64)
+        out_b = np.empty(4 * len(p), np.int64)
+        m = _sweep(p, order, h, v, out_a, out_b)
+        if m > len(out_a):  # rare: more close pairs than room, run again with enough
+            out_a, out_b = np.empty(m, np.int64), np.empty(m, np.int64)
+            _sweep(p, order, h, v, out_a, out_b)
+        return out_a[:m], out_b[:m]
+
+
 @lru_cache(maxsize=8)
 def _all_pairs(n: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     return np.triu_indices(n, 1)
@@ -31,6 +72,10 @@ def close_pairs(positions: NDArray[np.float64], horizontal_m: float, vertical_m:
         return e, e, np.empty(0), np.empty(0)
     if n <= 64:
         a, b = _all_pairs(n)
+    elif _nb is not None:
+        a, b = _sweep_pairs_kernel(p, float(horizontal_m), float(vertical_m))
+        order = np.lexsort((b, a))
+        a, b = a[order], b[order]
     else:
         cell = np.floor(p[:, :2] / horizontal_m).astype(np.int64)
         # keys of the 3x3 neighbourhood; pair (a, b) is generated from a's cell to b's cell
