@@ -7,6 +7,7 @@ Positions are ENU metres in the mission frame ``map``; headings compass radians.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -144,6 +145,23 @@ class MissingSlaves(Action):
 class Log(Action):
     text: str
     level: str = "info"
+
+
+class MachineBase:
+    """What both protocol machines do alike: number their messages and announce state changes.
+    Subclasses have ``state`` (a str Enum) and ``_seq`` (the last sequence number sent)."""
+
+    state: Any
+    _seq: int
+
+    def _next_seq(self) -> int:
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        return self._seq
+
+    def _goto(self, new: Any, now: float, out: list[Action]) -> None:
+        if new != self.state:
+            out.append(StateChanged(self.state.value, new.value, now))
+            self.state = new
 
 
 def seq_newer(a: int, b: int) -> bool:

@@ -17,8 +17,8 @@ from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, 
 
 from ..formations import FormationKind, make_formation
 from ..headings import wrap_2pi
-from .events import (Action, Event, Log, MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup,
-                     OperatorStart, Received, Send, StateChanged, Tick, VehicleFault, VehicleReady, VehicleState,
+from .events import (MachineBase, Action, Event, Log, MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup,
+                     OperatorStart, Received, Send, Tick, VehicleFault, VehicleReady, VehicleState,
                      seq_newer)
 
 
@@ -75,7 +75,7 @@ class MasterConfig:
 
 
 @dataclass
-class MasterMachine:
+class MasterMachine(MachineBase):
     """Event in, actions out.  ``counters`` counts what was dropped and why."""
 
     config: MasterConfig
@@ -98,15 +98,6 @@ class MasterMachine:
     _waiting_since: float = 0.0
 
     # --- helpers ---------------------------------------------------------------------------
-    def _next_seq(self) -> int:
-        self._seq = (self._seq + 1) & 0xFFFFFFFF
-        return self._seq
-
-    def _goto(self, new: MasterState, now: float, out: list[Action]) -> None:
-        if new != self.state:
-            out.append(StateChanged(self.state.value, new.value, now))
-            self.state = new
-
     @property
     def follow_altitude(self) -> float:
         c = self.config

@@ -19,7 +19,7 @@ from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, 
 
 from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint
 from ..formations import FormationKind, make_formation
-from .events import (Action, Arm, Event, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send, StateChanged,
+from .events import (MachineBase, Action, Arm, Event, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send,
                      TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState, seq_newer)
 
 ABORT_ACTIONS = ("land", "rtl", "hold")
@@ -66,7 +66,7 @@ class SlaveConfig:
 
 
 @dataclass
-class SlaveMachine:
+class SlaveMachine(MachineBase):
     """Event in, actions out.  ``counters`` counts drops and missed Coordinates."""
 
     config: SlaveConfig
@@ -89,15 +89,6 @@ class SlaveMachine:
     _next_resend: float = np.inf
     _vehicle: VehicleState | None = None
     _aborted: bool = False
-
-    def _next_seq(self) -> int:
-        self._seq = (self._seq + 1) & 0xFFFFFFFF
-        return self._seq
-
-    def _goto(self, new: SlaveState, now: float, out: list[Action]) -> None:
-        if new != self.state:
-            out.append(StateChanged(self.state.value, new.value, now))
-            self.state = new
 
     def _position(self) -> tuple[float, float, float]:
         v = self._vehicle
