@@ -635,7 +635,10 @@ class SwarmModel:
     def _loiter_liftoff(self) -> None:
         """LOITER take-off: an armed copter on the ground leaves it once the throttle stick is
         above the mid-stick deadzone (THR_DZ 100 = ±50 µs about 1500), as ArduCopter does."""
-        lift = (self.mode == Mode.LOITER) & self.armed & self.landed & (self.rc[:, 2] > 1500.0 + LIFTOFF_MARGIN_US)
+        waiting = self.armed & self.landed
+        if not waiting.any():  # the usual case once airborne: two tiny array ops, no more
+            return
+        lift = waiting & (self.mode == Mode.LOITER) & (self.rc[:, 2] > 1500.0 + LIFTOFF_MARGIN_US)
         if lift.any():
             self.landed[lift] = False
 
