@@ -169,3 +169,55 @@ def node_main(factory: Callable[..., Any], argv: Iterable[str] | None = None) ->
             ctx.try_shutdown()
         for s, h in old.items():
             signal.signal(s, h)
+
+
+# --- one /clock subscription for every in-process node ------------------------------------------
+class SharedSimTime:
+    """One rclpy :class:`~rclpy.time_source.TimeSource` (sim time active, no node of its own) whose
+    clocks are the ROS clocks of every in-process node, fed by a single raw ``/clock`` subscription.
+
+    Without it, each node with ``use_sim_time`` subscribes ``/clock`` itself: N deliveries and N
+    Python callbacks per clock tick.  Nodes attached here are created with ``use_sim_time:=false``
+    (so their own TimeSource never subscribes); :meth:`attach` then hands their clock to this
+    source with ROS time active — ``now()`` and sim-time timers behave exactly as with use_sim_time.
+    """
+
+    def __init__(self) -> None:
+        from rclpy.clock_type import ClockType
+        from rclpy.time_source import TimeSource
+
+        self._ts = TimeSource()  # no node: no subscription of its own
+        self._ts.ros_time_is_active = True
+        self._clock_type = ClockType.ROS_TIME
+        self._clocks: list = []
+        self._sub = None
+
+    def attach(self, node) -> None:
+        """Drive ``node``'s clock (a ROS_TIME clock) from this source."""
+        clock = node.get_clock()
+        self._ts.attach_clock(clock)
+        self._clocks.append(clock)
+
+    def subscribe(self, node) -> None:
+        """Create the one ``/clock`` subscription, on ``node`` (same QoS as rclpy's TimeSource)."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+
+        self._sub = node.create_subscription(Clock, "/clock", self._on_clock,
+                                             QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
+                                             raw=True)
+
+    def _on_clock(self, data: bytes) -> None:
+        from rclpy.time import Time
+
+        if len(data) < 12 or data[1] != 1:  # not little-endian CDR: the slow, general path
+            from rclpy.serialization import deserialize_message
+            from rosgraph_msgs.msg import Clock
+
+            self._ts.clock_callback(deserialize_message(data, Clock))
+            return
+        sec, nsec = struct.unpack_from("<iI", data, 4)
+        t = Time(seconds=sec, nanoseconds=nsec, clock_type=self._clock_type)
+        self._ts._last_time_set = t  # what rclpy's clock_callback caches for clocks attached later
+        for c in self._clocks:
+            c.set_ros_time_override(t)

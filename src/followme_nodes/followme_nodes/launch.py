@@ -30,7 +30,7 @@ from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
 
 from .env import ensure_localhost_discovery
-from .executors import load_params_file, overrides, params_for
+from .executors import SharedSimTime, load_params_file, overrides, params_for
 
 LAND_TIMEOUT_S = 240.0   # sim seconds allowed after the pilot's trace ends for every slave to land
 SETUP_ALLOWANCE_S = 300.0  # sim seconds allowed for hello / take-off / slot before the pilot starts
@@ -170,18 +170,25 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     bar = None
     notes: list[str] = []
     sim = None
+    # In-process nodes share one /clock subscription (SharedSimTime); child processes have their own.
+    shared = None if processes else SharedSimTime()
+    own_clock = {"use_sim_time": shared is None}
     try:
-        sim_over = {**params_for(params, "sim", "/"), "rtf": float(rtf), "wait_subscribers": n + 2,
+        # /clock subscribers to wait for: each child's own, the shared one, the recorder's bag topic
+        wait_subs = (n + 2) if processes else 2
+        sim_over = {**params_for(params, "sim", "/"), "rtf": float(rtf), "wait_subscribers": wait_subs,
                     "clock_period": float(clock_period)}
         sim = SimNode(mission=mission, context=ctx, parameter_overrides=overrides(sim_over), **node_kw)
         nodes.append(sim)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
-                    "use_sim_time": True}
+                    "use_sim_time": True, **own_clock}
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), **node_kw)
         from followme_sim.batch import mission_record
 
         recorder.writer.write_mission(mission_record(mission, "ros"))
         nodes.append(recorder)
+        if shared is not None:
+            shared.attach(recorder)
         mon_node = rclpy.create_node("followme_launch", context=ctx, **node_kw)
         nodes.append(mon_node)
         monitor = _Monitor(mon_node, n)
@@ -195,11 +202,14 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                 children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", slave_params(mission, i),
                                        params_file, env, log_dir))
         else:
-            mp = {**params_for(params, "master", "/uav0"), **master_params(mission)}
+            mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **own_clock}
             nodes.append(MasterNode(context=ctx, parameter_overrides=overrides(mp), **node_kw))
+            shared.attach(nodes[-1])
             for i in range(1, n):
-                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i)}
+                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **own_clock}
                 nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sp), **node_kw))
+                shared.attach(nodes[-1])
+            shared.subscribe(mon_node)
         if probe is not None:
             nodes.append(probe(ctx))
         executor = make_executor(ctx)
