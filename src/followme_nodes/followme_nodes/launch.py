@@ -127,6 +127,20 @@ def _spawn(module: str, ns: str, name: str, params: dict[str, Any], params_file:
     return subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 
+def _shared_slave_timers(node, slaves: list) -> None:
+    """One sim-time timer per distinct period on ``node`` drives every in-process slave's Tick and
+    counters (instead of two timers per slave; same instants: every timer starts at sim time 0)."""
+    groups: dict[tuple[str, float], list] = {}
+    for s in slaves:
+        groups.setdefault(("tick", s.tick_period), []).append(s.tick)
+        groups.setdefault(("counters", s.counters_period), []).append(s.publish_counters)
+    for (_kind, period), calls in groups.items():
+        def fire(calls=calls) -> None:
+            for c in calls:
+                c()
+        node.create_timer(period, fire)
+
+
 def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,
             progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
@@ -207,9 +221,12 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             shared.attach(nodes[-1])
             for i in range(1, n):
                 sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **own_clock}
-                nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sp), **node_kw))
+                nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sp), own_timers=False,
+                                       **node_kw))
                 shared.attach(nodes[-1])
+            shared.attach(mon_node)
             shared.subscribe(mon_node)
+            _shared_slave_timers(mon_node, [nd for nd in nodes if isinstance(nd, SlaveNode)])
         if probe is not None:
             nodes.append(probe(ctx))
         executor = make_executor(ctx)

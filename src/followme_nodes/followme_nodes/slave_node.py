@@ -33,7 +33,10 @@ from .vehicle_io import VehicleStatus, parse_odometry_cdr, setpoint_cdr, vehicle
 
 class SlaveNode(Node):
     def __init__(self, *, uav_id: int | None = None, node_name: str = "slave", namespace: str | None = None,
-                 **kwargs) -> None:
+                 own_timers: bool = True, **kwargs) -> None:
+        """``own_timers=False``: no Tick / counters timers; whoever runs the node calls :meth:`tick`
+        every ``tick_period`` and :meth:`publish_counters` every ``counters_period`` (one shared
+        timer for every in-process slave, :func:`followme_nodes.launch.run_ros`)."""
         # the namespace follows uav_id; uav_id may come from parameter overrides / --ros-args
         super().__init__(node_name, namespace=namespace or (f"/uav{uav_id}" if uav_id is not None else None),
                          **kwargs)
@@ -80,8 +83,11 @@ class SlaveNode(Node):
         self.create_subscription(Odometry, topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
         self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
         self.create_subscription(UInt8MultiArray, topics.PROTOCOL_RX, self._on_rx, qos.PROTOCOL_QOS, raw=True)
-        self.create_timer(float(tick), lambda: self._handle(Tick(now=self._now())))
-        self.create_timer(float(counters_period), self.publish_counters)
+        self.tick_period = float(tick)
+        self.counters_period = float(counters_period)
+        if own_timers:
+            self.create_timer(self.tick_period, self.tick)
+            self.create_timer(self.counters_period, self.publish_counters)
         self._publish_state(self.machine.state.value)
 
     # --- plumbing -----------------------------------------------------------------------------
@@ -91,6 +97,13 @@ class SlaveNode(Node):
     @property
     def counters(self) -> dict:
         return dict(self.machine.counters, dropped_frames=self.dropped_frames, setpoints_sent=self.setpoints_sent)
+
+    def tick(self) -> None:
+        """Pass the time to the machine (a Tick), skipped while no deadline of the machine is due:
+        a Tick before ``next_deadline()`` produces nothing (the core's scheduling hint)."""
+        now = self._now()
+        if now >= self.machine.next_deadline() - 1e-6:
+            self._handle(Tick(now=now))
 
     def publish_counters(self) -> None:
         self._counters_pub.publish(String(data=json.dumps(dict(self.counters, state=self.machine.state.value))))
@@ -124,6 +137,8 @@ class SlaveNode(Node):
 
     # --- callbacks ----------------------------------------------------------------------------
     def _on_odom(self, data: bytes) -> None:
+        if self._ready_sent and not self.machine.needs_vehicle_state:
+            return  # a VehicleState would change nothing in this state: skip decoding it
         try:
             odom = parse_odometry_cdr(data)
         except (ValueError, IndexError) as exc:
