@@ -25,6 +25,7 @@ import time
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "ros.json"
 DEFAULT = {9: None, 100: 120.0, 1000: 60.0}
+DISTANCE = {1000: 20.0}  # formation distance (m) where the mission default does not fit the radio
 
 
 def make_probe(n: int, store: dict):
@@ -40,7 +41,10 @@ def make_probe(n: int, store: dict):
         from followme_msgs_py.messages import Coordinates
         from followme_nodes.executors import carrier_payload
 
-        node = rclpy.create_node("bench_probe", context=ctx, start_parameter_services=False, enable_rosout=False)
+        from rclpy.parameter import Parameter
+
+        node = rclpy.create_node("bench_probe", context=ctx, start_parameter_services=False, enable_rosout=False,
+                                 parameter_overrides=[Parameter("start_type_description_service", value=False)])
         store.update(lat=[], coord=None, clock0=None, clock1=None)
 
         def on_tx(data):
@@ -81,7 +85,9 @@ def one(n: int, duration: float | None) -> dict:
     from followme_nodes.launch import run_ros
     from followme_sim.mission import Mission
 
-    m = Mission(uavs=n, formation="matrix", duration_s=duration, loss="wifi_5ghz", seed=1)
+    # N = 1000: 20 m spacing (with the default 75 m the far corners of the matrix are out of wifi_5ghz range)
+    m = Mission(uavs=n, formation="matrix", duration_s=duration, loss="wifi_5ghz", seed=1,
+                **({"distance_m": DISTANCE[n]} if n in DISTANCE else {}))
     store: dict = {}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:

@@ -174,6 +174,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     n = mission.uavs
     big = n > 50  # parameter services and rosout cost thousands of endpoints at scale
     node_kw: dict[str, Any] = {"start_parameter_services": not big, "enable_rosout": not big}
+    # and each node's ~/get_type_description service: two more endpoints per node in the graph
+    # messages every endpoint creation republishes (bring-up cost grows with the square of the total)
+    lean = {"start_type_description_service": False} if big else {}
     wall0 = time.monotonic()
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
@@ -191,11 +194,11 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         # /clock subscribers to wait for: each child's own, the shared one, the recorder's bag topic
         wait_subs = (n + 2) if processes else 2
         sim_over = {**params_for(params, "sim", "/"), "rtf": float(rtf), "wait_subscribers": wait_subs,
-                    "clock_period": float(clock_period)}
+                    "clock_period": float(clock_period), **lean}
         sim = SimNode(mission=mission, context=ctx, parameter_overrides=overrides(sim_over), **node_kw)
         nodes.append(sim)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
-                    "use_sim_time": True, **own_clock}
+                    "use_sim_time": True, **own_clock, **lean}
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), **node_kw)
         from followme_sim.batch import mission_record
 
@@ -203,7 +206,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         nodes.append(recorder)
         if shared is not None:
             shared.attach(recorder)
-        mon_node = rclpy.create_node("followme_launch", context=ctx, **node_kw)
+        mon_node = rclpy.create_node("followme_launch", context=ctx, parameter_overrides=overrides(lean), **node_kw)
         nodes.append(mon_node)
         monitor = _Monitor(mon_node, n)
         monitor.attach()
@@ -216,11 +219,11 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                 children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", slave_params(mission, i),
                                        params_file, env, log_dir))
         else:
-            mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **own_clock}
+            mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **own_clock, **lean}
             nodes.append(MasterNode(context=ctx, parameter_overrides=overrides(mp), **node_kw))
             shared.attach(nodes[-1])
             for i in range(1, n):
-                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **own_clock}
+                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **own_clock, **lean}
                 nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sp), own_timers=False,
                                        **node_kw))
                 shared.attach(nodes[-1])

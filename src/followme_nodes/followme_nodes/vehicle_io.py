@@ -222,17 +222,68 @@ def setpoint_from_msg(m) -> Setpoint:
         raise ValueError("setpoint without a transform")
     pt = m.points[0]
     t = pt.transforms[0]
-    pos = np.array([t.translation.x, t.translation.y, t.translation.z], float)
     r = t.rotation
-    norm = r.x * r.x + r.y * r.y + r.z * r.z + r.w * r.w
-    yaw = None if norm < 1e-12 else quaternion_to_compass(r.x, r.y, r.z, r.w)
     vel = None
     if pt.velocities:
         v = pt.velocities[0].linear
-        vel = np.array([v.x, v.y, v.z], float)
+        vel = (v.x, v.y, v.z)
+    return _setpoint((t.translation.x, t.translation.y, t.translation.z), (r.x, r.y, r.z, r.w), vel)
+
+
+def _setpoint(pos, quat, vel) -> Setpoint:
+    pos = np.array(pos, float)
+    x, y, z, w = quat
+    norm = x * x + y * y + z * z + w * w
+    yaw = None if norm < 1e-12 else quaternion_to_compass(x, y, z, w)
+    vel = None if vel is None else np.array(vel, float)
     if not np.all(np.isfinite(pos)) or (vel is not None and not np.all(np.isfinite(vel))):
         raise ValueError("setpoint with non-finite values")
     return Setpoint(position=pos, yaw=yaw, velocity=vel)
+
+
+_U32 = struct.Struct("<I")
+
+
+def parse_setpoint_cdr(data: bytes) -> Setpoint:
+    """Serialized MultiDOFJointTrajectory → core Setpoint, reading only the first point's first
+    transform and velocity (what :func:`setpoint_from_msg` reads); ValueError as it raises it.
+    Not little-endian CDR: deserialised the general way."""
+    if len(data) < 8 or data[1] != 1:
+        from rclpy.serialization import deserialize_message
+        from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+        return setpoint_from_msg(deserialize_message(bytes(data), MultiDOFJointTrajectory))
+    b = memoryview(data)[4:]  # CDR alignment is relative to the end of the encapsulation header
+    try:
+        p = 8                                            # header.stamp
+        p += 4 + _U32.unpack_from(b, p)[0]               # header.frame_id
+        p += -p % 4
+        (nj,) = _U32.unpack_from(b, p)                   # joint_names
+        p += 4
+        for _ in range(nj):
+            p += -p % 4
+            p += 4 + _U32.unpack_from(b, p)[0]
+        p += -p % 4
+        (npts,) = _U32.unpack_from(b, p)
+        p += 4
+        if npts == 0:
+            raise ValueError("setpoint without a transform")
+        (nt,) = _U32.unpack_from(b, p)                   # points[0].transforms
+        p += 4
+        if nt == 0:
+            raise ValueError("setpoint without a transform")
+        p += -p % 8
+        tx = _ODOM_TAIL_FMT.unpack_from(b, p)            # translation xyz + rotation xyzw
+        p += 56 * nt
+        (nv,) = _U32.unpack_from(b, p)                   # points[0].velocities
+        p += 4
+        vel = None
+        if nv:
+            p += -p % 8
+            vel = struct.unpack_from("<3d", b, p)
+    except struct.error:
+        raise ValueError("truncated setpoint") from None
+    return _setpoint(tx[:3], tx[3:], vel)
 
 
 # --- NavSatFix -----------------------------------------------------------------------------------

@@ -46,7 +46,7 @@ from rclpy.node import Node
 from std_msgs.msg import Bool, Empty, Float64, String
 
 from followme_msgs_py import qos, topics
-from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_uint8_multiarray
+from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_string, encode_uint8_multiarray
 
 from .mission import Mission
 from .vehicle import Mode
@@ -100,7 +100,7 @@ class SimNode(Node):
         self._fix_every = 1.0 / fix_rate if fix_rate > 0 else np.inf
         self._status_every = float(status_period)
         self._next_odom = self._next_fix = self._next_status = 0.0
-        self._last_status: list[str | None] = [None] * n
+        self._last_status = np.full((3, n), -1, np.int64)  # (mode, armed, landed) last sent
         self._pending_takeoff: dict[int, float] = {}
         self.collisions = []
         self.pilot_started_at: float | None = None
@@ -145,7 +145,7 @@ class SimNode(Node):
             self._fix.append(self.create_publisher(NavSatFix, f"{u}/{topics.FIX}", qos.STATE_QOS))
             self._status.append(self.create_publisher(String, f"{u}/{topics.VEHICLE_STATUS}", qos.STATE_QOS))
             self.create_subscription(MultiDOFJointTrajectory, f"{u}/{topics.SETPOINT}",
-                                     lambda msg, i=i: self._on_setpoint(i, msg), qos.SETPOINT_QOS)
+                                     lambda data, i=i: self._on_setpoint(i, data), qos.SETPOINT_QOS, raw=True)
             self.create_subscription(Bool, f"{u}/{topics.CMD_ARM}", lambda msg, i=i: self._on_arm(i, msg),
                                      qos.COMMAND_QOS)
             self.create_subscription(Float64, f"{u}/{topics.CMD_TAKEOFF}",
@@ -268,13 +268,18 @@ class SimNode(Node):
         mdl = self.world.model
         if force:
             self._next_status = self.world.time + self._status_every
+        # the JSON only changes with (mode, armed, landed): compare those, build text for the changed
+        cur = np.stack([np.asarray(mdl.mode, np.int64), np.asarray(mdl.armed, np.int64),
+                        np.asarray(mdl.landed, np.int64)])
+        which = range(self.n) if force else np.flatnonzero((cur != self._last_status).any(axis=0)).tolist()
+        self._last_status = cur
+        if not len(which):
+            return
         modes, armed, landed = mdl.mode.tolist(), mdl.armed.tolist(), mdl.landed.tolist()
-        for i in range(self.n):
+        for i in which:
             text = json.dumps({"mode": MODE_NAMES.get(modes[i], str(modes[i])), "armed": armed[i],
                                "landed": landed[i], "link_ok": True}, separators=(",", ":"))
-            if force or text != self._last_status[i]:
-                self._last_status[i] = text
-                self._status[i].publish(String(data=text))
+            self._status[i].publish(encode_string(text))
 
     # --- commands ---------------------------------------------------------------------------
     def _on_tx(self, sender: int, data: bytes) -> None:
@@ -287,11 +292,11 @@ class SimNode(Node):
         # the master broadcasts; a slave's uplink is addressed to the master (as the batch engine does)
         self.world.transmit(sender, frame, None if sender == 0 else self._to_master)
 
-    def _on_setpoint(self, i: int, msg) -> None:
-        from followme_nodes.vehicle_io import setpoint_from_msg
+    def _on_setpoint(self, i: int, data: bytes) -> None:
+        from followme_nodes.vehicle_io import parse_setpoint_cdr
 
         try:
-            sp = setpoint_from_msg(msg)
+            sp = parse_setpoint_cdr(data)
         except ValueError as exc:
             self.get_logger().warning(f"uav{i}: bad setpoint ignored: {exc}")
             return
