@@ -91,6 +91,19 @@ class _Monitor:
             self.node.create_subscription(String, f"{topics.ns(i)}/{name}/counters",
                                           lambda m, i=i: self._counters(i, m.data), qos.ORIGIN_QOS)
 
+    def watch(self, nodes: dict[int, Any]) -> None:
+        """In-process nodes ({uav id: node}): read their machines' state and counters directly
+        (:meth:`poll`) instead of 2 N subscriptions to their ``fm_state`` and ``~/counters``."""
+        self._watched = nodes
+
+    def poll(self) -> None:
+        for i, nd in getattr(self, "_watched", {}).items():
+            st = nd.machine.state.value
+            if self.states.get(i) != st:
+                self._state(i, st)
+            c = nd.counters if i else dict(nd.machine.counters, dropped_frames=nd.dropped_frames)
+            self.counters[i] = dict(c, state=st)
+
     def _state(self, i: int, s: str) -> None:
         self.states[i] = s
         self.state_times.setdefault(i, []).append(s)
@@ -209,7 +222,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         mon_node = rclpy.create_node("followme_launch", context=ctx, parameter_overrides=overrides(lean), **node_kw)
         nodes.append(mon_node)
         monitor = _Monitor(mon_node, n)
-        monitor.attach()
+        if processes:
+            monitor.attach()
         if processes:
             env = dict(os.environ)
             ensure_localhost_discovery(env)
@@ -230,6 +244,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             shared.attach(mon_node)
             shared.subscribe(mon_node)
             _shared_slave_timers(mon_node, [nd for nd in nodes if isinstance(nd, SlaveNode)])
+            monitor.watch({(nd.uav_id if isinstance(nd, SlaveNode) else 0): nd for nd in nodes
+                           if isinstance(nd, (MasterNode, SlaveNode))})
         if probe is not None:
             nodes.append(probe(ctx))
         executor = make_executor(ctx)
@@ -248,6 +264,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         state = {"reason": ""}
 
         def check() -> None:
+            monitor.poll()
             t = sim.world.time
             if bar is not None:
                 bar.n = min(round(t), bar.total)
@@ -280,6 +297,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         t_end = time.monotonic() + (1.0 if processes else 0.2)
         while time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.05)
+        monitor.poll()
         sim_time = sim.world.time
         collisions = list(sim.collisions)
         final_states = dict(sorted(monitor.states.items()))
