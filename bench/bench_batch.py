@@ -2,7 +2,8 @@
 peak RSS, bag write throughput, and a cProfile of what limits it.
 
 Each figure is measured in a fresh subprocess (so peak RSS is that flight's own), with the mission
-defaults (matrix, 75 m, 1 s, paper law, wifi_5ghz, arducopter-4.7, dt 0.05 s) except ``uavs``:
+defaults (matrix, 75 m, 1 s, paper law, wifi_5ghz, arducopter-4.7, dt 0.02 s) except ``uavs``
+(and 20 m above 200 UAVs, see :func:`bench_mission`):
 once writing a bag and once without one (``bag=None``); the difference is what recording costs, so
 bag throughput = bag bytes / (wall with bag - wall without).  The machine (nproc, CPU, python,
 load average before and after) is recorded beside every figure, as other jobs may share it.
@@ -30,6 +31,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results", "batch.json")
 
 
+def bench_mission(n: int, duration: float | None) -> "Mission":
+    """The mission defaults, except that swarms over 200 UAVs fly a 20 m matrix: at 75 m a
+    1000-UAV matrix spans 2.4 km and its far corners are beyond wifi_5ghz range (loss 100 %)."""
+    from followme_sim.mission import Mission
+
+    return Mission(uavs=n, duration_s=duration, distance_m=75.0 if n <= 200 else 20.0)
+
+
 def machine() -> dict:
     cpu = "unknown"
     try:
@@ -49,7 +58,7 @@ def one(n: int, bag: str | None, duration: float | None) -> dict:
     from followme_sim.batch import run_batch
     from followme_sim.mission import Mission
 
-    m = Mission(uavs=n, duration_s=duration)
+    m = bench_mission(n, duration)
     t0 = time.perf_counter()
     r = run_batch(m, bag)
     total = time.perf_counter() - t0
@@ -86,7 +95,7 @@ def profile(n: int, duration: float, top: int = 20) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         pr = cProfile.Profile()
         pr.enable()
-        r = run_batch(Mission(uavs=n, duration_s=duration), os.path.join(tmp, "p.mcap"))
+        r = run_batch(bench_mission(n, duration), os.path.join(tmp, "p.mcap"))
         pr.disable()
     s = io.StringIO()
     st = pstats.Stats(pr, stream=s)
