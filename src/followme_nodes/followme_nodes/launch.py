@@ -212,7 +212,13 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         nodes.append(sim)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
                     "use_sim_time": True, **own_clock, **lean}
-        recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), **node_kw)
+        # odom and fix go from the sim straight into the bag (same bytes, log time = the sim time
+        # they are published at, as a subscribed recorder sees them); processes too: the sim is here
+        from followme_msgs_py import topics as T
+
+        tapped = [T.uav_topic(i, x) for i in range(n) for x in (T.ODOM, T.FIX)]
+        recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), tapped=tapped, **node_kw)
+        sim.tap = recorder.write_tapped
         from followme_sim.batch import mission_record
 
         recorder.writer.write_mission(mission_record(mission, "ros"))

@@ -54,8 +54,12 @@ def _subscription_qos(offered: QoSProfile) -> QoSProfile:
 
 
 class RecorderNode(Node):
-    def __init__(self, *, node_name: str = "recorder", writer: BagWriter | None = None, **kwargs) -> None:
+    def __init__(self, *, node_name: str = "recorder", writer: BagWriter | None = None, tapped=(), **kwargs) -> None:
+        """``tapped``: names among ``topics`` recorded without a subscription — an in-process
+        publisher hands each message to :meth:`write_tapped` with its log time (same channel, same
+        place in the bag's topic list)."""
         super().__init__(node_name, **kwargs)
+        tapped = set(tapped)
         bag = declare(self, "bag", "out.mcap", "output mcap file (overwritten)")
         explicit = declare(self, "topics", [""], "topics to record at once: 'name' or 'name:pkg/msg/Type'")
         regex = declare(self, "regex", list(DEFAULT_REGEX), "record every topic matching one of these (full match)")
@@ -73,14 +77,15 @@ class RecorderNode(Node):
             if not spec:
                 continue
             name, _, typ = spec.partition(":")
-            self.add(name, typ or topics.type_of(name))
+            self.add(name, typ or topics.type_of(name), subscribe=name not in tapped)
         self.discover()
         from rclpy.clock import Clock, ClockType
 
         self.create_timer(float(period), self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def add(self, topic: str, msgtype: str, offered: QoSProfile | None = None) -> None:
-        """Subscribe ``topic`` (absolute) of ``msgtype`` now."""
+    def add(self, topic: str, msgtype: str, offered: QoSProfile | None = None, subscribe: bool = True) -> None:
+        """Subscribe ``topic`` (absolute) of ``msgtype`` now (``subscribe=False``: only the bag channel,
+        fed through :meth:`write_tapped`)."""
         if topic in self._subs or self._closed:
             return
         from followme_msgs_py.bag import get_message
@@ -90,6 +95,9 @@ class RecorderNode(Node):
             prof = self._offered_qos(topic)
         self.writer.add_topic(topic, msgtype, prof)
         self.counts[topic] = 0
+        if not subscribe:
+            self._subs[topic] = None
+            return
         self._subs[topic] = self.create_subscription(get_message(msgtype), topic,
                                                      lambda data, t=topic: self._write(t, data),
                                                      _subscription_qos(prof), raw=True)
@@ -121,6 +129,13 @@ class RecorderNode(Node):
             return
         self.counts[topic] += 1
         self.writer.write_raw(topic, max(self.get_clock().now().nanoseconds, 0), data)
+
+    def write_tapped(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        """Record one message of a tapped topic (an in-process publisher's bytes) at ``log_time_ns``."""
+        if self._closed:
+            return
+        self.counts[topic] += 1
+        self.writer.write_raw(topic, max(int(log_time_ns), 0), data)
 
     def close(self) -> None:
         """Close the bag (idempotent)."""

@@ -124,6 +124,11 @@ class SimNode(Node):
         lat, lon, alt = m.origin
         self._origin.publish(encode_navsatfix(0, "map", float(lat), float(lon), float(alt), status=0, service=1))
         self._odom, self._fix, self._status, self._rx = [], [], [], []
+        # in-process recording hook: tap(topic, log_time_ns, cdr) is called with every odom / fix
+        # published (run_ros sets it to the recorder's write_tapped: no DDS hop for the bag)
+        self.tap = None
+        self._odom_topics = [topics.uav_topic(i, topics.ODOM) for i in range(n)]
+        self._fix_topics = [topics.uav_topic(i, topics.FIX) for i in range(n)]
         self.endpoints = None
         if self.mavlink:
             from .mavlink_endpoint import MavlinkEndpoints
@@ -257,12 +262,20 @@ class SimNode(Node):
                                   self.world.heading(), mdl.yaw_rate)
         for pub, data in zip(self._odom, rows):
             pub.publish(data)
+        if self.tap is not None:
+            tn, tap = int(round(self.world.time * 1e9)), self.tap
+            for topic, data in zip(self._odom_topics, rows):
+                tap(topic, tn, data)
 
     def _publish_fix(self) -> None:
         lat, lon, alt = self.world.frame.enu_to_wgs84(self.world.model.measured_pos())
         tn = int(round(self.world.time * 1e9))
+        tap = self.tap
         for i, pub in enumerate(self._fix):
-            pub.publish(encode_navsatfix(tn, f"uav{i}/gps", float(lat[i]), float(lon[i]), float(alt[i])))
+            data = encode_navsatfix(tn, f"uav{i}/gps", float(lat[i]), float(lon[i]), float(alt[i]))
+            pub.publish(data)
+            if tap is not None:
+                tap(self._fix_topics[i], tn, data)
 
     def _publish_status(self, force: bool = False) -> None:
         mdl = self.world.model
