@@ -6,7 +6,9 @@ master-publish → slave-setpoint latency of the whole graph in one process.
 
 Each size runs in its own subprocess (clean peak RSS).  Writes bench/results/ros.json.
 RTF "stepping" = sim time advanced / wall time while the sim steps (bring-up excluded);
-RTF "total" = FlightResult.rtf (bring-up, discovery and bag writing included).
+RTF "total" = FlightResult.rtf (bring-up, discovery and bag writing included).  bringup_s = wall time
+outside the stepping window = startup_s (run_ros called → first tick) + teardown_s (last tick →
+run_ros returned: node teardown, bag close, σ/ε from the bag).
 Latency: wall time from the probe's receipt of the master's Coordinates on /uav0/protocol_tx to its
 receipt of each slave's setpoint (one probe node on the same executor; radio delay + one sim step
 of queueing included, since the medium releases frames after a world step).
@@ -99,6 +101,7 @@ def one(n: int, duration: float | None) -> dict:
     return {"uavs": n, "duration_s": duration, "ok": r.ok, "sim_time_s": round(r.sim_time_s, 1),
             "wall_time_s": round(wall, 2), "rtf_total": round(r.sim_time_s / wall, 1),
             "rtf_stepping": round((s1 - s0) / (w1 - w0), 1), "bringup_s": round(wall - (w1 - w0), 2),
+            "startup_s": round(w0 - t0, 2), "teardown_s": round(t0 + wall - w1, 2),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             "latency_ms": {"p50": round(float(np.percentile(lat, 50)), 3), "p99": round(float(np.percentile(lat, 99)), 3),
                            "samples": int(lat.size)} if lat.size else None,
@@ -114,6 +117,7 @@ def main() -> int:
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--one-duration", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--no-write", action="store_true")
+    ap.add_argument("--merge", action="store_true", help="replace only the sizes run in the existing results file")
     a = ap.parse_args()
     if a.one:
         print(json.dumps(one(a.one, a.one_duration or None)))
@@ -130,6 +134,10 @@ def main() -> int:
         results.append(res)
     if not a.no_write:
         RESULTS.parent.mkdir(parents=True, exist_ok=True)
+        if a.merge and RESULTS.exists():  # keep the other sizes' entries of the previous file
+            ran = {r.get("uavs") for r in results}
+            old = [r for r in json.loads(RESULTS.read_text()).get("results", []) if r.get("uavs") not in ran]
+            results = sorted(old + results, key=lambda r: r.get("uavs", 0))
         RESULTS.write_text(json.dumps({"machine": {"cpus": os.cpu_count()}, "results": results}, indent=2) + "\n")
     return 0
 

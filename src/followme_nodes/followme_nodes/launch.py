@@ -143,15 +143,23 @@ def _spawn(module: str, ns: str, name: str, params: dict[str, Any], params_file:
 def _shared_slave_timers(node, slaves: list) -> None:
     """One sim-time timer per distinct period on ``node`` drives every in-process slave's Tick and
     counters (instead of two timers per slave; same instants: every timer starts at sim time 0)."""
-    groups: dict[tuple[str, float], list] = {}
+    ticks: dict[float, list] = {}
+    counters: dict[float, list] = {}
     for s in slaves:
-        groups.setdefault(("tick", s.tick_period), []).append(s.tick)
-        groups.setdefault(("counters", s.counters_period), []).append(s.publish_counters)
-    for (_kind, period), calls in groups.items():
-        def fire(calls=calls) -> None:
+        ticks.setdefault(s.tick_period, []).append(s.tick)
+        counters.setdefault(s.counters_period, []).append(s.publish_counters)
+    clock = node.get_clock()  # attached to the same shared sim time as every slave's clock
+    for period, calls in ticks.items():
+        def tick(calls=calls) -> None:
+            now = clock.now().nanoseconds * 1e-9
+            for c in calls:
+                c(now)
+        node.create_timer(period, tick)
+    for period, calls in counters.items():
+        def publish(calls=calls) -> None:
             for c in calls:
                 c()
-        node.create_timer(period, fire)
+        node.create_timer(period, publish)
 
 
 def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,

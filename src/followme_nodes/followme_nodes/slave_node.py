@@ -98,10 +98,12 @@ class SlaveNode(Node):
     def counters(self) -> dict:
         return dict(self.machine.counters, dropped_frames=self.dropped_frames, setpoints_sent=self.setpoints_sent)
 
-    def tick(self) -> None:
+    def tick(self, now: float | None = None) -> None:
         """Pass the time to the machine (a Tick), skipped while no deadline of the machine is due:
-        a Tick before ``next_deadline()`` produces nothing (the core's scheduling hint)."""
-        now = self._now()
+        a Tick before ``next_deadline()`` produces nothing (the core's scheduling hint).  ``now``:
+        this node's clock time, if the caller already read it (a shared driver of many nodes)."""
+        if now is None:
+            now = self._now()
         if now >= self.machine.next_deadline() - 1e-6:
             self._handle(Tick(now=now))
 
