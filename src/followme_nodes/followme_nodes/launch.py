@@ -235,6 +235,10 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             shared.attach(recorder)
         mon_node = rclpy.create_node("followme_launch", context=ctx, parameter_overrides=overrides(lean), **node_kw)
         nodes.append(mon_node)
+        if probe is not None:
+            # before the master and slaves: an endpoint's creation costs more the more nodes the
+            # process already has (the rmw graph update), so many-endpoint nodes come first
+            nodes.append(probe(ctx))
         monitor = _Monitor(mon_node, n)
         if processes:
             monitor.attach()
@@ -260,8 +264,6 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             _shared_slave_timers(mon_node, [nd for nd in nodes if isinstance(nd, SlaveNode)])
             monitor.watch({(nd.uav_id if isinstance(nd, SlaveNode) else 0): nd for nd in nodes
                            if isinstance(nd, (MasterNode, SlaveNode))})
-        if probe is not None:
-            nodes.append(probe(ctx))
         executor = make_executor(ctx)
         for nd in nodes:
             executor.add_node(nd)
