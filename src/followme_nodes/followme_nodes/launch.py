@@ -279,7 +279,16 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         done = Future()
         state = {"reason": ""}
 
+        drained = Future()
+        drain_s = 1.0 if processes else 0.2
+
         def check() -> None:
+            if done.done():  # let the last fm_state / counters arrive, then stop
+                if state.get("drain_until") is None:
+                    state["drain_until"] = time.monotonic() + drain_s
+                elif time.monotonic() >= state["drain_until"] and not drained.done():
+                    drained.set_result(True)
+                return
             monitor.poll()
             t = sim.world.time
             if bar is not None:
@@ -309,10 +318,10 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             state["reason"] = "executor stopped without reaching the end"
         if state["reason"] != "all slaves landed":
             notes.append(f"ended early: {state['reason']}")
-        # let the last fm_state / counters arrive
-        t_end = time.monotonic() + (1.0 if processes else 0.2)
-        while time.monotonic() < t_end:
-            executor.spin_once(timeout_sec=0.05)
+        # let the last fm_state / counters arrive: one more spin, ended by check() (a spin_once loop
+        # here re-collected every node's entities on each call: minutes with 1000 nodes)
+        if done.done():
+            executor.spin_until_future_complete(drained, timeout_sec=drain_s + 10.0)
         monitor.poll()
         sim_time = sim.world.time
         collisions = list(sim.collisions)
