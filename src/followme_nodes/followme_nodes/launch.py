@@ -162,6 +162,30 @@ def _shared_slave_timers(node, slaves: list) -> None:
         node.create_timer(period, publish)
 
 
+def stop_children(children: list, log_dir: Any) -> list[str]:
+    """SIGINT every node process still running, wait (kill after 10 s); notes on failures."""
+    for c in children:
+        if c.poll() is None:
+            c.send_signal(signal.SIGINT)
+    for c in children:
+        try:
+            c.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            c.kill()
+            c.wait()
+    failed = [c for c in children if c.returncode not in (0, -signal.SIGINT, 130)]
+    return [f"{len(failed)} node process(es) failed; logs in {log_dir}"] if failed else []
+
+
+def destroy_nodes(nodes: list) -> None:
+    """Destroy in-process nodes; a node already torn down by its context is no error."""
+    for nd in nodes:
+        try:
+            nd.destroy_node()
+        except Exception:
+            pass
+
+
 def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,
             progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
@@ -330,25 +354,10 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     finally:
         if bar is not None:
             bar.close()
-        for c in children:
-            if c.poll() is None:
-                c.send_signal(signal.SIGINT)
-        for c in children:
-            try:
-                c.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                c.kill()
-                c.wait()
-        failed = [c for c in children if c.returncode not in (0, -signal.SIGINT, 130)]
-        if failed:
-            notes.append(f"{len(failed)} node process(es) failed; logs in {log_dir}")
+        notes.extend(stop_children(children, log_dir))
         if recorder is not None:
             recorder.close()
-        for nd in nodes:
-            try:
-                nd.destroy_node()
-            except Exception:
-                pass
+        destroy_nodes(nodes)
         ctx.try_shutdown()
     wall = time.monotonic() - wall0
     errors, window = None, None

@@ -32,7 +32,6 @@ from __future__ import annotations
 import math
 import os
 import pathlib
-import signal
 import subprocess
 import tempfile
 import time
@@ -216,7 +215,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 rtf: float = 0.0, progress: bool = True, params_file: str | None = None,
                 wall_timeout_s: float | None = None, clock_period: float = 0.1, probe: Any = None) -> FlightResult:
     """Fly ``mission`` with MAVLink vehicles (see the module doc), record ``bag``, return the result."""
-    from .launch import _Monitor, _spawn, bag_topics, errors_from_bag, master_params, slave_params
+    from .launch import (_Monitor, _spawn, bag_topics, destroy_nodes, errors_from_bag, master_params, slave_params,
+                         stop_children)
     from .mavlink.connection import ConnectionError_, parse_url
 
     n = mission.uavs
@@ -439,18 +439,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
     finally:
         if bar is not None:
             bar.close()
-        for c in children:
-            if c.poll() is None:
-                c.send_signal(signal.SIGINT)
-        for c in children:
-            try:
-                c.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                c.kill()
-                c.wait()
-        failed = [c for c in children if c.returncode not in (0, -signal.SIGINT, 130)]
-        if failed:
-            notes.append(f"{len(failed)} node process(es) failed; logs in {log_dir}")
+        notes.extend(stop_children(children, log_dir))
         if recorder is not None:
             recorder.close()
         for b in bridges:
@@ -460,11 +449,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 pass
         if sim is not None:
             sim.close()
-        for nd in nodes:
-            try:
-                nd.destroy_node()
-            except Exception:
-                pass
+        destroy_nodes(nodes)
         ctx.try_shutdown()
     wall = time.monotonic() - wall0
     errors, window = None, None
