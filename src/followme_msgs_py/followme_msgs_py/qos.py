@@ -13,6 +13,8 @@ Reasoning:
 * **Setpoints and commands** on the companion-computer link are local: reliable, keep last 1/10.
 * **Mission origin** ``/followme/origin``: reliable, transient local, depth 1 (latched), so late
   joiners get it.
+* **fm_state** (protocol state names): reliable, transient local, keep last 32, so a late
+  subscriber (a recorder in another process) still gets every transition.
 * **/clock**: best effort keep last 1 would let a subscriber miss a tick: reliable, keep last 1.
 """
 from __future__ import annotations
@@ -32,6 +34,10 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 ORIGIN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Every state change kept for late joiners (a recorder in another process may match after the
+# first changes): reliable, transient local, deep enough for a whole flight's transitions.
+FM_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=32,
+                          reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 

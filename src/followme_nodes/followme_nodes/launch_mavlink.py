@@ -345,7 +345,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 if remote is not None:
                     remote.start()
 
-        mon_node.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), on_master_state, qos.ORIGIN_QOS)
+        mon_node.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), on_master_state, qos.FM_STATE_QOS)
         if processes:
             env = dict(os.environ)
             ensure_localhost_discovery(env)

@@ -74,7 +74,7 @@ class MasterNode(Node):
         self._status: VehicleStatus | None = None
         self._ready_sent = False
         self._tx = self.create_publisher(_carrier_type(), topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
-        self._state_pub = self.create_publisher(String, topics.FM_STATE, qos.ORIGIN_QOS)
+        self._state_pub = self.create_publisher(String, topics.FM_STATE, qos.FM_STATE_QOS)
         self._counters_pub = self.create_publisher(String, "~/counters", qos.ORIGIN_QOS)
         self.create_subscription(_odom_type(), topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
         self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)

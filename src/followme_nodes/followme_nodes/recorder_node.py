@@ -44,7 +44,9 @@ def qos_for(topic: str) -> QoSProfile | None:
         return qos.SETPOINT_QOS
     if rel.startswith("cmd/"):
         return qos.COMMAND_QOS
-    if rel == topics.FM_STATE or rel.endswith("/counters"):
+    if rel == topics.FM_STATE:
+        return qos.FM_STATE_QOS
+    if rel.endswith("/counters"):
         return qos.ORIGIN_QOS
     return None
 

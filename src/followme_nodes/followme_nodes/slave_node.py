@@ -78,7 +78,7 @@ class SlaveNode(Node):
         self._takeoff = self.create_publisher(Float64, topics.CMD_TAKEOFF, qos.COMMAND_QOS)
         self._land = self.create_publisher(Empty, topics.CMD_LAND, qos.COMMAND_QOS)
         self._mode = self.create_publisher(String, topics.CMD_MODE, qos.COMMAND_QOS)
-        self._state_pub = self.create_publisher(String, topics.FM_STATE, qos.ORIGIN_QOS)
+        self._state_pub = self.create_publisher(String, topics.FM_STATE, qos.FM_STATE_QOS)
         self._counters_pub = self.create_publisher(String, "~/counters", qos.ORIGIN_QOS)
         self.create_subscription(Odometry, topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
         self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)

@@ -69,13 +69,13 @@ class FlightRecorder:
         # per-channel index work down; the writer still flushes any chunk older than 1 s
         self.writer = BagWriter(str(self.path), chunk_size=max(768 * 1024, 8 * 1024 * self.n))
         w = self.writer
-        names = ("STATE_QOS", "ORIGIN_QOS", "PROTOCOL_QOS", "SETPOINT_QOS", "CLOCK_QOS")
+        names = ("STATE_QOS", "ORIGIN_QOS", "FM_STATE_QOS", "PROTOCOL_QOS", "SETPOINT_QOS", "CLOCK_QOS")
         q = {name: dump_qos([qos_dict_from_profile(getattr(qos, name))]) for name in names}
         self._odom = [topics.uav_topic(i, topics.ODOM) for i in range(self.n)]
         for i in range(self.n):
             w.add_topic(self._odom[i], topics.TYPES[topics.ODOM], q["STATE_QOS"])
             w.add_topic(topics.uav_topic(i, topics.FIX), topics.TYPES[topics.FIX], q["STATE_QOS"])
-            w.add_topic(topics.uav_topic(i, topics.FM_STATE), topics.TYPES[topics.FM_STATE], q["ORIGIN_QOS"])
+            w.add_topic(topics.uav_topic(i, topics.FM_STATE), topics.TYPES[topics.FM_STATE], q["FM_STATE_QOS"])
             w.add_topic(topics.uav_topic(i, topics.PROTOCOL_TX), topics.TYPES[topics.PROTOCOL_TX], q["PROTOCOL_QOS"])
             w.add_topic(topics.uav_topic(i, topics.PROTOCOL_RX), topics.TYPES[topics.PROTOCOL_RX], q["PROTOCOL_QOS"])
             if i:

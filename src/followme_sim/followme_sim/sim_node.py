@@ -158,7 +158,7 @@ class SimNode(Node):
             self.create_subscription(Empty, f"{u}/{topics.CMD_LAND}", lambda _m, i=i: w.land(i), qos.COMMAND_QOS)
             self.create_subscription(String, f"{u}/{topics.CMD_MODE}", lambda msg, i=i: self._on_mode(i, msg),
                                      qos.COMMAND_QOS)
-        self.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), self._on_master_state, qos.ORIGIN_QOS)
+        self.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), self._on_master_state, qos.FM_STATE_QOS)
         # A zero-period wall timer in both modes: every message already queued is handled between two
         # calls.  (Finite-period timers next to many sim-time timers stalled the EventsExecutor here.)
         self._timer = self.create_timer(0.0, self._on_timer, clock=_wall_clock())
