@@ -149,10 +149,23 @@ class Log(Action):
 
 class MachineBase:
     """What both protocol machines do alike: number their messages and announce state changes.
-    Subclasses have ``state`` (a str Enum) and ``_seq`` (the last sequence number sent)."""
+    Subclasses have ``state`` (a str Enum), ``_seq`` (the last sequence number sent),
+    ``_last_rx_seq`` (last sequence heard per sender) and ``counters``."""
 
     state: Any
     _seq: int
+    _last_rx_seq: dict[int, int]
+    counters: dict[str, int]
+
+    def _fresh(self, msg: Message) -> bool:
+        """True for a message newer than the last one from its sender (RFC 1982 on the uint32
+        sequence); duplicates and out-of-order copies are counted and refused."""
+        last = self._last_rx_seq.get(msg.sender)
+        if last is not None and not seq_newer(msg.seq, last):
+            self.counters["duplicate"] += 1
+            return False
+        self._last_rx_seq[msg.sender] = msg.seq
+        return True
 
     def _next_seq(self) -> int:
         self._seq = (self._seq + 1) & 0xFFFFFFFF

@@ -18,8 +18,7 @@ from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, 
 from ..formations import FormationKind, make_formation
 from ..headings import wrap_2pi
 from .events import (MachineBase, Action, Event, Log, MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup,
-                     OperatorStart, Received, Send, Tick, VehicleFault, VehicleReady, VehicleState,
-                     seq_newer)
+                     OperatorStart, Received, Send, Tick, VehicleFault, VehicleReady, VehicleState)
 
 
 class MasterState(str, Enum):
@@ -199,11 +198,8 @@ class MasterMachine(MachineBase):
         if isinstance(msg, (TakeOff, Coordinates, Land)):
             self.counters["foreign_master"] += 1
             return
-        last = self._last_rx_seq.get(msg.sender)
-        if last is not None and not seq_newer(msg.seq, last):
-            self.counters["duplicate"] += 1
+        if not self._fresh(msg):
             return
-        self._last_rx_seq[msg.sender] = msg.seq
         if isinstance(msg, Hello):
             if self.state is MasterState.WAIT_SLAVES:
                 self.discovered[msg.sender] = now

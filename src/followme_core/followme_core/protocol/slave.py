@@ -20,7 +20,7 @@ from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, 
 from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint
 from ..formations import FormationKind, make_formation
 from .events import (MachineBase, Action, Arm, Event, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send,
-                     TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState, seq_newer)
+                     TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState)
 
 ABORT_ACTIONS = ("land", "rtl", "hold")
 
@@ -176,11 +176,8 @@ class SlaveMachine(MachineBase):
         if self.master_id is not None and msg.sender != self.master_id:
             self.counters["foreign_master"] += 1
             return
-        last = self._last_rx_seq.get(msg.sender)
-        if last is not None and not seq_newer(msg.seq, last):
-            self.counters["duplicate"] += 1
+        if not self._fresh(msg):
             return
-        self._last_rx_seq[msg.sender] = msg.seq
         if isinstance(msg, TakeOff):
             self._on_takeoff(msg, now, out)
         elif isinstance(msg, Coordinates):
