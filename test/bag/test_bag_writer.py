@@ -220,3 +220,27 @@ def test_full_size_swarm_bag_speed(tmp_path):
     np.testing.assert_allclose(a["/uav_17/odom"].heading, 0.0, atol=1e-9)
     assert t_read < 5.0, t_read
     assert t_write < 15.0, t_write
+
+
+def test_metadata_yaml_fast_path_equals_reference_dump(tmp_path):
+    """The templated BagMetadata YAML parses to exactly what PyYAML dumps of the full dict,
+    with many topics, two QoS texts, odd (quoted) names and differing counts."""
+    from followme_msgs_py.bag.qos_yaml import dump_qos, qos_dict
+
+    w = BagWriter(str(tmp_path / "t.mcap"), autoflush=False)
+    try:
+        other = dump_qos([qos_dict(reliability="best_effort", depth=1)])
+        for i in range(40):
+            w.add_topic(f"/uav{i}/odom", "nav_msgs/msg/Odometry", other if i % 3 else None)
+            w.add_topic(f"/uav{i}/fm_state", "std_msgs/msg/String")
+        w.add_topic("/weird: name #1", "std_msgs/msg/String")
+        for i in range(40):
+            w.write_raw(f"/uav{i}/fm_state", 10 + i, b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00")
+        fast = yaml.safe_load(w._bag_metadata_yaml())
+        ref = yaml.safe_load(yaml.safe_dump(w._bag_metadata(), sort_keys=False))
+        assert fast == ref
+        names = [t["topic_metadata"]["name"] for t in fast["topics_with_message_count"]]
+        assert names[-1] == "/weird: name #1" and len(names) == 81
+        assert fast["topics_with_message_count"][1]["message_count"] == 1
+    finally:
+        w.close()

@@ -11,7 +11,7 @@ import yaml
 from . import _records as R
 from ._scan import inner_records, parse_chunk, read_map, read_str, scan
 from .errors import BagError
-from .qos_yaml import parse_qos_yaml
+from .qos_yaml import SafeLoader, parse_qos_yaml
 from .schemas import SEPARATOR, _dependencies
 
 _HASH_RE = re.compile(r"^RIHS01_[0-9a-f]{64}$")
@@ -138,7 +138,7 @@ def check_rosbag2_compat(path: str | os.PathLike[str]) -> list[str]:
                     problems.append("rosbag2 metadata record lacks 'serialized_metadata'")
                 else:
                     try:
-                        md = yaml.safe_load(meta["serialized_metadata"])
+                        md = yaml.load(meta["serialized_metadata"], Loader=SafeLoader)
                         if not isinstance(md, dict) or "version" not in md or "topics_with_message_count" not in md:
                             raise ValueError("missing version/topics_with_message_count")
                         has_rosbag2 = True

@@ -14,6 +14,8 @@ what rosbag2 records from live endpoints.
 """
 from __future__ import annotations
 
+import copy
+import functools
 from typing import Any
 
 import yaml
@@ -76,6 +78,12 @@ def default_qos_yaml() -> str:
 
 def parse_qos_yaml(text: str) -> list[dict[str, Any]]:
     """Parse and validate an ``offered_qos_profiles`` string; raise BagError when malformed."""
+    return copy.deepcopy(_parse_qos_cached(text))
+
+
+@functools.lru_cache(maxsize=256)
+def _parse_qos_cached(text: str) -> list[dict[str, Any]]:
+    # a 1000-UAV bag has 6000 channels but a handful of distinct QoS texts
     try:
         data = yaml.load(text, Loader=SafeLoader)
     except yaml.YAMLError as exc:

@@ -20,6 +20,7 @@ import zstandard
 
 from . import _records as R
 from .errors import BagError
+from .qos_yaml import SafeLoader
 from .schemas import get_message
 from .writer import MISSION_RECORD
 
@@ -176,7 +177,7 @@ class BagReader:
         rec = self.metadata_records().get("rosbag2")
         if rec is None or "serialized_metadata" not in rec:
             raise BagError(f"{self.path} has no rosbag2 metadata record")
-        return yaml.safe_load(rec["serialized_metadata"])
+        return yaml.load(rec["serialized_metadata"], Loader=SafeLoader)
 
     # ---------------------------------------------------------------- messages
     def _select(self, topics: str | Iterable[str] | None) -> list[str] | None:

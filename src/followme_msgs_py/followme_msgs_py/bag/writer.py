@@ -434,23 +434,57 @@ class BagWriter:
         self.write_metadata(MISSION_RECORD, encode_mission(mission))
 
     def _bag_metadata(self) -> dict[str, Any]:
+        """rosbag2's BagMetadata (v9) as a dict, topics included (the reference for the YAML)."""
+        meta = self._bag_metadata_head()
+        meta["topics_with_message_count"] = [self._topic_entry(c) for c in self._channels.values()]
+        return meta
+
+    def _bag_metadata_head(self) -> dict[str, Any]:
         start = 0 if self._message_count == 0 else self._start
         duration = 0 if self._message_count == 0 else self._end - self._start
-        topics = [{
-            "topic_metadata": {
-                "name": c.topic, "type": c.msgtype, "serialization_format": "cdr",
-                "offered_qos_profiles": yaml.load(c.qos, Loader=SafeLoader) or [], "type_description_hash": c.hash},
-            "message_count": c.count} for c in self._channels.values()]
         return {
             "version": 9, "storage_identifier": "mcap",
             "duration": {"nanoseconds": duration}, "starting_time": {"nanoseconds_since_epoch": start},
-            "message_count": self._message_count, "topics_with_message_count": topics,
+            "message_count": self._message_count, "topics_with_message_count": [],
             "compression_format": "", "compression_mode": "",
             "relative_file_paths": [self.path.name],
             "files": [{"path": self.path.name, "starting_time": {"nanoseconds_since_epoch": start},
                        "duration": {"nanoseconds": duration}, "message_count": self._message_count}],
             "custom_data": None, "ros_distro": ROS_DISTRO,
         }
+
+    @staticmethod
+    def _topic_entry(c: _Channel, name: str | None = None, count: int | None = None) -> dict[str, Any]:
+        return {"topic_metadata": {
+            "name": c.topic if name is None else name, "type": c.msgtype, "serialization_format": "cdr",
+            "offered_qos_profiles": yaml.load(c.qos, Loader=SafeLoader) or [], "type_description_hash": c.hash},
+            "message_count": c.count if count is None else count}
+
+    def _bag_metadata_yaml(self) -> str:
+        """The BagMetadata YAML.  PyYAML's representer costs ~0.4 ms per topic (2.5 s for a
+        1000-UAV bag), so each distinct (type, QoS, hash) entry is dumped once with placeholders
+        and the names (as JSON strings, which are YAML double-quoted scalars) and counts filled in."""
+        head = yaml.dump(self._bag_metadata_head(), Dumper=SafeDumper, default_flow_style=False, sort_keys=False)
+        marker = "topics_with_message_count: []\n"
+        if marker not in head or not self._channels:
+            return yaml.dump(self._bag_metadata(), Dumper=SafeDumper, default_flow_style=False, sort_keys=False)
+        name_ph, count_ph = "FOLLOWMETOPICNAMEPLACEHOLDER", 918273645546372819
+        templates: dict[tuple[str, str, str], tuple[str, str]] = {}
+        lines = []
+        for c in self._channels.values():
+            key = (c.msgtype, c.qos, c.hash)
+            tpl = templates.get(key)
+            if tpl is None:
+                text = yaml.dump([self._topic_entry(c, name_ph, count_ph)], Dumper=SafeDumper,
+                                 default_flow_style=False, sort_keys=False)
+                if text.count(name_ph) != 1 or text.count(str(count_ph)) != 1:
+                    return yaml.dump(self._bag_metadata(), Dumper=SafeDumper, default_flow_style=False,
+                                     sort_keys=False)
+                a, rest = text.split(name_ph)
+                tpl = templates[key] = (a, rest)
+            a, rest = tpl
+            lines.append(a + json.dumps(c.topic) + rest.replace(str(count_ph), str(int(c.count))))
+        return head.replace(marker, "topics_with_message_count:\n" + "".join(lines), 1)
 
     # ---------------------------------------------------------------- close
     def close(self) -> None:
@@ -460,7 +494,7 @@ class BagWriter:
                 return
             try:
                 self._flush_chunk()
-                meta_yaml = yaml.dump(self._bag_metadata(), Dumper=SafeDumper, default_flow_style=False, sort_keys=False)
+                meta_yaml = self._bag_metadata_yaml()
                 rec = R.metadata("rosbag2", {"serialized_metadata": meta_yaml, "ROS_DISTRO": ROS_DISTRO})
                 off = self._emit(rec)
                 self._metadata_index_recs.append(R.metadata_index(off, len(rec), "rosbag2"))
