@@ -194,7 +194,9 @@ def flight_errors(t: ArrayLike, master_xy: ArrayLike, master_heading: ArrayLike,
     lo, hi = max(t_start, float(ts[0])), min(t_end, float(ts[-1]))
     if not hi > lo:
         raise ValueError(f"empty Follow-me window [{t_start:.1f}, {t_end:.1f}] s")
-    grid = lo + dt * np.arange(int(np.floor((hi - lo) / dt)) + 1)
+    # the tolerance keeps the grid's length from hanging on rounding: a window from absolute times
+    # and the same window from bag-relative nanoseconds must give the same samples
+    grid = lo + dt * np.arange(int(np.floor((hi - lo) / dt + 1e-6)) + 1)
     m = resample(grid, ts, np.asarray(master_xy, float)[:, :2])
     h = resample(grid, ts, master_heading, angular=True)
     s = resample(grid, ts, np.asarray(slaves_xy, float)[:, :, :2])

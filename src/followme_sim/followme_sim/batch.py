@@ -30,7 +30,8 @@ from .world import World
 
 VEHICLE_STATE_PERIOD_S = 0.2   # how often watching slaves hear their own vehicle's state
 LANDING_GRACE_S = 180.0        # after the pilot ends, how long the swarm may take to land
-MAX_ADVANCE_S = 0.1            # the master's own state is read at least this often
+MAX_ADVANCE_S = 0.1            # while the master climbs, its state is read at least this often
+MAX_SEGMENT_S = 5.0            # the loop comes back at least this often (progress, time limits)
 
 
 def custom_offsets(mission: Mission) -> np.ndarray | None:
@@ -156,22 +157,23 @@ class BatchEngine:
         telemetry_period = 1.0 / m.telemetry_hz if m.telemetry_hz else 0.0
         bar = _progress(progress, pilot_len)
         land_sent = False
-        dt = m.dt_s
         rec = self.recorder
         try:
             while True:
-                # Step the physics straight to the next moment anything can happen: a machine's
-                # deadline, a delivery, a stick change, a record sample, a state check.
+                # Step straight to the next moment a state machine can act: a deadline, a
+                # delivery, a state check.  Stick changes, record samples and collision checks
+                # happen inside the world's advance, in compiled code.
                 now = w.time
-                t_next = min(float(self.deadline.min()), w.next_event_time(), now + MAX_ADVANCE_S,
-                             rec.next_sample_time() if rec else np.inf)
+                t_next = min(float(self.deadline.min()), w.radio.next_delivery_time(), now + MAX_SEGMENT_S)
+                if self.master.needs_vehicle_state:
+                    t_next = min(t_next, now + MAX_ADVANCE_S)
                 if telemetry_period:
                     t_next = min(t_next, next_telemetry)
                 if self._watch:
                     t_next = min(t_next, next_watch)
                 if w.pilot.start_time is not None and not land_sent:
                     t_next = min(t_next, w.pilot.start_time + pilot_len)
-                w.step(max(1, int(np.ceil((t_next - now) / dt - 1e-6))))
+                w.advance_to(t_next, rec)
                 now = w.time
                 if m.stop_on_collision and w.collisions.events:
                     self.logs.append(f"{now:8.2f} stopped at the first collision")
@@ -186,14 +188,11 @@ class BatchEngine:
                         self._do(k, self.machines[k].handle(self._vehicle_state(k, now)), now)
                 for k in np.flatnonzero(self.deadline <= now + 1e-9).tolist():
                     self._do(k, self.machines[k].handle(Tick(now)), now)
-                if self.recorder:
-                    self.recorder.sample(now, w.model.pos, w.model.vel, w.heading(), w.model.yaw_rate)
                 started = w.pilot.start_time
                 if started is not None and not land_sent:
                     flown = now - started
                     if bar is not None:
-                        bar.n = min(flown, pilot_len)
-                        bar.refresh() if int(flown * 20) % 100 == 0 else None
+                        bar.update(max(0.0, min(flown, pilot_len) - bar.n))  # tqdm throttles redraws
                     if flown >= pilot_len:
                         land_sent = True
                         self._do(0, self.master.handle(OperatorLand(now)), now)

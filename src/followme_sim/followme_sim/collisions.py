@@ -135,3 +135,29 @@ class CollisionMonitor:
         self._active = now
         self.events.extend(new)
         return new
+
+    def check_many(self, t: NDArray[np.float64], positions: NDArray[np.float64],
+                   airborne: NDArray[np.bool_] | None = None) -> list[CollisionEvent]:
+        """:meth:`check` at each of ``t`` (S,) with ``positions`` (S, n, 3) and ``airborne`` (S, n),
+        in order; returns the events that started.  Small swarms are screened in one
+        vectorised pass, so the common case (nobody close) costs no Python loop."""
+        p = np.asarray(positions, dtype=float)
+        if p.shape[0] == 0:
+            return []
+        n = p.shape[1]
+        if n < 2:
+            return []
+        if n <= 64 and not self._active:
+            a, b = _all_pairs(n)
+            dh2 = (p[:, a, 0] - p[:, b, 0]) ** 2 + (p[:, a, 1] - p[:, b, 1]) ** 2
+            near = (dh2 < self.horizontal_m ** 2) & (np.abs(p[:, a, 2] - p[:, b, 2]) < self.vertical_m)
+            if airborne is not None:
+                air = np.asarray(airborne, bool)
+                near &= air[:, a] & air[:, b]
+            if not near.any():
+                return []
+        new: list[CollisionEvent] = []
+        for s in range(p.shape[0]):
+            new.extend(self.check(float(t[s]), p[s], None if airborne is None else airborne[s]))
+        return new
+

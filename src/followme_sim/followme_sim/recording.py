@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import pathlib
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -16,10 +17,13 @@ from followme_core.headings import compass_to_enu_yaw
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag import BagWriter
 from followme_msgs_py.bag.qos_yaml import dump_qos, qos_dict_from_profile
-from followme_msgs_py.bag.cdr import (encode_clock, encode_navsatfix, encode_setpoint, encode_string,
-                                      encode_uint8_multiarray)
+from followme_msgs_py.bag.cdr import (encode_clock_batch, encode_navsatfix, encode_navsatfix_batch, encode_setpoint,
+                                      encode_string, encode_uint8_multiarray)
 
 from followme_core.control import Setpoint
+
+if TYPE_CHECKING:
+    from .vehicle.drive import Snapshots
 
 FIX_RATE_HZ = 1.0
 BLOCK_S = 30.0
@@ -55,12 +59,14 @@ class FlightRecorder:
     record_rate_hz: float = 10.0
     frame: object | None = None  # MissionFrame, for NavSatFix
     writer: BagWriter = field(init=False)
+    # samples in blocks (one per world advance): t (S,), pos/vel (S, n, 3), head/rate (S, n), fix (S,)
     _t: list = field(default_factory=list)
     _pos: list = field(default_factory=list)
     _vel: list = field(default_factory=list)
     _head: list = field(default_factory=list)
     _rate: list = field(default_factory=list)
-    _flushed: int = 0
+    _fix: list = field(default_factory=list)
+    _flushed: int = 0           # blocks already written
     _next_sample: float = 0.0
     _next_fix: float = 0.0
 
@@ -72,6 +78,7 @@ class FlightRecorder:
         names = ("STATE_QOS", "ORIGIN_QOS", "FM_STATE_QOS", "PROTOCOL_QOS", "SETPOINT_QOS", "CLOCK_QOS")
         q = {name: dump_qos([qos_dict_from_profile(getattr(qos, name))]) for name in names}
         self._odom = [topics.uav_topic(i, topics.ODOM) for i in range(self.n)]
+        self._fix_topics = [topics.uav_topic(i, topics.FIX) for i in range(self.n)]
         for i in range(self.n):
             w.add_topic(self._odom[i], topics.TYPES[topics.ODOM], q["STATE_QOS"])
             w.add_topic(topics.uav_topic(i, topics.FIX), topics.TYPES[topics.FIX], q["STATE_QOS"])
@@ -87,40 +94,67 @@ class FlightRecorder:
     def next_sample_time(self) -> float:
         return self._next_sample
 
+    @property
+    def period_s(self) -> float:
+        """Seconds between record samples."""
+        return 1.0 / self.record_rate_hz
+
     def sample(self, t: float, pos: NDArray, vel: NDArray, heading: NDArray, yaw_rate: NDArray) -> None:
         """Offer the state at time ``t``; kept if a record-rate sample is due."""
         if t + 1e-9 < self._next_sample:
             return
-        self._next_sample = t + 1.0 / self.record_rate_hz
+        self._next_sample = t + self.period_s
+        self._keep(np.array([t]), np.array(pos, dtype=float)[None], np.array(vel, dtype=float)[None],
+                   np.array(heading, dtype=float)[None], np.array(yaw_rate, dtype=float)[None])
+
+    def take(self, snaps: "Snapshots", next_time: float) -> None:
+        """Keep the record samples taken during a world advance (already on this recorder's
+        schedule: :attr:`period_s` from :meth:`next_sample_time`); the next is due at ``next_time``."""
+        if len(snaps):
+            self._keep(snaps.t, snaps.pos, snaps.vel, snaps.yaw, snaps.yaw_rate)
+        self._next_sample = next_time
+
+    def _keep(self, t: NDArray, pos: NDArray, vel: NDArray, heading: NDArray, yaw_rate: NDArray) -> None:
+        """Append a block of S samples (arrays owned by the recorder from now on)."""
         self._t.append(t)
-        self._pos.append(np.array(pos, dtype=float))
-        self._vel.append(np.array(vel, dtype=float))
-        self._head.append(np.mod(np.array(heading, dtype=float), 2 * np.pi))
-        self._rate.append(np.array(yaw_rate, dtype=float))
-        self.writer.write_raw(topics.CLOCK, _ns(t), encode_clock(_ns(t)))
-        if self.frame is not None and t + 1e-9 >= self._next_fix:
-            self._next_fix = t + 1.0 / FIX_RATE_HZ
-            lat, lon, alt = self.frame.enu_to_wgs84(np.asarray(pos, float))
-            for i in range(self.n):
-                self.writer.write_raw(topics.uav_topic(i, topics.FIX), _ns(t),
-                                      encode_navsatfix(_ns(t), f"uav{i}/gps", float(lat[i]), float(lon[i]),
-                                                       float(alt[i])))
-        if t - self._t[self._flushed] >= BLOCK_S:
+        self._pos.append(pos)
+        self._vel.append(vel)
+        self._head.append(np.mod(heading, 2 * np.pi))
+        self._rate.append(yaw_rate)
+        fix = np.zeros(len(t), bool)
+        if self.frame is not None:
+            for s, ts in enumerate(t.tolist()):
+                if ts + 1e-9 >= self._next_fix:
+                    self._next_fix = ts + 1.0 / FIX_RATE_HZ
+                    fix[s] = True
+        self._fix.append(fix)
+        if float(t[-1]) - float(self._t[self._flushed][0]) >= BLOCK_S:
             self._flush_block()
 
     def _flush_block(self) -> None:
+        """Write the buffered samples: /clock, the 1 Hz NavSatFix and the Odometry, vectorised."""
         lo, hi = self._flushed, len(self._t)
         if hi <= lo:
             return
-        t = np.asarray(self._t[lo:hi])
-        pos = np.stack(self._pos[lo:hi], axis=1)      # (n, T, 3)
-        vel = np.stack(self._vel[lo:hi], axis=1)
-        head = np.stack(self._head[lo:hi], axis=1)    # (n, T)
-        rate = np.stack(self._rate[lo:hi], axis=1)
+        t = np.concatenate(self._t[lo:hi])
+        t_ns = (t * 1e9).round().astype(np.int64)
+        w = self.writer
+        w.write_batch([topics.CLOCK], t_ns, [encode_clock_batch(t_ns)])
+        pos = np.concatenate(self._pos[lo:hi]).swapaxes(0, 1)     # (n, T, 3)
+        fix = np.flatnonzero(np.concatenate(self._fix[lo:hi]))
+        if fix.size:
+            lat, lon, alt = self.frame.enu_to_wgs84(pos[:, fix].reshape(-1, 3))
+            shape = (self.n, fix.size)
+            lat, lon, alt = lat.reshape(shape), lon.reshape(shape), alt.reshape(shape)
+            w.write_batch(self._fix_topics, t_ns[fix],
+                          [encode_navsatfix_batch(t_ns[fix], f"uav{i}/gps", lat[i], lon[i], alt[i])
+                           for i in range(self.n)])
+        vel = np.concatenate(self._vel[lo:hi]).swapaxes(0, 1)
+        head = np.concatenate(self._head[lo:hi]).T    # (n, T)
+        rate = np.concatenate(self._rate[lo:hi]).T
         ang = np.zeros(vel.shape)
         ang[..., 2] = -rate  # compass rate (clockwise) → ENU yaw rate (counter-clockwise)
-        self.writer.write_odometry_batch(self._odom, (t * 1e9).round().astype(np.int64), pos, heading=head,
-                                         velocity=vel, angular_velocity=ang)
+        w.write_odometry_batch(self._odom, t_ns, pos, heading=head, velocity=vel, angular_velocity=ang)
         self._flushed = hi
 
     # --- events ----------------------------------------------------------------------------
@@ -143,7 +177,9 @@ class FlightRecorder:
         return encode_uint8_multiarray(frame)
 
     def tracks(self) -> TrackLog:
-        return TrackLog(np.asarray(self._t), np.stack(self._pos), np.stack(self._head))
+        if not self._t:
+            return TrackLog(np.zeros(0), np.zeros((0, self.n, 3)), np.zeros((0, self.n)))
+        return TrackLog(np.concatenate(self._t), np.concatenate(self._pos), np.concatenate(self._head))
 
     def mission(self, record: dict) -> None:
         """Write the mission record first, so even a killed run's bag says what it was."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,9 +25,20 @@ from .mission import Mission
 from .pilot.remote import StickPilot, TelemetryPilot, scripted_sticks
 from .radio import RadioMedium
 from .vehicle import Mode, SwarmModel, load_profile
+from .vehicle.drive import COLLISION, RECORD, SnapshotClock, Snapshots, StickSchedule
 
 
 COLLISION_CHECK_PERIOD_S = 0.1
+
+
+class Sampler(Protocol):
+    """Takes record-rate samples during :meth:`World.advance_to` (the flight recorder)."""
+
+    period_s: float
+
+    def next_sample_time(self) -> float: ...
+
+    def take(self, snaps: Snapshots, next_time: float) -> None: ...
 
 
 def ground_layout(n: int, spacing_m: float) -> NDArray[np.float64]:
@@ -106,9 +118,11 @@ class World:
         self.radio = RadioMedium(m.channel(), n)
         self.collisions = CollisionMonitor(m.collision_horizontal_m, m.collision_vertical_m)
         self.pilot = make_pilot(m, self.frame)
+        self.model.warm_up()
         self._next_collision_check = 0.0
         self._positions_at = -1.0
         self._positions = np.zeros((n, 3))
+        self._sticks: StickSchedule | None = None
         self._reset_pending()
 
     # --- time ------------------------------------------------------------------------------
@@ -162,6 +176,55 @@ class World:
         self._next_collision_check = self.time + COLLISION_CHECK_PERIOD_S
         airborne = ~self.model.landed
         return self.collisions.check(self.time, self.model.pos, airborne)
+
+    def advance_to(self, t_stop: float, sampler: "Sampler | None" = None) -> list[CollisionEvent]:
+        """Step to the first step boundary at or after ``t_stop`` (at least one step), with the
+        pilot's stick changes, the collision checks and ``sampler``'s record samples handled on
+        the way, exactly when :meth:`step` called at each of those moments would.  Returns the
+        collisions that started.  Protocol events (deliveries, deadlines) are the caller's."""
+        k = max(1, int(np.ceil((t_stop - self.time) / self.mission.dt_s - 1e-6)))
+        if isinstance(self.pilot, TelemetryPilot):
+            return self._advance_by_steps(k, sampler)
+        self._flush_setpoints()
+        self.pilot.apply(self.model, self.time)
+        clock = SnapshotClock()
+        clock.next[COLLISION], clock.period[COLLISION] = self._next_collision_check, COLLISION_CHECK_PERIOD_S
+        if sampler is not None:
+            clock.next[RECORD], clock.period[RECORD] = sampler.next_sample_time(), sampler.period_s
+        snaps = self.model.advance(k, self._stick_schedule(), clock)
+        self._next_collision_check = float(clock.next[COLLISION])
+        hits = snaps.of(COLLISION)
+        events = self.collisions.check_many(hits.t, hits.pos, ~hits.landed) if len(hits) else []
+        if sampler is not None:
+            sampler.take(snaps.of(RECORD), float(clock.next[RECORD]))
+        return events
+
+    def _stick_schedule(self) -> StickSchedule | None:
+        p = self.pilot
+        if not isinstance(p, StickPilot) or p.start_time is None:
+            return None
+        if self._sticks is None or self._sticks.start != p.start_time:
+            self._sticks = StickSchedule(p.index, p.rc_t, p.rc_pwm, start=p.start_time)
+        return self._sticks
+
+    def _advance_by_steps(self, k: int, sampler: "Sampler | None") -> list[CollisionEvent]:
+        """:meth:`advance_to` for pilots that act after each step: stop at every sample and check."""
+        events: list[CollisionEvent] = []
+        dt = self.mission.dt_s
+        while k > 0:
+            t_next = self._next_collision_check
+            if sampler is not None:
+                t_next = min(t_next, sampler.next_sample_time())
+            kk = min(k, max(1, int(np.ceil((t_next - self.time) / dt - 1e-6))))
+            events += self.step(kk)
+            k -= kk
+            if sampler is not None and self.time + 1e-9 >= sampler.next_sample_time():
+                m = self.model
+                row = Snapshots(np.array([self.time]), np.array([1 << RECORD]), m.pos[None].copy(),
+                                m.vel[None].copy(), m.yaw[None].copy(), m.yaw_rate[None].copy(),
+                                m.landed[None].copy())
+                sampler.take(row, self.time + sampler.period_s)
+        return events
 
     def next_event_time(self) -> float:
         """When the world next needs attention (s): a radio delivery, a new stick sample, or a

@@ -138,6 +138,12 @@ class MasterMachine(MachineBase):
         self._goto(MasterState.WAIT_TAKEOFF, now, out)
         self._tick(now, out)
 
+    @property
+    def needs_vehicle_state(self) -> bool:
+        """Whether a :class:`VehicleState` can change the state now (the climb to follow
+        altitude); otherwise the vehicle's state only matters when Coordinates are sent."""
+        return self.state is MasterState.TAKING_OFF
+
     def next_deadline(self) -> float:
         """Earliest time (s) at which a :class:`Tick` can produce an action; inf if none."""
         st = self.state

@@ -117,6 +117,42 @@ def odometry_layout(frame_id: str, child_frame_id: str) -> tuple[bytes, int, int
     return bytes(buf), 4 + len(buf), 4 + len(buf) + 85 * 8
 
 
+def _stamped_rows(template: bytes, stamp_ns: np.ndarray) -> np.ndarray:
+    """``template`` repeated per stamp, (N, size) uint8, with each row's header stamp (bytes 4-12)
+    set; the stamp is the first field of every stamped type here."""
+    stamp_ns = np.asarray(stamp_ns, dtype=np.int64).reshape(-1)
+    n = stamp_ns.shape[0]
+    out = np.empty((n, len(template)), dtype=np.uint8)
+    out[:] = np.frombuffer(template, dtype=np.uint8)
+    sec, nsec = np.divmod(stamp_ns, 1_000_000_000)
+    if n and (sec.min() < -(2**31) or sec.max() >= 2**31):
+        raise BagError("stamp does not fit builtin_interfaces/Time")
+    st = np.empty((n, 2), dtype="<i4")
+    st[:, 0] = sec
+    st[:, 1] = nsec.astype(np.uint32).view(np.int32)
+    out[:, 4:12] = st.view(np.uint8).reshape(n, 8)
+    return out
+
+
+def encode_clock_batch(clock_ns: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`encode_clock`: (N, 12) uint8, row i = the CDR of message i."""
+    return _stamped_rows(encode_clock(0), clock_ns)
+
+
+def encode_navsatfix_batch(stamp_ns: np.ndarray, frame_id: str, latitude_deg: np.ndarray,
+                           longitude_deg: np.ndarray, altitude_m: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`encode_navsatfix` (default status, service and zero covariance):
+    (N, size) uint8; lat/lon deg, altitude m above WGS84, each (N,)."""
+    template = encode_navsatfix(0, frame_id, 0.0, 0.0, 0.0)
+    out = _stamped_rows(template, stamp_ns)
+    n = out.shape[0]
+    d = np.empty((n, 3), dtype="<f8")
+    d[:, 0], d[:, 1], d[:, 2] = latitude_deg, longitude_deg, altitude_m
+    at = len(template) - 1 - 12 * 8  # the 12 doubles end one byte (covariance type) before the end
+    out[:, at:at + 24] = d.view(np.uint8).reshape(n, 24)
+    return out
+
+
 def heading_to_quaternion(heading: np.ndarray) -> np.ndarray:
     """Compass heading (rad, 0 = north, clockwise) -> ENU quaternion (N,4) x,y,z,w of a pure yaw.
 

@@ -325,14 +325,40 @@ class BagWriter:
         for ch in chans:
             if ch.msgtype != "nav_msgs/msg/Odometry":
                 raise BagError(f"topic {ch.topic} has type {ch.msgtype}, not nav_msgs/msg/Odometry")
+        rows = [encode_odometry_batch(stamp, frame_id, cfs[i], pos[i], None if quat is None else quat[i],
+                                      None if vel is None else vel[i], None if ang is None else ang[i])
+                for i in range(v)]
+        return self._write_rows(chans, t, rows)
+
+    def write_batch(self, topics: Sequence[str], log_time_ns: np.ndarray, rows: Sequence[np.ndarray]) -> int:
+        """Write already-serialised messages of V registered topics sharing one time vector:
+        ``rows[v]`` is a (N, S_v) uint8 array, row i the CDR of topic v's message at
+        ``log_time_ns[i]`` (see the ``encode_*_batch`` functions).  Interleaved time-major, like
+        :meth:`write_odometry_batch`.  Returns the number of messages written."""
+        t = np.asarray(log_time_ns, dtype=np.int64).reshape(-1)
+        if len(topics) != len(rows):
+            raise BagError(f"{len(topics)} topics but {len(rows)} row blocks")
+        if t.shape[0] == 0 or not topics:
+            return 0
+        if np.any(t < 0):
+            raise BagError("negative log time in message batch")
+        chans = []
+        for tp, r in zip(topics, rows):
+            ch = self._channels.get(tp)
+            if ch is None:
+                raise BagError(f"unknown topic {tp}: call add_topic() first")
+            if r.dtype != np.uint8 or r.ndim != 2 or r.shape[0] != t.shape[0]:
+                raise BagError(f"rows for {tp} must be ({t.shape[0]}, size) uint8, got {r.shape} {r.dtype}")
+            chans.append(ch)
+        return self._write_rows(chans, t, list(rows))
+
+    def _write_rows(self, chans: list[_Channel], t: np.ndarray, rows: list[np.ndarray]) -> int:
+        n, v = t.shape[0], len(chans)
         # Build the (N, S) block: one row = one time step, V message records side by side.
         parts = []
         col_offsets = []
         width = 0
-        for i, ch in enumerate(chans):
-            cdr = encode_odometry_batch(stamp, frame_id, cfs[i], pos[i],
-                                        None if quat is None else quat[i],
-                                        None if vel is None else vel[i], None if ang is None else ang[i])
+        for ch, cdr in zip(chans, rows):
             hdr = np.empty(n, dtype=_MSG_DTYPE)
             hdr["op"] = 5
             hdr["len"] = 22 + cdr.shape[1]
@@ -359,11 +385,11 @@ class BagWriter:
                     base = len(self._chunk)
                     self._chunk += block[row:stop].tobytes()
                     ts = t[row:stop]
-                    rows = np.arange(stop - row, dtype=np.uint64) * np.uint64(width) + np.uint64(base)
+                    offs = np.arange(stop - row, dtype=np.uint64) * np.uint64(width) + np.uint64(base)
                     for ch, co in zip(chans, col_offsets):
                         entries = np.empty((stop - row, 2), dtype="<u8")
                         entries[:, 0] = ts
-                        entries[:, 1] = rows + np.uint64(co)
+                        entries[:, 1] = offs + np.uint64(co)
                         idx = self._chunk_idx.get(ch.cid)
                         if idx is None:
                             idx = self._chunk_idx[ch.cid] = array("Q")

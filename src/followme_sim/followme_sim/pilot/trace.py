@@ -1,6 +1,7 @@
 """load_trace: a pilot trace (mcap from trace_import, ArduSim .txt, .tlog, .bin) as numpy arrays."""
 from __future__ import annotations
 
+import functools
 import os
 import struct
 from dataclasses import dataclass, field
@@ -126,6 +127,15 @@ def load_trace(path: str | os.PathLike[str] | None = None) -> PilotTrace:
     p = default_trace_path() if path is None else Path(path)
     if not p.is_file():
         raise TraceError(f"cannot read trace {p}: no such file")
+    st = p.stat()
+    return _load_cached(str(p.resolve()), st.st_mtime_ns, st.st_size)
+
+
+@functools.lru_cache(maxsize=4)
+def _load_cached(path: str, _mtime_ns: int, _size: int) -> PilotTrace:
+    # a flight reads its trace twice (pilot, first heading) and a sweep worker once per run;
+    # the key holds mtime and size, so an edited file is read again
+    p = Path(path)
     if p.suffix.lower() == ".mcap":
         return _load_mcap(p)
     raw = parse_any(p)

@@ -658,6 +658,65 @@ class SwarmModel:
                 self.time = kern(kk, self.time, self._F, self._B, self._I, self._P, self._S, self._draw(kk))
                 k -= kk
 
+    def advance(self, k: int, sticks: "StickSchedule | None" = None,
+                clock: "SnapshotClock | None" = None) -> "Snapshots":
+        """Advance ``k`` steps like :meth:`step`, applying ``sticks`` as their samples fall due and
+        copying the state out whenever a ``clock`` stream fires (see :mod:`.drive`).  Both
+        schedules are updated in place (cursor, next times); returns the snapshots taken."""
+        from .drive import SnapshotClock, Snapshots, drive_kernel, snapshot_capacity, take_snapshot
+
+        k = int(k)
+        clock = clock if clock is not None else SnapshotClock()
+        snaps = Snapshots.empty(snapshot_capacity(k, self.dt, clock), self.n)
+        count = np.zeros(1, np.int64)
+        self._loiter_liftoff()
+        if sticks is not None:
+            row, rc_t, rc_pwm, start, cur = sticks.row, sticks.t, sticks.pwm, float(sticks.start), sticks.cursor
+        else:
+            row, rc_t, rc_pwm, start, cur = -1, self._no_yaw, np.zeros((0, 4)), 0.0, np.zeros(1, np.int64)
+        if self._kern is None:  # numpy reference: the same schedule, one step at a time
+            for _ in range(k):
+                if row >= 0:
+                    c = int(np.searchsorted(rc_t, self.time - start, side="right"))
+                    if c > cur[0]:
+                        self.rc[row] = rc_pwm[c - 1]
+                        cur[0] = c
+                self._loiter_liftoff()
+                self._step_once()
+                kind = 0
+                for q in range(len(clock.next)):
+                    if self.time + 1e-9 >= clock.next[q]:
+                        kind |= 1 << q
+                        clock.next[q] = self.time + clock.period[q]
+                if kind:
+                    if count[0] < len(snaps):
+                        take_snapshot(self._F, self._B, self.time, kind, int(count[0]), snaps.t, snaps.kind,
+                                      snaps.pos, snaps.vel, snaps.yaw, snaps.yaw_rate, snaps.landed)
+                    count[0] += 1
+            return snaps.head(min(int(count[0]), len(snaps)))
+        while True:
+            kk = min(k, self._R_steps) if self._random else k
+            R = self._draw(kk) if self._random else self._R0
+            self.time = drive_kernel(kk, self.time, self._F, self._B, self._I, self._P, self._S, R, self._random,
+                                     row, rc_t, rc_pwm, start, cur, LIFTOFF_MARGIN_US, clock.next, clock.period,
+                                     count, snaps.t, snaps.kind, snaps.pos, snaps.vel, snaps.yaw, snaps.yaw_rate,
+                                     snaps.landed)
+            k -= kk
+            if k <= 0:  # k = 0 still calls the kernel once: warm_up() loads it before a flight
+                break
+        if count[0] > len(snaps):  # pragma: no cover - snapshot_capacity bounds the rows
+            raise RuntimeError(f"snapshot buffer too small: {int(count[0])} > {len(snaps)}")
+        return snaps.head(int(count[0]))
+
+    def warm_up(self) -> None:
+        """Load the compiled kernels now (from numba's cache, ~0.3 s), not in the first step."""
+        if self._kern is not None:
+            from .drive import SnapshotClock, StickSchedule
+
+            self.advance(0, StickSchedule(0, np.zeros(1), np.full((1, 4), 1500.0), start=np.inf),
+                         SnapshotClock())
+            self.step(0)
+
     def _draw(self, k: int) -> np.ndarray:
         """Standard normal draws for ``k`` steps, ``(k, n, 5)``, in the numpy backend's order
         (per step: GPS ``(n, 3)`` then gusts ``(n, 2)``)."""
