@@ -29,3 +29,45 @@ def test_setpoint_round_trips_through_rclpy(velocity):
     assert len(pt.accelerations) == 0
     # same length as rclpy's own encoding of the same message
     assert len(serialize_message(msg)) == len(raw)
+
+
+def test_batch_encoders_equal_the_scalar_ones():
+    """The vectorised Clock and NavSatFix encoders give, row by row, the scalar encoders' bytes
+    (which are checked against rclpy above), for several frame-id lengths (alignment)."""
+    import numpy as np
+
+    from followme_msgs_py.bag.cdr import (encode_clock, encode_clock_batch, encode_navsatfix,
+                                          encode_navsatfix_batch)
+
+    stamps = np.array([0, 1, 999_999_999, 1_000_000_000, 1_765_432_109_876_543_210 // 1000], dtype=np.int64)
+    rows = encode_clock_batch(stamps)
+    assert [r.tobytes() for r in rows] == [encode_clock(int(s)) for s in stamps]
+    lat, lon, alt = np.array([39.4, -33.9, 0, 1, 2.5]), np.array([-0.3, 151.2, 0, 3, 4]), np.array([10, 0, -5, 1e3, 7])
+    for fid in ("", "g", "uav7/gps", "uav123/gps_x"):
+        rows = encode_navsatfix_batch(stamps, fid, lat, lon, alt)
+        assert [r.tobytes() for r in rows] == [encode_navsatfix(int(s), fid, a, b, c)
+                                               for s, a, b, c in zip(stamps, lat, lon, alt)]
+
+
+def test_write_batch_reads_back_and_rejects_bad_rows(tmp_path):
+    import numpy as np
+
+    from followme_msgs_py.bag import BagError, BagReader, BagWriter
+    from followme_msgs_py.bag.cdr import encode_navsatfix_batch
+
+    t = np.arange(5, dtype=np.int64) * 100_000_000
+    with BagWriter(str(tmp_path / "b.mcap")) as w:
+        for i in range(3):
+            w.add_topic(f"/uav{i}/fix", "sensor_msgs/msg/NavSatFix")
+        n = w.write_batch([f"/uav{i}/fix" for i in range(3)], t,
+                          [encode_navsatfix_batch(t, f"uav{i}/gps", t / 1e9 + i, t * 0.0, t * 0.0) for i in range(3)])
+        assert n == 15
+        with pytest.raises(BagError, match="unknown topic"):
+            w.write_batch(["/nope"], t, [np.zeros((5, 4), np.uint8)])
+        with pytest.raises(BagError, match="must be"):
+            w.write_batch(["/uav0/fix"], t, [np.zeros((4, 4), np.uint8)])
+    with BagReader(str(tmp_path / "b.mcap")) as r:
+        got = [(topic, ts, m.latitude, m.header.frame_id) for topic, ts, m in r.messages(["/uav2/fix"])]
+    assert [g[1] for g in got] == t.tolist()
+    assert [g[2] for g in got] == pytest.approx((t / 1e9 + 2).tolist())
+    assert {g[3] for g in got} == {"uav2/gps"}

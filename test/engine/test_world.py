@@ -128,3 +128,26 @@ def test_close_pairs_in_a_dense_crowd_match_brute_force():
     want = {(i, j) for i, j in zip(*np.nonzero((np.hypot(d[..., 0], d[..., 1]) < 10) & (np.abs(d[..., 2]) < 20)))
             if i < j}
     assert set(zip(a.tolist(), b.tolist())) == want and len(want) > 4 * len(p)
+
+
+@pytest.mark.parametrize("n", [6, 90])
+def test_collision_check_many_equals_check_in_order(n):
+    """check_many over S instants reports the same onsets, in the same order, as check at each
+    instant; pairs come close, stay close (no new event), part and meet again (a new one)."""
+    from followme_sim.collisions import CollisionMonitor
+
+    rng = np.random.default_rng(n)
+    S = 60
+    pos = np.repeat(rng.uniform(-400, 400, (1, n, 3)), S, axis=0)
+    pos[..., 2] = 30.0
+    gap = 30.0 * np.abs(np.sin(np.arange(S) / 6.0))  # 0 → 30 m → 0: two meetings of UAVs 0 and 1
+    pos[:, 1] = pos[:, 0] + np.stack([gap, np.zeros(S), np.zeros(S)], axis=-1)
+    air = np.ones((S, n), bool)
+    air[40:, 1] = False  # on the ground from t = 4 s: no longer counted
+    t = np.arange(S) * 0.1
+    one, many = CollisionMonitor(10.0, 20.0), CollisionMonitor(10.0, 20.0)
+    ref = [e for s in range(S) for e in one.check(t[s], pos[s], air[s])]
+    got = many.check_many(t, pos, air)
+    assert got == ref and many.events == one.events
+    assert len([e for e in ref if (e.a, e.b) == (0, 1)]) >= 2
+    assert many.check_many(t[:0], pos[:0], air[:0]) == []
