@@ -222,3 +222,56 @@ def test_master_goes_on_after_the_discovery_timeout_with_the_slaves_it_heard():
     out = m.handle(Tick(10.0))
     assert m.state is MasterState.WAIT_TAKEOFF and m.slave_ids == (2,)
     assert any(isinstance(a, Log) and "discovery timed out" in a.text for a in out)
+
+
+def _coords(seq, sender=0, t=20.0, heading=0.4):
+    return Coordinates(sender=sender, seq=seq, stamp=t, position=(3.0, -4.0, 21.0), heading=heading,
+                       velocity=(1.0, 2.0, 0.0), yaw_rate=0.05)
+
+
+@pytest.mark.parametrize("law_name", ["paper", "predictive"])
+def test_receive_coordinates_batch_equals_one_by_one(law_name):
+    """One broadcast heard by a mixed swarm: the batched path leaves every machine (state,
+    counters, sequence numbers, leader, timers) and every action as handle() would."""
+    import copy
+
+    from followme_core.control import make_control_law
+    from followme_core.protocol import receive_coordinates
+
+    law = make_control_law(law_name, **({"lead_time_s": 0.7} if law_name == "predictive" else {}))
+
+    def population():
+        slaves = []
+        for i in (1, 3, 4, 5, 6, 7, 8, 9):  # flying_slave's TakeOff names UAV 2 first
+            s, _ = flying_slave(uav_id=i, resend_period_s=0.5 if i == 4 else None)
+            s.law = law
+            slaves.append(s)
+        for s in slaves[:6]:
+            s.handle(Received(10.0, _coords(5)))          # following from seq 5
+        slaves[1].handle(Received(11.0, _coords(7)))      # seq 7 already: seq 7 again is a duplicate
+        slaves[2].handle(Tick(15.0))                      # link lost: back to following on this one
+        slaves[7].handle(Received(12.0, Land(sender=0, seq=6, stamp=12.0)))  # landing: ignores
+        return slaves                                     # 6 and 7 are still waiting for the master
+
+    a, b = population(), population()
+    msg = _coords(7, t=16.0)
+    one = [s.handle(Received(16.0, msg)) for s in a]
+    res = receive_coordinates(b, msg, 16.0)
+    assert res.following == [0, 3, 4, 5] and sorted(res.others) == [1, 2, 6, 7]
+    for k, (sa, sb) in enumerate(zip(a, b)):
+        assert sa.state is sb.state and sa.counters == sb.counters, k
+        assert sa._last_rx_seq == sb._last_rx_seq and sa._last_coord_seq == sb._last_coord_seq
+        assert sa._last_coord_rx == sb._last_coord_rx and sa._next_resend == sb._next_resend
+        assert sa.next_deadline() == sb.next_deadline()
+        if k in res.others:
+            assert [type(x) for x in res.others[k]] == [type(x) for x in one[k]]
+        else:
+            (g,) = one[k]
+            got = res.setpoints.row(res.following.index(k))
+            assert np.allclose(got.position, g.setpoint.position, atol=1e-12)
+            assert (got.yaw is None) == (g.setpoint.yaw is None) and (got.velocity is None) == (g.setpoint.velocity is None)
+            if got.yaw is not None:
+                assert got.yaw == pytest.approx(g.setpoint.yaw, abs=1e-12)
+                assert np.allclose(got.velocity, g.setpoint.velocity, atol=1e-12)
+    assert b[1].counters["duplicate"] == 1 and b[2].state is SlaveState.FOLLOWING
+    assert any(isinstance(x, GoTo) for x in res.others[2]) and res.others[7] == []

@@ -39,13 +39,34 @@ class Setpoint:
     velocity: NDArray[np.float64] | None = None
 
 
+@dataclass(frozen=True)
+class SetpointBatch:
+    """Setpoints of k followers from one leader state: ``position`` (k, 3) ENU m, ``yaw`` (k,)
+    compass rad or None, ``velocity`` (k, 3) ENU m/s or None (position only)."""
+
+    position: NDArray[np.float64]
+    yaw: NDArray[np.float64] | None = None
+    velocity: NDArray[np.float64] | None = None
+
+    def __len__(self) -> int:
+        return int(self.position.shape[0])
+
+    def row(self, i: int) -> Setpoint:
+        """Follower ``i``'s setpoint, as :meth:`ControlLaw.setpoint` returns it."""
+        return Setpoint(position=self.position[i].copy(), yaw=None if self.yaw is None else float(self.yaw[i]),
+                        velocity=None if self.velocity is None else self.velocity[i].copy())
+
+
 @runtime_checkable
 class ControlLaw(Protocol):
-    """Maps (leader state, body-frame offset (x right, y forward; m), now s) to a setpoint."""
+    """Maps (leader state, body-frame offset (x right, y forward; m), now s) to a setpoint.
+    ``setpoints`` does the same for offsets (k, 2) at once (a swarm hearing one broadcast)."""
 
     name: str
 
     def setpoint(self, leader: LeaderState, offset: NDArray[np.float64], now: float) -> Setpoint: ...
+
+    def setpoints(self, leader: LeaderState, offsets: NDArray[np.float64], now: float) -> SetpointBatch: ...
 
 
 @dataclass(frozen=True)
@@ -62,6 +83,13 @@ class PaperLaw:
         xy = np.asarray(leader.position[:2], float) + body_to_map(offset, leader.heading)
         z = max(leader.position[2] + self.altitude_offset_m, self.min_altitude_m)
         return Setpoint(position=np.array([xy[0], xy[1], z]))
+
+    def setpoints(self, leader: LeaderState, offsets: NDArray[np.float64], now: float) -> SetpointBatch:
+        off = np.asarray(offsets, float)[:, :2]
+        out = np.empty((off.shape[0], 3))
+        out[:, :2] = np.asarray(leader.position[:2], float) + body_to_map(off, leader.heading)
+        out[:, 2] = max(leader.position[2] + self.altitude_offset_m, self.min_altitude_m)
+        return SetpointBatch(position=out)
 
 
 @dataclass(frozen=True)
@@ -97,6 +125,29 @@ class PredictiveLaw:
         target = np.array([pos[0] + rel[0], pos[1] + rel[1], z])
         ff = np.array([vel[0] + rel_rate[0], vel[1] + rel_rate[1], vz]) if self.feed_forward else None
         return Setpoint(position=target, yaw=float(wrap_2pi(heading)), velocity=ff)
+
+    def setpoints(self, leader: LeaderState, offsets: NDArray[np.float64], now: float) -> SetpointBatch:
+        off = np.asarray(offsets, float)[:, :2]
+        k = off.shape[0]
+        dt = min(max(now - leader.stamp, 0.0) + self.lead_time_s, self.max_extrapolation_s)
+        vel = np.asarray(leader.velocity, float)
+        heading = leader.heading + leader.yaw_rate * dt
+        pos = np.asarray(leader.position, float) + vel * dt
+        rel = body_to_map(off, heading)
+        z = pos[2] + self.altitude_offset_m
+        vz = vel[2]
+        if z < self.min_altitude_m:
+            z, vz = self.min_altitude_m, 0.0
+        target = np.empty((k, 3))
+        target[:, :2] = pos[:2] + rel
+        target[:, 2] = z
+        ff = None
+        if self.feed_forward:
+            ff = np.empty((k, 3))
+            ff[:, 0] = vel[0] + rel[:, 1] * leader.yaw_rate
+            ff[:, 1] = vel[1] - rel[:, 0] * leader.yaw_rate
+            ff[:, 2] = vz
+        return SetpointBatch(position=target, yaw=np.full(k, float(wrap_2pi(heading))), velocity=ff)
 
 
 CONTROL_LAWS = {"paper": PaperLaw, "predictive": PredictiveLaw}

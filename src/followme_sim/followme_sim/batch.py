@@ -19,8 +19,9 @@ from followme_core.formations import FormationKind, load_custom_offsets, make_fo
 from followme_core.metrics import flight_errors
 from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, MasterConfig, MasterMachine, MissingSlaves,
                                     OperatorLand, Received, ReturnToLaunch, Send, SlaveConfig, SlaveMachine,
-                                    StateChanged, TakeOffTo, Tick, VehicleReady, VehicleState)
+                                    StateChanged, TakeOffTo, Tick, VehicleReady, VehicleState, receive_coordinates)
 from followme_msgs_py.codec import decode, encode
+from followme_msgs_py.messages import Coordinates
 
 from . import __version__
 from .mission import Mission
@@ -71,7 +72,6 @@ class BatchEngine:
         self.states: dict[int, list[tuple[float, str]]] = {i: [(0.0, "start")] for i in range(m.uavs)}
         self.logs: list[str] = []
         self.follow_window: list[float] = [math.nan, math.nan]
-        self._decoded: dict[int, object] = {}
         self._watch: set[int] = set(range(1, m.uavs))  # slaves whose state machine reads their vehicle
 
     # --- action dispatch -------------------------------------------------------------------
@@ -125,20 +125,41 @@ class BatchEngine:
                             yaw_rate=float(mdl.yaw_rate[i]), landed=bool(mdl.landed[i]), armed=bool(mdl.armed[i]))
 
     def _deliver(self, now: float) -> None:
+        """Hand every frame due now to its receivers.  Frames arrive grouped per transmission
+        (one decode each); a Coordinates broadcast goes to its slaves in one batched call."""
+        due = self.world.deliveries()
+        i = 0
+        while i < len(due):
+            frame = due[i][2]
+            j = i + 1
+            while j < len(due) and due[j][2] is frame:
+                j += 1
+            self._deliver_frame(now, frame, [rx for rx, _tx, _f in due[i:j]])
+            i = j
+
+    def _deliver_frame(self, now: float, frame: bytes, receivers: list[int]) -> None:
         rec = self.recorder
-        carriers: dict[int, bytes] = {}
-        for rx, _tx, frame in self.world.deliveries():
-            key = id(frame)
-            msg = self._decoded.get(key)
-            if msg is None or msg[0] is not frame:
-                msg = (frame, decode(frame))
-                self._decoded = {key: msg}  # frames arrive grouped per transmission: keep the last only
+        msg = decode(frame)
+        if rec:
+            rec.protocol_many(now, receivers, "rx", rec.carrier(frame))
+        if not isinstance(msg, Coordinates):
+            for rx in receivers:
+                self._do(rx, self.machines[rx].handle(Received(now, msg)), now)
+            return
+        slaves = [rx for rx in receivers if rx]
+        for rx in receivers:
+            if not rx:
+                self._do(rx, self.master.handle(Received(now, msg)), now)
+        res = receive_coordinates([self.machines[rx] for rx in slaves], msg, now)
+        if res.following:
+            ids = [slaves[k] for k in res.following]
+            self.world.goto_many(np.asarray(ids), res.setpoints)
             if rec:
-                cdr = carriers.get(key)
-                if cdr is None:
-                    cdr = carriers[key] = rec.carrier(frame)
-                rec.protocol(now, rx, "rx", cdr)
-            self._do(rx, self.machines[rx].handle(Received(now, msg[1])), now)
+                rec.setpoints(now, ids, res.setpoints)
+            for uav in ids:
+                self.deadline[uav] = self.machines[uav].next_deadline()
+        for k, actions in res.others.items():
+            self._do(slaves[k], actions, now)
 
     # --- main loop -------------------------------------------------------------------------
     def run(self, progress: bool = False) -> FlightResult:

@@ -18,9 +18,9 @@ from followme_msgs_py import qos, topics
 from followme_msgs_py.bag import BagWriter
 from followme_msgs_py.bag.qos_yaml import dump_qos, qos_dict_from_profile
 from followme_msgs_py.bag.cdr import (encode_clock_batch, encode_navsatfix, encode_navsatfix_batch, encode_setpoint,
-                                      encode_string, encode_uint8_multiarray)
+                                      encode_setpoint_batch, encode_string, encode_uint8_multiarray)
 
-from followme_core.control import Setpoint
+from followme_core.control import Setpoint, SetpointBatch
 
 if TYPE_CHECKING:
     from .vehicle.drive import Snapshots
@@ -165,6 +165,20 @@ class FlightRecorder:
         """``direction`` is ``tx`` or ``rx``; ``cdr`` the carrier already CDR-encoded."""
         name = topics.PROTOCOL_TX if direction == "tx" else topics.PROTOCOL_RX
         self.writer.write_raw(topics.uav_topic(uav, name), _ns(t), cdr)
+
+    def protocol_many(self, t: float, uavs: list[int], direction: str, cdr: bytes) -> None:
+        """The same carrier ``cdr`` on each of ``uavs``' protocol topics (a broadcast received)."""
+        name = topics.PROTOCOL_TX if direction == "tx" else topics.PROTOCOL_RX
+        rows = np.broadcast_to(np.frombuffer(cdr, np.uint8), (len(uavs), len(cdr)))
+        self.writer.write_fanout([topics.uav_topic(i, name) for i in uavs], _ns(t), rows)
+
+    def setpoints(self, t: float, uavs: list[int], batch: SetpointBatch) -> None:
+        """The setpoints of ``uavs`` at ``t`` (one row of ``batch`` each), as :meth:`setpoint`."""
+        yaw = np.zeros(len(uavs)) if batch.yaw is None else compass_to_enu_yaw(batch.yaw)
+        q = np.zeros((len(uavs), 4))
+        q[:, 2], q[:, 3] = np.sin(yaw / 2), np.cos(yaw / 2)
+        rows = encode_setpoint_batch(_ns(t), "map", batch.position, q, batch.velocity)
+        self.writer.write_fanout([topics.uav_topic(i, topics.SETPOINT) for i in uavs], _ns(t), rows)
 
     def setpoint(self, t: float, uav: int, sp: Setpoint) -> None:
         self.writer.write_raw(topics.uav_topic(uav, topics.SETPOINT), _ns(t), setpoint_cdr(t, sp))

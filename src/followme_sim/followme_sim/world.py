@@ -16,7 +16,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from followme_core.control import Setpoint
+from followme_core.control import Setpoint, SetpointBatch
 from followme_core.geodesy import MissionFrame
 from followme_core.metrics import CollisionEvent
 
@@ -255,6 +255,15 @@ class World:
             self._sp_vel[i] = sp.velocity
         if sp.yaw is not None:
             self._sp_yaw[i] = sp.yaw
+
+    def goto_many(self, ids: NDArray[np.int64], batch: SetpointBatch) -> None:
+        """:meth:`goto` for vehicles ``ids`` (k,), row j of ``batch`` for ``ids[j]``."""
+        self._sp_mask[ids] = True
+        self._sp_pos[ids] = batch.position
+        if batch.velocity is not None:
+            self._sp_vel[ids] = batch.velocity
+        if batch.yaw is not None:
+            self._sp_yaw[ids] = batch.yaw
 
     def hold(self, i: int) -> None:
         self._sp_mask[i] = False

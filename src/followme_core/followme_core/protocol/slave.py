@@ -17,10 +17,10 @@ import numpy as np
 
 from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, TakeOff
 
-from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint
+from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch
 from ..formations import FormationKind, make_formation
 from .events import (MachineBase, Action, Arm, Event, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send,
-                     TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState)
+                     TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState, seq_newer)
 
 ABORT_ACTIONS = ("land", "rtl", "hold")
 
@@ -218,21 +218,33 @@ class SlaveMachine(MachineBase):
         if self.state not in (SlaveState.WAIT_MASTER, SlaveState.FOLLOWING, SlaveState.LINK_LOST):
             self.counters["unexpected"] += 1
             return
-        if self._last_coord_seq is not None:
-            self.counters["coordinates_missed"] += max(0, ((msg.seq - self._last_coord_seq) & 0xFFFFFFFF) - 1)
-        self._last_coord_seq = msg.seq
-        self.counters["coordinates_received"] += 1
-        self._last_coord_rx = now
-        self.leader = LeaderState(position=np.asarray(msg.position, float), heading=float(msg.heading),
-                                  velocity=np.asarray(msg.velocity, float), yaw_rate=float(msg.yaw_rate),
-                                  stamp=float(msg.stamp))
+        self._accept_coordinates(msg, leader_of(msg), now)
         if self.state is not SlaveState.FOLLOWING:
             if self.state is SlaveState.LINK_LOST:
                 out.append(Log("Coordinates are back: following again"))
             self._goto(SlaveState.FOLLOWING, now, out)
         out.append(GoTo(self.law.setpoint(self.leader, self.offset, now)))
+
+    def _accept_coordinates(self, msg: Coordinates, leader: LeaderState, now: float) -> None:
+        """The bookkeeping of an accepted Coordinates (both the one-by-one and the batched path)."""
+        if self._last_coord_seq is not None:
+            self.counters["coordinates_missed"] += max(0, ((msg.seq - self._last_coord_seq) & 0xFFFFFFFF) - 1)
+        self._last_coord_seq = msg.seq
+        self.counters["coordinates_received"] += 1
+        self._last_coord_rx = now
+        self.leader = leader
         if self.config.resend_period_s:
             self._next_resend = now + self.config.resend_period_s
+
+    def _plain_follow(self, msg: Coordinates) -> bool:
+        """Whether ``msg`` only moves this slave's slot on: following its master, and newer than
+        the last message from it.  Exactly the case :func:`receive_coordinates` batches."""
+        if self.state is not SlaveState.FOLLOWING or self.offset is None or msg.sender != self.master_id:
+            return False
+        if msg.sender == self.config.uav_id:
+            return False
+        last = self._last_rx_seq.get(msg.sender)
+        return last is None or seq_newer(msg.seq, last)
 
     def _tick(self, now: float, out: list[Action]) -> None:
         c = self.config
@@ -266,3 +278,52 @@ class SlaveMachine(MachineBase):
             else:
                 self._aborted = True
                 out.append(Log("link lost too long: holding until Coordinates return", "error"))
+
+
+def leader_of(msg: Coordinates) -> LeaderState:
+    """The leader state a Coordinates message carries (ENU m, m/s; compass rad, rad/s)."""
+    return LeaderState(position=np.asarray(msg.position, float), heading=float(msg.heading),
+                       velocity=np.asarray(msg.velocity, float), yaw_rate=float(msg.yaw_rate), stamp=float(msg.stamp))
+
+
+@dataclass
+class FollowBatch:
+    """The outcome of one Coordinates broadcast for many slaves (see :func:`receive_coordinates`).
+
+    ``following``: indices (into the slaves given) whose only action is ``GoTo(setpoints.row(j))``
+    for the j-th of them; ``setpoints``: their setpoints; ``others``: index → the actions of the
+    slaves handled one by one (every other state, duplicates, foreign masters...)."""
+
+    following: list[int]
+    setpoints: SetpointBatch | None
+    others: dict[int, list[Action]]
+
+
+def receive_coordinates(slaves: list[SlaveMachine], msg: Coordinates, now: float) -> FollowBatch:
+    """Each slave's ``handle(Received(now, msg))``, for one broadcast heard by many slaves.
+
+    The common case (following its master, in order) is booked slave by slave and its setpoints
+    come from one vectorised control-law call; every other slave takes the ordinary
+    :meth:`SlaveMachine.handle`.  The state of every machine afterwards, its counters and its
+    actions are those of the one-by-one calls."""
+    following: list[int] = []
+    others: dict[int, list[Action]] = {}
+    law = None
+    leader = None
+    for k, s in enumerate(slaves):
+        if s._plain_follow(msg) and (law is None or s.law is law):
+            law = s.law
+            if leader is None:
+                leader = leader_of(msg)
+            s.counters["received"] += 1
+            s._fresh(msg)
+            s._accept_coordinates(msg, leader, now)
+            following.append(k)
+        else:
+            others[k] = s.handle(Received(now, msg))
+    batch = None
+    if following:
+        offsets = np.stack([slaves[k].offset for k in following])
+        batch = law.setpoints(leader, offsets, now)
+    return FollowBatch(following, batch, others)
+

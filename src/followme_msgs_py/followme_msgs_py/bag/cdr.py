@@ -231,3 +231,34 @@ def encode_setpoint(stamp_ns: int, frame_id: str, position: Sequence[float],
     buf.extend(struct.pack("<I", 0))              # accelerations: 0
     buf.extend(struct.pack("<iI", 0, 0))          # time_from_start
     return ENCAPSULATION + bytes(buf)
+
+
+def _field_offset(template: bytes, sentinel: tuple[float, ...]) -> int:
+    """Byte offset of the packed doubles ``sentinel`` in ``template`` (exactly one match)."""
+    key = struct.pack(f"<{len(sentinel)}d", *sentinel)
+    at = template.find(key)
+    if at < 0 or template.find(key, at + 1) >= 0:  # pragma: no cover - sentinels are unique
+        raise BagError("cannot locate a field in the CDR template")
+    return at
+
+
+def encode_setpoint_batch(stamp_ns: int, frame_id: str, position: np.ndarray, orientation_xyzw: np.ndarray,
+                          velocity: np.ndarray | None = None) -> np.ndarray:
+    """Vectorised :func:`encode_setpoint` for k setpoints of one instant: (k, size) uint8.
+    ``position`` (k, 3) m, ``orientation_xyzw`` (k, 4), ``velocity`` (k, 3) m/s or None."""
+    pos = np.asarray(position, dtype=np.float64).reshape(-1, 3)
+    k = pos.shape[0]
+    p_s, v_s = (1.25e301, 2.25e301, 3.25e301, 4.25e301, 5.25e301, 6.25e301, 7.25e301), (8.25e301, 9.25e301, 1.75e302)
+    template = encode_setpoint(stamp_ns, frame_id, p_s[:3], p_s[3:], None if velocity is None else v_s)
+    out = np.empty((k, len(template)), dtype=np.uint8)
+    out[:] = np.frombuffer(template, dtype=np.uint8)
+    at = _field_offset(template, p_s)
+    d = np.empty((k, 7), dtype="<f8")
+    d[:, :3] = pos
+    d[:, 3:] = np.asarray(orientation_xyzw, dtype=np.float64).reshape(k, 4)
+    out[:, at:at + 56] = d.view(np.uint8).reshape(k, 56)
+    if velocity is not None:
+        at = _field_offset(template, v_s)
+        out[:, at:at + 24] = np.ascontiguousarray(velocity, dtype="<f8").reshape(k, 3).view(np.uint8).reshape(k, 24)
+    return out
+

@@ -352,6 +352,62 @@ class BagWriter:
             chans.append(ch)
         return self._write_rows(chans, t, list(rows))
 
+    def write_fanout(self, topics: Sequence[str], log_time_ns: int, rows: np.ndarray) -> int:
+        """One message on each of k registered topics at the same time: ``rows`` (k, S) uint8,
+        row j the CDR for ``topics[j]`` (a broadcast received by k UAVs, k setpoints of one
+        instant).  Returns k."""
+        k = len(topics)
+        rows = np.asarray(rows)
+        if rows.dtype != np.uint8 or rows.ndim != 2 or rows.shape[0] != k:
+            raise BagError(f"rows must be ({k}, size) uint8, got {rows.shape} {rows.dtype}")
+        t = int(log_time_ns)
+        if t < 0:
+            raise BagError(f"negative log time {t} ns")
+        if k == 0:
+            return 0
+        chans = []
+        for tp in topics:
+            ch = self._channels.get(tp)
+            if ch is None:
+                raise BagError(f"unknown topic {tp}: call add_topic() first")
+            chans.append(ch)
+        hdr = np.empty(k, dtype=_MSG_DTYPE)
+        hdr["op"] = 5
+        hdr["len"] = 22 + rows.shape[1]
+        hdr["cid"] = [ch.cid for ch in chans]
+        hdr["seq"] = [(ch.seq + 1) & 0xFFFFFFFF for ch in chans]
+        hdr["log"] = t
+        hdr["pub"] = t
+        width = _MSG_DTYPE.itemsize + rows.shape[1]
+        block = np.concatenate([hdr.view(np.uint8).reshape(k, _MSG_DTYPE.itemsize), rows], axis=1)
+        with self._lock:
+            self._check_open()
+            self._busy = True
+            try:
+                if not self._chunk:
+                    self._chunk_opened = time.monotonic()
+                base = len(self._chunk)
+                self._chunk += block.tobytes()
+                idx_of = self._chunk_idx
+                for j, ch in enumerate(chans):
+                    ch.seq = (ch.seq + 1) & 0xFFFFFFFF
+                    ch.count += 1
+                    idx = idx_of.get(ch.cid)
+                    if idx is None:
+                        idx = idx_of[ch.cid] = array("Q")
+                    idx.append(t)
+                    idx.append(base + j * width)
+                self._chunk_start = min(self._chunk_start, t)
+                self._chunk_end = max(self._chunk_end, t)
+                self._message_count += k
+                if len(self._chunk) >= self.chunk_size or time.monotonic() - self._chunk_opened >= self.max_chunk_age_s:
+                    self._flush_chunk()
+            finally:
+                self._busy = False
+        if self._deferred is not None:
+            self._run_deferred()
+        return k
+
     def _write_rows(self, chans: list[_Channel], t: np.ndarray, rows: list[np.ndarray]) -> int:
         n, v = t.shape[0], len(chans)
         # Build the (N, S) block: one row = one time step, V message records side by side.
