@@ -71,3 +71,36 @@ def test_write_batch_reads_back_and_rejects_bad_rows(tmp_path):
     assert [g[1] for g in got] == t.tolist()
     assert [g[2] for g in got] == pytest.approx((t / 1e9 + 2).tolist())
     assert {g[3] for g in got} == {"uav2/gps"}
+
+
+@pytest.mark.parametrize("with_velocity", [False, True])
+def test_setpoint_batch_equals_scalar_and_fanout_reads_back(tmp_path, with_velocity):
+    import numpy as np
+
+    from followme_msgs_py.bag import BagError, BagReader, BagWriter
+    from followme_msgs_py.bag.cdr import encode_setpoint_batch
+
+    rng = np.random.default_rng(3)
+    pos, vel = rng.normal(0, 50, (6, 3)), rng.normal(0, 5, (6, 3))
+    q = np.zeros((6, 4))
+    yaw = rng.uniform(-3, 3, 6)
+    q[:, 2], q[:, 3] = np.sin(yaw / 2), np.cos(yaw / 2)
+    rows = encode_setpoint_batch(1_500_000_123, "map", pos, q, vel if with_velocity else None)
+    ref = [encode_setpoint(1_500_000_123, "map", pos[j], q[j], vel[j] if with_velocity else None) for j in range(6)]
+    assert [r.tobytes() for r in rows] == ref
+    topics_ = [f"/uav{j + 1}/setpoint" for j in range(6)]
+    with BagWriter(str(tmp_path / "f.mcap")) as w:
+        for tp in topics_:
+            w.add_topic(tp, "trajectory_msgs/msg/MultiDOFJointTrajectory")
+        assert w.write_fanout(topics_, 1_500_000_123, rows) == 6
+        assert w.write_fanout(topics_[:2], 1_600_000_000, rows[:2]) == 2
+        with pytest.raises(BagError, match="rows must be"):
+            w.write_fanout(topics_, 1, rows[:3])
+    with BagReader(str(tmp_path / "f.mcap")) as r:
+        got = list(r.messages(topics_))
+        assert r.topics["/uav1/setpoint"].count == 2 and r.topics["/uav6/setpoint"].count == 1
+    first = {tp: m for tp, t, m in got if t == 1_500_000_123}
+    for j, tp in enumerate(topics_):
+        tr = first[tp].points[0].transforms[0].translation
+        assert (tr.x, tr.y, tr.z) == pytest.approx(tuple(pos[j]))
+        assert len(first[tp].points[0].velocities) == (1 if with_velocity else 0)
