@@ -11,7 +11,11 @@ outside the stepping window = startup_s (run_ros called → first tick) + teardo
 run_ros returned: node teardown, bag close, σ/ε from the bag).
 Latency: wall time from the probe's receipt of the master's Coordinates on /uav0/protocol_tx to its
 receipt of each slave's setpoint (one probe node on the same executor; radio delay + one sim step
-of queueing included, since the medium releases frames after a world step).
+of queueing included, since the medium releases frames after a world step); above 50 slaves only an
+even spread of 50 slaves' setpoints is subscribed.
+Each size runs with its own ROS_DOMAIN_ID (BENCH_DOMAIN unless ROS_DOMAIN_ID is set), so other ROS
+processes on the machine (tests, other benchmarks) add no endpoints to discover and match; load
+average before and after each size is recorded.
 """
 from __future__ import annotations
 
@@ -27,7 +31,18 @@ import time
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "ros.json"
 DEFAULT = {9: None, 100: 120.0, 1000: 60.0}
-DISTANCE = {1000: 20.0}  # formation distance (m) where the mission default does not fit the radio
+DISTANCE = {1000: 20.0}
+BENCH_DOMAIN = 87  # formation distance (m) where the mission default does not fit the radio
+
+
+PROBED_MAX = 50  # slaves whose setpoints the probe subscribes (evenly spread): its endpoints cost bring-up too
+
+
+def probed(n: int) -> list[int]:
+    """The slave ids whose setpoint latency is sampled: all up to PROBED_MAX, else an even spread."""
+    if n - 1 <= PROBED_MAX:
+        return list(range(1, n))
+    return sorted({1 + round(k * (n - 2) / (PROBED_MAX - 1)) for k in range(PROBED_MAX)})
 
 
 def make_probe(n: int, store: dict):
@@ -71,7 +86,7 @@ def make_probe(n: int, store: dict):
             store["clock1"] = (t, time.perf_counter())
 
         node.create_subscription(UInt8MultiArray, "/uav0/protocol_tx", on_tx, qos.PROTOCOL_QOS, raw=True)
-        for i in range(1, n):
+        for i in probed(n):
             node.create_subscription(MultiDOFJointTrajectory, f"/uav{i}/setpoint", on_sp, qos.SETPOINT_QOS, raw=True)
         node.create_subscription(Clock, "/clock", on_clock, qos.CLOCK_QOS, raw=True)
         return node
@@ -124,12 +139,15 @@ def main() -> int:
         return 0
     results = []
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env.setdefault("ROS_DOMAIN_ID", str(BENCH_DOMAIN))
     for n in a.sizes:
         dur = DEFAULT.get(n) if a.duration is None else (a.duration or None)
         cmd = [sys.executable, "-m", "bench.bench_ros", "--one", str(n)] + (["--one-duration", str(dur)] if dur else [])
+        load0 = [round(x, 2) for x in os.getloadavg()]
         p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=RESULTS.parent.parent.parent)
         line = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
         res = json.loads(line[-1]) if line else {"uavs": n, "error": p.stderr[-2000:]}
+        res["loadavg_before_after"] = [load0, [round(x, 2) for x in os.getloadavg()]]
         print(json.dumps(res), flush=True)
         results.append(res)
     if not a.no_write:
@@ -138,7 +156,11 @@ def main() -> int:
             ran = {r.get("uavs") for r in results}
             old = [r for r in json.loads(RESULTS.read_text()).get("results", []) if r.get("uavs") not in ran]
             results = sorted(old + results, key=lambda r: r.get("uavs", 0))
-        RESULTS.write_text(json.dumps({"machine": {"cpus": os.cpu_count()}, "results": results}, indent=2) + "\n")
+        import platform
+
+        machine = {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
+                   "written": time.strftime("%Y-%m-%d %H:%M")}
+        RESULTS.write_text(json.dumps({"machine": machine, "results": results}, indent=2) + "\n")
     return 0
 
 

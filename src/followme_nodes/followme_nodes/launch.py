@@ -96,13 +96,15 @@ class _Monitor:
         (:meth:`poll`) instead of 2 N subscriptions to their ``fm_state`` and ``~/counters``."""
         self._watched = nodes
 
-    def poll(self) -> None:
+    def poll(self, counters: bool = True) -> None:
+        """Read the watched machines' states (and, with ``counters``, their counters)."""
         for i, nd in getattr(self, "_watched", {}).items():
             st = nd.machine.state.value
             if self.states.get(i) != st:
                 self._state(i, st)
-            c = nd.counters if i else dict(nd.machine.counters, dropped_frames=nd.dropped_frames)
-            self.counters[i] = dict(c, state=st)
+            if counters:
+                c = nd.counters if i else dict(nd.machine.counters, dropped_frames=nd.dropped_frames)
+                self.counters[i] = dict(c, state=st)
 
     def _state(self, i: int, s: str) -> None:
         self.states[i] = s
@@ -189,10 +191,13 @@ def destroy_nodes(nodes: list) -> None:
 def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,
             progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
-            probe: Any = None) -> FlightResult:
+            probe: Any = None, slave_group: bool | None = None) -> FlightResult:
     """Fly ``mission`` through the ROS graph, record ``bag``, return the FlightResult.
 
     ``probe``: optional callable(context) → node added to the executor (benchmarks, tests).
+    ``slave_group`` (in-process only): every follower in one
+    :class:`~followme_nodes.slave_group.SlaveGroupNode` (same per-vehicle topics and endpoints)
+    instead of a node each; None: only for swarms over 50 whose followers share their parameters.
     """
     if vehicles == "mavlink":
         from .launch_mavlink import run_mavlink
@@ -248,7 +253,11 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         # they are published at, as a subscribed recorder sees them); processes too: the sim is here
         from followme_msgs_py import topics as T
 
-        tapped = [T.uav_topic(i, x) for i in range(n) for x in (T.ODOM, T.FIX)]
+        # odom, fix, protocol_rx (published by the sim), protocol_tx and setpoint (received by it) and,
+        # in-process, every fm_state go straight into the bag: no recorder subscription per vehicle
+        # (each DDS endpoint costs bring-up time in proportion to the endpoints already there)
+        per_uav = (T.ODOM, T.FIX, T.PROTOCOL_RX, T.PROTOCOL_TX, T.SETPOINT) + (() if processes else (T.FM_STATE,))
+        tapped = [T.uav_topic(i, x) for i in range(n) for x in per_uav]
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), tapped=tapped, **node_kw)
         sim.tap = recorder.write_tapped
         from followme_sim.batch import mission_record
@@ -257,6 +266,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         nodes.append(recorder)
         if shared is not None:
             shared.attach(recorder)
+
+        def node_tap(topic: str, data: bytes) -> None:  # in-process nodes' fm_state, at the sim time
+            recorder.write_tapped(topic, int(round(sim.world.time * 1e9)), data)
         mon_node = rclpy.create_node("followme_launch", context=ctx, parameter_overrides=overrides(lean), **node_kw)
         nodes.append(mon_node)
         if probe is not None:
@@ -276,18 +288,34 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                                        params_file, env, log_dir))
         else:
             mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **own_clock, **lean}
-            nodes.append(MasterNode(context=ctx, parameter_overrides=overrides(mp), **node_kw))
-            shared.attach(nodes[-1])
-            for i in range(1, n):
-                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **own_clock, **lean}
-                nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sp), own_timers=False,
-                                       **node_kw))
-                shared.attach(nodes[-1])
+            master = MasterNode(context=ctx, parameter_overrides=overrides(mp), tap=node_tap, **node_kw)
+            nodes.append(master)
+            shared.attach(master)
+            sps = {i: {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **own_clock, **lean}
+                   for i in range(1, n)}
+            common = [{k: v for k, v in p.items() if k != "uav_id"} for p in sps.values()]
+            if slave_group is None:
+                slave_group = big and all(c == common[0] for c in common)
+            watched: dict[int, Any] = {0: master}
+            if slave_group and n > 1:
+                from .slave_group import SlaveGroupNode
+
+                gp = {**params_for(params, "slaves", "/"), **common[0], "uav_ids": list(range(1, n)),
+                      "counters_topic": not big, "log_transitions": not big}
+                group = SlaveGroupNode(context=ctx, parameter_overrides=overrides(gp), tap=node_tap, **node_kw)
+                nodes.append(group)
+                shared.attach(group)
+                watched.update({u.uav_id: u for u in group.units})
+            else:
+                for i in range(1, n):
+                    nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sps[i]),
+                                           own_timers=False, tap=node_tap, **node_kw))
+                    shared.attach(nodes[-1])
+                    watched[i] = nodes[-1]
+                _shared_slave_timers(mon_node, [nd for nd in nodes if isinstance(nd, SlaveNode)])
             shared.attach(mon_node)
             shared.subscribe(mon_node)
-            _shared_slave_timers(mon_node, [nd for nd in nodes if isinstance(nd, SlaveNode)])
-            monitor.watch({(nd.uav_id if isinstance(nd, SlaveNode) else 0): nd for nd in nodes
-                           if isinstance(nd, (MasterNode, SlaveNode))})
+            monitor.watch(watched)
         executor = make_executor(ctx)
         for nd in nodes:
             executor.add_node(nd)
@@ -313,7 +341,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                 elif time.monotonic() >= state["drain_until"] and not drained.done():
                     drained.set_result(True)
                 return
-            monitor.poll()
+            monitor.poll(counters=False)  # the counters once at the end
             t = sim.world.time
             if bar is not None:
                 bar.n = min(round(t), bar.total)

@@ -27,7 +27,7 @@ from std_msgs.msg import Empty, String
 from followme_core.protocol import (Log, MasterConfig, MasterMachine, MissingSlaves, OperatorLand, OperatorProceed,
                                     OperatorSetup, OperatorStart, Received, Send, StateChanged, Tick, VehicleReady)
 from followme_msgs_py import qos, topics
-from followme_msgs_py.bag.cdr import encode_uint8_multiarray
+from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
 from followme_msgs_py.codec import DecodeError, decode, encode
 
 from .executors import carrier_payload, declare, log_text, node_main
@@ -35,8 +35,10 @@ from .vehicle_io import VehicleStatus, parse_odometry_cdr, vehicle_state
 
 
 class MasterNode(Node):
-    def __init__(self, *, node_name: str = "master", namespace: str | None = None, **kwargs) -> None:
+    def __init__(self, *, node_name: str = "master", namespace: str | None = None, tap=None, **kwargs) -> None:
+        """``tap(topic, cdr)``: called with every ``fm_state`` published (an in-process recorder)."""
         super().__init__(node_name, namespace=namespace or "/uav0", **kwargs)
+        self.tap = tap
         d = MasterConfig()
         uav_id = declare(self, "uav_id", 0, "this UAV's id (the master is conventionally 0)")
         formation = declare(self, "formation", d.formation, "formation: linear, matrix, circle or custom")
@@ -70,6 +72,7 @@ class MasterNode(Node):
             auto_start=bool(auto_start), follow_altitude_m=None if follow_alt < 0 else float(follow_alt),
             origin=tuple(float(x) for x in origin), custom_offsets=offsets)
         self.machine = MasterMachine(self.config)
+        self._fm_state_topic = self.resolve_topic_name(topics.FM_STATE)
         self.dropped_frames = 0
         self._status: VehicleStatus | None = None
         self._ready_sent = False
@@ -94,7 +97,10 @@ class MasterNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _publish_state(self, state: str) -> None:
-        self._state_pub.publish(String(data=state))
+        data = encode_string(state)
+        self._state_pub.publish(data)
+        if self.tap is not None:
+            self.tap(self._fm_state_topic, data)
         self.publish_counters()
 
     def publish_counters(self) -> None:

@@ -133,8 +133,9 @@ class RecorderNode(Node):
         self.writer.write_raw(topic, max(self.get_clock().now().nanoseconds, 0), data)
 
     def write_tapped(self, topic: str, log_time_ns: int, data: bytes) -> None:
-        """Record one message of a tapped topic (an in-process publisher's bytes) at ``log_time_ns``."""
-        if self._closed:
+        """Record one message of a tapped topic (an in-process publisher's bytes) at ``log_time_ns``;
+        a topic this recorder has no channel for is ignored."""
+        if self._closed or topic not in self.counts:
             return
         self.counts[topic] += 1
         self.writer.write_raw(topic, max(int(log_time_ns), 0), data)

@@ -11,11 +11,15 @@ the vehicle interface (:mod:`followme_msgs_py.topics`).  Each setpoint is sent a
   ``fm_state`` (latched) ← StateChanged; ``~/counters`` (JSON, latched) on every state change and
   every ``counters_period`` s: the machine's counters (``coordinates_missed`` …) + ``dropped_frames``.
 
+The follower itself is a :class:`SlaveUnit` (machine + endpoints on a given node), so one node can
+host many of them with the same per-vehicle topics (:class:`followme_nodes.slave_group.SlaveGroupNode`).
+
 Real swarm: ``protocol_tx:=/followme/uplink protocol_rx:=/followme/downlink``.
 """
 from __future__ import annotations
 
 import json
+from typing import Any, Callable
 
 from rclpy.node import Node
 from std_msgs.msg import Bool, Empty, Float64, String
@@ -24,75 +28,123 @@ from followme_core.control import make_control_law
 from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send, SlaveConfig,
                                     SlaveMachine, StateChanged, TakeOffTo, Tick, VehicleFault, VehicleReady)
 from followme_msgs_py import qos, topics
-from followme_msgs_py.bag.cdr import encode_uint8_multiarray
+from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
 from followme_msgs_py.codec import DecodeError, decode, encode
 
 from .executors import carrier_payload, declare, log_text, node_main
 from .vehicle_io import VehicleStatus, parse_odometry_cdr, setpoint_cdr, vehicle_state
 
 
-class SlaveNode(Node):
-    def __init__(self, *, uav_id: int | None = None, node_name: str = "slave", namespace: str | None = None,
-                 own_timers: bool = True, **kwargs) -> None:
-        """``own_timers=False``: no Tick / counters timers; whoever runs the node calls :meth:`tick`
-        every ``tick_period`` and :meth:`publish_counters` every ``counters_period`` (one shared
-        timer for every in-process slave, :func:`followme_nodes.launch.run_ros`)."""
-        # the namespace follows uav_id; uav_id may come from parameter overrides / --ros-args
-        super().__init__(node_name, namespace=namespace or (f"/uav{uav_id}" if uav_id is not None else None),
-                         **kwargs)
-        d = SlaveConfig(uav_id=1)
-        uid = declare(self, "uav_id", -1 if uav_id is None else int(uav_id), "this UAV's id (1..65535), required")
-        if uid < 1:
-            raise ValueError("slave: parameter uav_id must be ≥ 1 (e.g. -p uav_id:=3 -r __ns:=/uav3)")
-        controller = declare(self, "controller", "paper", "follower control law: paper or predictive")
-        lead = declare(self, "lead_time", 0.0, "predictive law: extra prediction horizon, s")
-        hello = declare(self, "hello_period", d.hello_period_s, "Hello repeat period, s")
-        ready = declare(self, "ready_period", d.ready_period_s, "Ready repeat period, s")
-        link = declare(self, "link_timeout", d.link_timeout_s, "no Coordinates this long → hold (link lost), s")
-        abort = declare(self, "abort_timeout", d.abort_timeout_s, "link lost this long → abort action, s")
-        abort_action = declare(self, "abort_action", d.abort_action, "after abort_timeout: land, rtl or hold")
-        slot_tol = declare(self, "slot_tolerance", d.slot_tolerance_m, "horizontal slot reach tolerance, m")
-        alt_tol = declare(self, "altitude_tolerance", d.altitude_tolerance_m, "altitude reach tolerance, m")
-        resend = declare(self, "resend_period", 0.0,
-                         "re-evaluate the control law between Coordinates this often, s (0: only on Coordinates)")
-        tick = declare(self, "tick_period", 0.1, "how often time is passed to the state machine (Tick), s")
-        counters_period = declare(self, "counters_period", 1.0, "how often ~/counters is republished, s")
-        self.uav_id = int(uid)
-        law_kwargs = {"lead_time_s": float(lead)} if controller == "predictive" else {}
-        self.config = SlaveConfig(uav_id=self.uav_id, hello_period_s=float(hello), ready_period_s=float(ready),
-                                  link_timeout_s=float(link), abort_timeout_s=float(abort),
-                                  abort_action=str(abort_action), slot_tolerance_m=float(slot_tol),
-                                  altitude_tolerance_m=float(alt_tol), resend_period_s=float(resend) or None)
-        self.machine = SlaveMachine(self.config, law=make_control_law(str(controller), **law_kwargs))
-        self.dropped_frames = 0
-        self.setpoints_sent = 0
-        self._status: VehicleStatus | None = None
-        self._ready_sent = False
+def declare_slave_parameters(node) -> dict[str, Any]:
+    """Declare every follower parameter but ``uav_id`` on ``node`` (with descriptions); their values."""
+    d = SlaveConfig(uav_id=1)
+    return {
+        "controller": declare(node, "controller", "paper", "follower control law: paper or predictive"),
+        "lead_time": declare(node, "lead_time", 0.0, "predictive law: extra prediction horizon, s"),
+        "hello_period": declare(node, "hello_period", d.hello_period_s, "Hello repeat period, s"),
+        "ready_period": declare(node, "ready_period", d.ready_period_s, "Ready repeat period, s"),
+        "link_timeout": declare(node, "link_timeout", d.link_timeout_s, "no Coordinates this long → hold (link lost), s"),
+        "abort_timeout": declare(node, "abort_timeout", d.abort_timeout_s, "link lost this long → abort action, s"),
+        "abort_action": declare(node, "abort_action", d.abort_action, "after abort_timeout: land, rtl or hold"),
+        "slot_tolerance": declare(node, "slot_tolerance", d.slot_tolerance_m, "horizontal slot reach tolerance, m"),
+        "altitude_tolerance": declare(node, "altitude_tolerance", d.altitude_tolerance_m,
+                                      "altitude reach tolerance, m"),
+        "resend_period": declare(node, "resend_period", 0.0,
+                                 "re-evaluate the control law between Coordinates this often, s (0: only on Coordinates)"),
+        "tick_period": declare(node, "tick_period", 0.1, "how often time is passed to the state machine (Tick), s"),
+        "counters_period": declare(node, "counters_period", 1.0, "how often ~/counters is republished, s"),
+    }
+
+
+def make_slave_machine(uav_id: int, v: dict[str, Any]) -> SlaveMachine:
+    """The core machine of follower ``uav_id`` from the parameter values of :func:`declare_slave_parameters`."""
+    controller = str(v["controller"])
+    law_kwargs = {"lead_time_s": float(v["lead_time"])} if controller == "predictive" else {}
+    config = SlaveConfig(uav_id=int(uav_id), hello_period_s=float(v["hello_period"]),
+                         ready_period_s=float(v["ready_period"]), link_timeout_s=float(v["link_timeout"]),
+                         abort_timeout_s=float(v["abort_timeout"]), abort_action=str(v["abort_action"]),
+                         slot_tolerance_m=float(v["slot_tolerance"]), altitude_tolerance_m=float(v["altitude_tolerance"]),
+                         resend_period_s=float(v["resend_period"]) or None)
+    return SlaveMachine(config, law=make_control_law(controller, **law_kwargs))
+
+
+def decode_carrier(data: bytes):
+    """The protocol message in a serialized carrier; DecodeError (or another error for a broken
+    carrier) as :func:`followme_msgs_py.codec.decode` raises it."""
+    return decode(carrier_payload(data))
+
+
+class SharedDecoder:
+    """:func:`decode_carrier` with a small cache of the last frames decoded, for many followers on
+    one node: the master's broadcast reaches every one of them as the same bytes, and decoding a
+    TakeOff (validating every slave id) once per follower costs N² at setup.  decode is a pure
+    function of the bytes and the messages are frozen, so sharing the result changes nothing."""
+
+    def __init__(self, size: int = 8) -> None:
+        self._cache: dict[bytes, Any] = {}
+        self._size = size
+
+    def __call__(self, data: bytes):
+        msg = self._cache.get(data)
+        if msg is None:
+            msg = decode_carrier(data)  # failures are not cached: rare, and re-raised each time
+            if len(self._cache) >= self._size:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[bytes(data)] = msg
+        return msg
+
+
+class SlaveUnit:
+    """One follower: its SlaveMachine and its endpoints, created on ``node``.
+
+    ``ns``: "" → topic names relative to the node's namespace (a :class:`SlaveNode`), else the
+    vehicle's namespace ``/uav{id}`` (a node hosting many followers).  ``counters_topic=False``:
+    no ``counters`` publisher (whoever runs the unit reads :attr:`counters`).  ``tap(topic, cdr)``:
+    called with every ``fm_state`` published (an in-process recorder).  ``log_transitions``: state
+    changes logged (else not: the ``fm_state`` topic has them).  ``decoder``: the carrier
+    decoder (a :class:`SharedDecoder` shared by the followers of one node).
+    """
+
+    def __init__(self, node, uav_id: int, values: dict[str, Any], *, ns: str = "", counters_topic: bool = True,
+                 tap: Callable[[str, bytes], None] | None = None, log_transitions: bool = True,
+                 decoder: Callable[[bytes], Any] = decode_carrier) -> None:
         from nav_msgs.msg import Odometry
         from std_msgs.msg import UInt8MultiArray
         from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-        self._tx = self.create_publisher(UInt8MultiArray, topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
-        self._sp = self.create_publisher(MultiDOFJointTrajectory, topics.SETPOINT, qos.SETPOINT_QOS)
-        self._arm = self.create_publisher(Bool, topics.CMD_ARM, qos.COMMAND_QOS)
-        self._takeoff = self.create_publisher(Float64, topics.CMD_TAKEOFF, qos.COMMAND_QOS)
-        self._land = self.create_publisher(Empty, topics.CMD_LAND, qos.COMMAND_QOS)
-        self._mode = self.create_publisher(String, topics.CMD_MODE, qos.COMMAND_QOS)
-        self._state_pub = self.create_publisher(String, topics.FM_STATE, qos.FM_STATE_QOS)
-        self._counters_pub = self.create_publisher(String, "~/counters", qos.ORIGIN_QOS)
-        self.create_subscription(Odometry, topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
-        self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
-        self.create_subscription(UInt8MultiArray, topics.PROTOCOL_RX, self._on_rx, qos.PROTOCOL_QOS, raw=True)
-        self.tick_period = float(tick)
-        self.counters_period = float(counters_period)
-        if own_timers:
-            self.create_timer(self.tick_period, self.tick)
-            self.create_timer(self.counters_period, self.publish_counters)
+        self.node = node
+        self.uav_id = int(uav_id)
+        self.machine = make_slave_machine(self.uav_id, values)
+        self.config = self.machine.config
+        self.tick_period = float(values["tick_period"])
+        self.counters_period = float(values["counters_period"])
+        self.dropped_frames = 0
+        self.setpoints_sent = 0
+        self._status: VehicleStatus | None = None
+        self._ready_sent = False
+        self._clock = node.get_clock()
+        self._logger = node.get_logger() if not ns else node.get_logger().get_child(ns.strip("/"))
+        self._log_transitions = log_transitions
+        self.tap = tap
+        self._decode = decoder
+        p = f"{ns}/" if ns else ""
+        self.fm_state_topic = node.resolve_topic_name(p + topics.FM_STATE)
+        self._tx = node.create_publisher(UInt8MultiArray, p + topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
+        self._sp = node.create_publisher(MultiDOFJointTrajectory, p + topics.SETPOINT, qos.SETPOINT_QOS)
+        self._arm = node.create_publisher(Bool, p + topics.CMD_ARM, qos.COMMAND_QOS)
+        self._takeoff = node.create_publisher(Float64, p + topics.CMD_TAKEOFF, qos.COMMAND_QOS)
+        self._land = node.create_publisher(Empty, p + topics.CMD_LAND, qos.COMMAND_QOS)
+        self._mode = node.create_publisher(String, p + topics.CMD_MODE, qos.COMMAND_QOS)
+        self._state_pub = node.create_publisher(String, p + topics.FM_STATE, qos.FM_STATE_QOS)
+        self._counters_pub = (node.create_publisher(String, f"{ns}/slave/counters" if ns else "~/counters",
+                                                    qos.ORIGIN_QOS) if counters_topic else None)
+        node.create_subscription(Odometry, p + topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
+        node.create_subscription(String, p + topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
+        node.create_subscription(UInt8MultiArray, p + topics.PROTOCOL_RX, self._on_rx, qos.PROTOCOL_QOS, raw=True)
         self._publish_state(self.machine.state.value)
 
-    # --- plumbing -----------------------------------------------------------------------------
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self._clock.now().nanoseconds * 1e-9
 
     @property
     def counters(self) -> dict:
@@ -101,17 +153,21 @@ class SlaveNode(Node):
     def tick(self, now: float | None = None) -> None:
         """Pass the time to the machine (a Tick), skipped while no deadline of the machine is due:
         a Tick before ``next_deadline()`` produces nothing (the core's scheduling hint).  ``now``:
-        this node's clock time, if the caller already read it (a shared driver of many nodes)."""
+        this node's clock time, if the caller already read it (a shared driver of many units)."""
         if now is None:
             now = self._now()
         if now >= self.machine.next_deadline() - 1e-6:
             self._handle(Tick(now=now))
 
     def publish_counters(self) -> None:
-        self._counters_pub.publish(String(data=json.dumps(dict(self.counters, state=self.machine.state.value))))
+        if self._counters_pub is not None:
+            self._counters_pub.publish(String(data=json.dumps(dict(self.counters, state=self.machine.state.value))))
 
     def _publish_state(self, state: str) -> None:
-        self._state_pub.publish(String(data=state))
+        data = encode_string(state)
+        self._state_pub.publish(data)
+        if self.tap is not None:
+            self.tap(self.fm_state_topic, data)
         self.publish_counters()
 
     def _handle(self, event) -> None:
@@ -122,7 +178,8 @@ class SlaveNode(Node):
             elif isinstance(a, Send):
                 self._tx.publish(encode_uint8_multiarray(encode(a.msg)))
             elif isinstance(a, StateChanged):
-                self.get_logger().info(f"{a.old} → {a.new} at {a.now:.2f} s")
+                if self._log_transitions:
+                    self._logger.info(f"{a.old} → {a.new} at {a.now:.2f} s")
                 self._publish_state(a.new)
             elif isinstance(a, Arm):
                 self._arm.publish(Bool(data=True))
@@ -135,7 +192,7 @@ class SlaveNode(Node):
             elif isinstance(a, ReturnToLaunch):
                 self._mode.publish(String(data="RTL"))
             elif isinstance(a, Log):
-                log_text(self.get_logger(), a.level, a.text)
+                log_text(self._logger, a.level, a.text)
 
     # --- callbacks ----------------------------------------------------------------------------
     def _on_odom(self, data: bytes) -> None:
@@ -144,7 +201,7 @@ class SlaveNode(Node):
         try:
             odom = parse_odometry_cdr(data)
         except (ValueError, IndexError) as exc:
-            self.get_logger().warning(f"bad odometry: {exc}")
+            self._logger.warning(f"bad odometry: {exc}")
             return
         now = self._now()
         if not self._ready_sent:
@@ -163,7 +220,7 @@ class SlaveNode(Node):
 
     def _on_rx(self, data: bytes) -> None:
         try:
-            msg = decode(carrier_payload(data))
+            msg = self._decode(data)
         except DecodeError:
             self.dropped_frames += 1
             return
@@ -171,6 +228,44 @@ class SlaveNode(Node):
             self.dropped_frames += 1
             return
         self._handle(Received(now=self._now(), msg=msg))
+
+
+class SlaveNode(Node):
+    def __init__(self, *, uav_id: int | None = None, node_name: str = "slave", namespace: str | None = None,
+                 own_timers: bool = True, tap: Callable[[str, bytes], None] | None = None, **kwargs) -> None:
+        """``own_timers=False``: no Tick / counters timers; whoever runs the node calls :meth:`tick`
+        every ``tick_period`` and :meth:`publish_counters` every ``counters_period``.  ``tap``: see
+        :class:`SlaveUnit`."""
+        # the namespace follows uav_id; uav_id may come from parameter overrides / --ros-args
+        super().__init__(node_name, namespace=namespace or (f"/uav{uav_id}" if uav_id is not None else None),
+                         **kwargs)
+        uid = declare(self, "uav_id", -1 if uav_id is None else int(uav_id), "this UAV's id (1..65535), required")
+        if uid < 1:
+            raise ValueError("slave: parameter uav_id must be ≥ 1 (e.g. -p uav_id:=3 -r __ns:=/uav3)")
+        values = declare_slave_parameters(self)
+        self.unit = SlaveUnit(self, int(uid), values, tap=tap)
+        self.uav_id = self.unit.uav_id
+        self.config = self.unit.config
+        self.machine = self.unit.machine
+        self.tick_period = self.unit.tick_period
+        self.counters_period = self.unit.counters_period
+        self.tick = self.unit.tick
+        self.publish_counters = self.unit.publish_counters
+        if own_timers:
+            self.create_timer(self.tick_period, self.tick)
+            self.create_timer(self.counters_period, self.publish_counters)
+
+    @property
+    def counters(self) -> dict:
+        return self.unit.counters
+
+    @property
+    def dropped_frames(self) -> int:
+        return self.unit.dropped_frames
+
+    @property
+    def setpoints_sent(self) -> int:
+        return self.unit.setpoints_sent
 
 
 def main(argv=None) -> int:

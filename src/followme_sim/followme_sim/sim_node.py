@@ -75,7 +75,7 @@ class SimNode(Node):
         fix_rate = _declare(self, "fix_rate", 1.0, "NavSatFix rate, Hz of sim time")
         status_period = _declare(self, "status_period", 1.0, "vehicle_status is republished this often, s")
         self._wait_subs = int(_declare(self, "wait_subscribers", 0, "start once /clock has this many subscribers"))
-        self._wait_timeout = float(_declare(self, "wait_timeout", 60.0, "start anyway after this many wall seconds"))
+        self._wait_timeout = float(_declare(self, "wait_timeout", 60.0, "start anyway after waiting this many wall seconds (from the first spin)"))
         self.max_time = float(_declare(self, "max_time", 0.0, "stop stepping at this sim time, s (0: never)"))
         self.mavlink = bool(_declare(self, "mavlink", False, "serve every vehicle as a MAVLink 2 endpoint "
                                      "(ArduCopter-like) instead of the ROS vehicle interface; bridges publish that"))
@@ -107,7 +107,7 @@ class SimNode(Node):
         self.pilot_ended_at: float | None = None
         self.finished = False
         self.started = False
-        self._wall0 = time.monotonic()
+        self._wall0: float | None = None
         self._sim_wall0 = 0.0
         self.ticks = 0
         self._to_master = np.array([0])
@@ -124,11 +124,15 @@ class SimNode(Node):
         lat, lon, alt = m.origin
         self._origin.publish(encode_navsatfix(0, "map", float(lat), float(lon), float(alt), status=0, service=1))
         self._odom, self._fix, self._status, self._rx = [], [], [], []
-        # in-process recording hook: tap(topic, log_time_ns, cdr) is called with every odom / fix
-        # published (run_ros sets it to the recorder's write_tapped: no DDS hop for the bag)
+        # in-process recording hook: tap(topic, log_time_ns, cdr) is called with every odom / fix /
+        # protocol_rx published and every protocol_tx / setpoint received, at the sim time it happens
+        # (run_ros sets it to the recorder's write_tapped: no DDS hop and no subscription for the bag)
         self.tap = None
         self._odom_topics = [topics.uav_topic(i, topics.ODOM) for i in range(n)]
         self._fix_topics = [topics.uav_topic(i, topics.FIX) for i in range(n)]
+        self._rx_topics = [topics.uav_topic(i, topics.PROTOCOL_RX) for i in range(n)]
+        self._tx_topics = [topics.uav_topic(i, topics.PROTOCOL_TX) for i in range(n)]
+        self._sp_topics = [topics.uav_topic(i, topics.SETPOINT) for i in range(n)]
         self.endpoints = None
         if self.mavlink:
             from .mavlink_endpoint import MavlinkEndpoints
@@ -170,6 +174,8 @@ class SimNode(Node):
         return self.world.time
 
     def _ready_to_start(self) -> bool:
+        if self._wall0 is None:  # the wait starts when the executor first runs this node (not at creation:
+            self._wall0 = time.monotonic()  # creating the other nodes of a big swarm may take longer)
         if time.monotonic() - self._wall0 > self._wait_timeout:
             self.get_logger().warning("starting although not every node is up (wait_timeout)")
             return True
@@ -219,8 +225,12 @@ class SimNode(Node):
                 self.collisions.extend(new)
                 if m.stop_on_collision:
                     self.finished = True
+            tap = self.tap
             for rx, _tx, frame in w.deliveries():
-                self._rx[rx].publish(encode_uint8_multiarray(frame))
+                data = encode_uint8_multiarray(frame)
+                self._rx[rx].publish(data)
+                if tap is not None:
+                    tap(self._rx_topics[rx], int(round(w.time * 1e9)), data)
             if self.pilot_started_at is not None and self.pilot_ended_at is None:
                 flown = w.time - self.pilot_started_at
                 if flown >= self.pilot_length_s:
@@ -298,6 +308,8 @@ class SimNode(Node):
     def _on_tx(self, sender: int, data: bytes) -> None:
         from followme_nodes.executors import carrier_payload
 
+        if self.tap is not None:
+            self.tap(self._tx_topics[sender], int(round(self.world.time * 1e9)), data)
         try:
             frame = carrier_payload(data)
         except Exception:  # not even a carrier: nothing to put on the air
@@ -308,6 +320,8 @@ class SimNode(Node):
     def _on_setpoint(self, i: int, data: bytes) -> None:
         from followme_nodes.vehicle_io import parse_setpoint_cdr
 
+        if self.tap is not None:
+            self.tap(self._sp_topics[i], int(round(self.world.time * 1e9)), data)
         try:
             sp = parse_setpoint_cdr(data)
         except ValueError as exc:

@@ -1,0 +1,76 @@
+"""ROS engine with every follower hosted by one SlaveGroupNode (what large in-process swarms use):
+the same flight, per-vehicle topics and bag as with a node per follower; the shared frame decoder."""
+from __future__ import annotations
+
+import pytest
+
+from followme_sim.mission import Mission
+
+pytestmark = [pytest.mark.ros]
+
+
+@pytest.mark.slow
+def test_slave_group_flight_matches_node_per_slave(tmp_path):
+    from followme_msgs_py.bag import BagReader
+    from followme_nodes.launch import run_ros
+
+    from test_ros_flight import assert_sane_flight  # test/ros is on sys.path (rootdir-relative import mode)
+
+    m = Mission(uavs=6, formation="matrix", duration_s=45.0, loss="unrestricted", seed=5)
+    bag = tmp_path / "group.mcap"
+    r = run_ros(m, bag, progress=False, wall_timeout_s=150, slave_group=True)
+    assert_sane_flight(r, bag, 6)
+    for uid in range(1, 6):
+        c = r.counters[uid]
+        assert c["coordinates_received"] >= 30 and c["dropped_frames"] == 0 and c["setpoints_sent"] >= 30, (uid, c)
+    with BagReader(bag) as br:
+        counts = {t: 0 for t in br.topics}
+        for topic, _t, _d in br.raw_messages(r"/uav[0-9]+/.*"):
+            counts[topic] += 1
+    for uid in range(1, 6):  # every follower's own topics, recorded from the shared node's endpoints
+        for name in ("setpoint", "protocol_tx", "protocol_rx", "fm_state", "odom", "fix"):
+            assert counts.get(f"/uav{uid}/{name}", 0) > 0, (uid, name)
+    assert counts["/uav0/protocol_tx"] > 30
+
+
+def test_slave_group_endpoints_are_per_vehicle():
+    import rclpy
+
+    from followme_nodes.executors import overrides
+    from followme_nodes.slave_group import SlaveGroupNode
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        g = SlaveGroupNode(context=ctx, parameter_overrides=overrides({"uav_ids": [3, 4], "counters_topic": False}))
+        names = {name for name, _types in g.get_topic_names_and_types()}
+        for uid in (3, 4):
+            for t in ("setpoint", "protocol_tx", "cmd/arm", "cmd/takeoff", "cmd/land", "cmd/mode", "fm_state",
+                      "odom", "vehicle_status", "protocol_rx"):
+                assert f"/uav{uid}/{t}" in names, (uid, t)
+        assert "/uav3/slave/counters" not in names
+        assert [u.uav_id for u in g.units] == [3, 4]
+        desc = g.describe_parameters(["uav_ids", "controller", "counters_topic"])
+        assert all(d.description for d in desc)
+        with pytest.raises(ValueError):
+            SlaveGroupNode(context=ctx, node_name="bad", parameter_overrides=overrides({"uav_ids": [0, 2]}))
+        g.destroy_node()
+    finally:
+        ctx.try_shutdown()
+
+
+def test_shared_decoder_same_result_and_failures_raise_each_time():
+    from followme_msgs_py.bag.cdr import encode_uint8_multiarray
+    from followme_msgs_py.codec import DecodeError, encode
+    from followme_msgs_py.messages import Land
+    from followme_nodes.slave_node import SharedDecoder, decode_carrier
+
+    dec = SharedDecoder(size=2)
+    frames = [encode_uint8_multiarray(encode(Land(sender=0, seq=k, stamp=float(k)))) for k in range(5)]
+    for f in frames + frames:
+        assert dec(f) == decode_carrier(f)
+    assert len(dec._cache) == 2
+    bad = encode_uint8_multiarray(b"XX" + encode(Land(sender=0, seq=1, stamp=1.0))[2:])
+    for _ in range(2):
+        with pytest.raises(DecodeError):
+            dec(bad)
