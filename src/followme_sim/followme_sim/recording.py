@@ -51,6 +51,34 @@ class TrackLog:
 
 
 @dataclass
+class _SampleBlock:
+    """Up to ``len(t)`` samples of n vehicles, filled in place."""
+
+    t: NDArray[np.float64]
+    pos: NDArray[np.float64]
+    vel: NDArray[np.float64]
+    head: NDArray[np.float64]
+    rate: NDArray[np.float64]
+    fix: NDArray[np.bool_]
+    len: int = 0
+
+    @classmethod
+    def empty(cls, rows: int, n: int) -> "_SampleBlock":
+        return cls(np.empty(rows), np.empty((rows, n, 3)), np.empty((rows, n, 3)), np.empty((rows, n)),
+                   np.empty((rows, n)), np.zeros(rows, bool))
+
+    @property
+    def room(self) -> int:
+        return len(self.t) - self.len
+
+    def put(self, t, pos, vel, heading, rate) -> None:
+        a, b = self.len, self.len + len(t)
+        self.t[a:b], self.pos[a:b], self.vel[a:b], self.rate[a:b] = t, pos, vel, rate
+        np.mod(heading, 2 * np.pi, out=self.head[a:b])
+        self.len = b
+
+
+@dataclass
 class FlightRecorder:
     """Writes one flight into a rosbag2-compatible mcap."""
 
@@ -59,26 +87,26 @@ class FlightRecorder:
     record_rate_hz: float = 10.0
     frame: object | None = None  # MissionFrame, for NavSatFix
     writer: BagWriter = field(init=False)
-    # samples in blocks (one per world advance): t (S,), pos/vel (S, n, 3), head/rate (S, n), fix (S,)
-    _t: list = field(default_factory=list)
-    _pos: list = field(default_factory=list)
-    _vel: list = field(default_factory=list)
-    _head: list = field(default_factory=list)
-    _rate: list = field(default_factory=list)
-    _fix: list = field(default_factory=list)
-    _flushed: int = 0           # blocks already written
+    # the block being filled (preallocated: fresh memory per call costs page faults), and the
+    # tracks of the blocks already written (positions and headings only: σ/ε need no more)
+    _blk: "_SampleBlock | None" = None
+    _tracks: list = field(default_factory=list)
     _next_sample: float = 0.0
     _next_fix: float = 0.0
 
     def __post_init__(self) -> None:
-        # a chunk holds ~1 s of a big swarm's odometry: fewer, larger chunks keep the per-chunk,
-        # per-channel index work down; the writer still flushes any chunk older than 1 s
-        self.writer = BagWriter(str(self.path), chunk_size=max(768 * 1024, 8 * 1024 * self.n))
+        # big swarms get big chunks: every chunk holds a Message Index record per channel (six
+        # per UAV), so fewer, larger chunks keep that work down; the writer still flushes any
+        # chunk older than 1 s of wall time
+        self.writer = BagWriter(str(self.path), chunk_size=max(768 * 1024, 32 * 1024 * self.n))
         w = self.writer
         names = ("STATE_QOS", "ORIGIN_QOS", "FM_STATE_QOS", "PROTOCOL_QOS", "SETPOINT_QOS", "CLOCK_QOS")
         q = {name: dump_qos([qos_dict_from_profile(getattr(qos, name))]) for name in names}
         self._odom = [topics.uav_topic(i, topics.ODOM) for i in range(self.n)]
         self._fix_topics = [topics.uav_topic(i, topics.FIX) for i in range(self.n)]
+        self._proto = {d: [topics.uav_topic(i, name) for i in range(self.n)]
+                       for d, name in (("tx", topics.PROTOCOL_TX), ("rx", topics.PROTOCOL_RX))}
+        self._sp_topics = [topics.uav_topic(i, topics.SETPOINT) for i in range(self.n)]
         for i in range(self.n):
             w.add_topic(self._odom[i], topics.TYPES[topics.ODOM], q["STATE_QOS"])
             w.add_topic(topics.uav_topic(i, topics.FIX), topics.TYPES[topics.FIX], q["STATE_QOS"])
@@ -104,8 +132,8 @@ class FlightRecorder:
         if t + 1e-9 < self._next_sample:
             return
         self._next_sample = t + self.period_s
-        self._keep(np.array([t]), np.array(pos, dtype=float)[None], np.array(vel, dtype=float)[None],
-                   np.array(heading, dtype=float)[None], np.array(yaw_rate, dtype=float)[None])
+        self._keep(np.array([t]), np.asarray(pos, dtype=float)[None], np.asarray(vel, dtype=float)[None],
+                   np.asarray(heading, dtype=float)[None], np.asarray(yaw_rate, dtype=float)[None])
 
     def take(self, snaps: "Snapshots", next_time: float) -> None:
         """Keep the record samples taken during a world advance (already on this recorder's
@@ -115,33 +143,38 @@ class FlightRecorder:
         self._next_sample = next_time
 
     def _keep(self, t: NDArray, pos: NDArray, vel: NDArray, heading: NDArray, yaw_rate: NDArray) -> None:
-        """Append a block of S samples (arrays owned by the recorder from now on)."""
-        self._t.append(t)
-        self._pos.append(pos)
-        self._vel.append(vel)
-        self._head.append(np.mod(heading, 2 * np.pi))
-        self._rate.append(yaw_rate)
-        fix = np.zeros(len(t), bool)
-        if self.frame is not None:
-            for s, ts in enumerate(t.tolist()):
-                if ts + 1e-9 >= self._next_fix:
-                    self._next_fix = ts + 1.0 / FIX_RATE_HZ
-                    fix[s] = True
-        self._fix.append(fix)
-        if float(t[-1]) - float(self._t[self._flushed][0]) >= BLOCK_S:
-            self._flush_block()
+        """Copy S samples in: ``t`` (S,), ``pos``/``vel`` (S, n, 3), ``heading``/``yaw_rate`` (S, n)."""
+        done = 0
+        while done < len(t):
+            if self._blk is None:
+                rows = int(np.ceil(BLOCK_S * self.record_rate_hz)) + 2
+                self._blk = _SampleBlock.empty(rows, self.n)
+            blk = self._blk
+            k = min(len(t) - done, blk.room)
+            blk.put(t[done:done + k], pos[done:done + k], vel[done:done + k], heading[done:done + k],
+                    yaw_rate[done:done + k])
+            if self.frame is not None:
+                for s in range(blk.len - k, blk.len):
+                    ts = float(blk.t[s])
+                    if ts + 1e-9 >= self._next_fix:
+                        self._next_fix = ts + 1.0 / FIX_RATE_HZ
+                        blk.fix[s] = True
+            done += k
+            if blk.room == 0 or float(blk.t[blk.len - 1]) - float(blk.t[0]) >= BLOCK_S:
+                self._flush_block()
 
     def _flush_block(self) -> None:
-        """Write the buffered samples: /clock, the 1 Hz NavSatFix and the Odometry, vectorised."""
-        lo, hi = self._flushed, len(self._t)
-        if hi <= lo:
+        """Write the block's samples: /clock, the 1 Hz NavSatFix and the Odometry, vectorised."""
+        blk = self._blk
+        if blk is None or blk.len == 0:
             return
-        t = np.concatenate(self._t[lo:hi])
-        t_ns = (t * 1e9).round().astype(np.int64)
+        self._blk = None
+        m = blk.len
+        t_ns = (blk.t[:m] * 1e9).round().astype(np.int64)
         w = self.writer
         w.write_batch([topics.CLOCK], t_ns, [encode_clock_batch(t_ns)])
-        pos = np.concatenate(self._pos[lo:hi]).swapaxes(0, 1)     # (n, T, 3)
-        fix = np.flatnonzero(np.concatenate(self._fix[lo:hi]))
+        pos = blk.pos[:m].swapaxes(0, 1)     # (n, T, 3)
+        fix = np.flatnonzero(blk.fix[:m])
         if fix.size:
             lat, lon, alt = self.frame.enu_to_wgs84(pos[:, fix].reshape(-1, 3))
             shape = (self.n, fix.size)
@@ -149,13 +182,11 @@ class FlightRecorder:
             w.write_batch(self._fix_topics, t_ns[fix],
                           [encode_navsatfix_batch(t_ns[fix], f"uav{i}/gps", lat[i], lon[i], alt[i])
                            for i in range(self.n)])
-        vel = np.concatenate(self._vel[lo:hi]).swapaxes(0, 1)
-        head = np.concatenate(self._head[lo:hi]).T    # (n, T)
-        rate = np.concatenate(self._rate[lo:hi]).T
-        ang = np.zeros(vel.shape)
-        ang[..., 2] = -rate  # compass rate (clockwise) → ENU yaw rate (counter-clockwise)
-        w.write_odometry_batch(self._odom, t_ns, pos, heading=head, velocity=vel, angular_velocity=ang)
-        self._flushed = hi
+        ang = np.zeros((self.n, m, 3))
+        ang[..., 2] = -blk.rate[:m].T  # compass rate (clockwise) → ENU yaw rate (counter-clockwise)
+        w.write_odometry_batch(self._odom, t_ns, pos, heading=blk.head[:m].T, velocity=blk.vel[:m].swapaxes(0, 1),
+                               angular_velocity=ang)
+        self._tracks.append((blk.t[:m].copy(), blk.pos[:m].copy(), blk.head[:m].copy()))
 
     # --- events ----------------------------------------------------------------------------
     def fm_state(self, t: float, uav: int, state: str) -> None:
@@ -163,14 +194,16 @@ class FlightRecorder:
 
     def protocol(self, t: float, uav: int, direction: str, cdr: bytes) -> None:
         """``direction`` is ``tx`` or ``rx``; ``cdr`` the carrier already CDR-encoded."""
-        name = topics.PROTOCOL_TX if direction == "tx" else topics.PROTOCOL_RX
-        self.writer.write_raw(topics.uav_topic(uav, name), _ns(t), cdr)
+        self.writer.write_raw(self._proto[direction][uav], _ns(t), cdr)
 
     def protocol_many(self, t: float, uavs: list[int], direction: str, cdr: bytes) -> None:
         """The same carrier ``cdr`` on each of ``uavs``' protocol topics (a broadcast received)."""
-        name = topics.PROTOCOL_TX if direction == "tx" else topics.PROTOCOL_RX
+        names = self._proto[direction]
+        if len(uavs) == 1:
+            self.writer.write_raw(names[uavs[0]], _ns(t), cdr)
+            return
         rows = np.broadcast_to(np.frombuffer(cdr, np.uint8), (len(uavs), len(cdr)))
-        self.writer.write_fanout([topics.uav_topic(i, name) for i in uavs], _ns(t), rows)
+        self.writer.write_fanout([names[i] for i in uavs], _ns(t), rows)
 
     def setpoints(self, t: float, uavs: list[int], batch: SetpointBatch) -> None:
         """The setpoints of ``uavs`` at ``t`` (one row of ``batch`` each), as :meth:`setpoint`."""
@@ -178,10 +211,10 @@ class FlightRecorder:
         q = np.zeros((len(uavs), 4))
         q[:, 2], q[:, 3] = np.sin(yaw / 2), np.cos(yaw / 2)
         rows = encode_setpoint_batch(_ns(t), "map", batch.position, q, batch.velocity)
-        self.writer.write_fanout([topics.uav_topic(i, topics.SETPOINT) for i in uavs], _ns(t), rows)
+        self.writer.write_fanout([self._sp_topics[i] for i in uavs], _ns(t), rows)
 
     def setpoint(self, t: float, uav: int, sp: Setpoint) -> None:
-        self.writer.write_raw(topics.uav_topic(uav, topics.SETPOINT), _ns(t), setpoint_cdr(t, sp))
+        self.writer.write_raw(self._sp_topics[uav], _ns(t), setpoint_cdr(t, sp))
 
     def origin(self, lat: float, lon: float, alt: float) -> None:
         self.writer.write_raw(topics.ORIGIN, 0, encode_navsatfix(0, "map", lat, lon, alt))
@@ -191,9 +224,12 @@ class FlightRecorder:
         return encode_uint8_multiarray(frame)
 
     def tracks(self) -> TrackLog:
-        if not self._t:
+        """Every sample kept so far (the pending block is written first)."""
+        self._flush_block()
+        if not self._tracks:
             return TrackLog(np.zeros(0), np.zeros((0, self.n, 3)), np.zeros((0, self.n)))
-        return TrackLog(np.concatenate(self._t), np.concatenate(self._pos), np.concatenate(self._head))
+        t, pos, head = zip(*self._tracks)
+        return TrackLog(np.concatenate(t), np.concatenate(pos), np.concatenate(head))
 
     def mission(self, record: dict) -> None:
         """Write the mission record first, so even a killed run's bag says what it was."""

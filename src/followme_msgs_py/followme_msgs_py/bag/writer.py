@@ -45,6 +45,7 @@ _MSG_HDR = struct.Struct("<BQHIQQ")
 _MSG_DTYPE = np.dtype([("op", "u1"), ("len", "<u8"), ("cid", "<u2"), ("seq", "<u4"),
                        ("log", "<u8"), ("pub", "<u8")])
 _U64_MAX = 2**64 - 1
+_MI_HDR = struct.Struct("<BQHI")  # Message Index record: opcode, length, channel id, entries length
 
 
 def _serialize(msg: Any) -> bytes:
@@ -69,13 +70,14 @@ def encode_mission(mission: Mapping[str, Any]) -> dict[str, str]:
 
 
 class _Channel:
-    __slots__ = ("cid", "topic", "msgtype", "qos", "hash", "cls", "seq", "count")
+    __slots__ = ("cid", "topic", "msgtype", "qos", "hash", "cls", "seq", "count", "last")
 
     def __init__(self, cid: int, topic: str, msgtype: str, qos: str, thash: str) -> None:
         self.cid, self.topic, self.msgtype, self.qos, self.hash = cid, topic, msgtype, qos, thash
         self.cls: Any = None
         self.seq = 0
         self.count = 0
+        self.last = -1   # log time of the channel's newest message in the open chunk
 
 
 class BagWriter:
@@ -133,6 +135,7 @@ class BagWriter:
         self._chunk_start = _U64_MAX
         self._chunk_end = 0
         self._chunk_idx: dict[int, array] = {}
+        self._unordered: set[int] = set()   # channels whose entries in this chunk went back in time
         self._chunk_opened = 0.0
         self._busy = False
         self._deferred: Any = None
@@ -256,6 +259,9 @@ class BagWriter:
                     idx = self._chunk_idx[ch.cid] = array("Q")
                 idx.append(t)
                 idx.append(off)
+                if t < ch.last:
+                    self._unordered.add(ch.cid)
+                ch.last = t
                 if t < self._chunk_start:
                     self._chunk_start = t
                 if t > self._chunk_end:
@@ -397,6 +403,9 @@ class BagWriter:
                         idx = idx_of[ch.cid] = array("Q")
                     idx.append(t)
                     idx.append(base + j * width)
+                    if t < ch.last:
+                        self._unordered.add(ch.cid)
+                    ch.last = t
                 self._chunk_start = min(self._chunk_start, t)
                 self._chunk_end = max(self._chunk_end, t)
                 self._message_count += k
@@ -410,24 +419,31 @@ class BagWriter:
 
     def _write_rows(self, chans: list[_Channel], t: np.ndarray, rows: list[np.ndarray]) -> int:
         n, v = t.shape[0], len(chans)
-        # Build the (N, S) block: one row = one time step, V message records side by side.
-        parts = []
-        col_offsets = []
-        width = 0
-        for ch, cdr in zip(chans, rows):
-            hdr = np.empty(n, dtype=_MSG_DTYPE)
-            hdr["op"] = 5
-            hdr["len"] = 22 + cdr.shape[1]
-            hdr["cid"] = ch.cid
-            hdr["seq"] = ((ch.seq + 1 + np.arange(n, dtype=np.int64)) & 0xFFFFFFFF).astype(np.uint32)
-            hdr["log"] = t
-            hdr["pub"] = t
-            parts.append(hdr.view(np.uint8).reshape(n, _MSG_DTYPE.itemsize))
-            parts.append(cdr)
-            col_offsets.append(width)
-            width += _MSG_DTYPE.itemsize + cdr.shape[1]
-        block = np.concatenate(parts, axis=1)
-        del parts
+        # One (N, W) block: row i = time step i, the V message records side by side.  Headers
+        # for every channel come from one structured array; the per-channel work left is two
+        # slice copies and one index append, so a 1000-UAV block costs a few ms.
+        sizes = np.array([r.shape[1] for r in rows], dtype=np.int64)
+        widths = _MSG_DTYPE.itemsize + sizes
+        col = np.concatenate([[0], np.cumsum(widths)])
+        width = int(col[-1])
+        hdr = np.empty((n, v), dtype=_MSG_DTYPE)
+        hdr["op"] = 5
+        hdr["len"] = (22 + sizes)[None, :]
+        hdr["cid"] = np.array([ch.cid for ch in chans])[None, :]
+        seq0 = np.array([ch.seq for ch in chans], dtype=np.int64)
+        hdr["seq"] = ((seq0[None, :] + 1 + np.arange(n, dtype=np.int64)[:, None]) & 0xFFFFFFFF).astype(np.uint32)
+        hdr["log"] = t[:, None]
+        hdr["pub"] = t[:, None]
+        hb = hdr.view(np.uint8).reshape(n, v, _MSG_DTYPE.itemsize)
+        block = np.empty((n, width), dtype=np.uint8)
+        h = _MSG_DTYPE.itemsize
+        for j in range(v):
+            c = int(col[j])
+            block[:, c:c + h] = hb[:, j]
+            block[:, c + h:c + h + int(sizes[j])] = rows[j]
+        del hdr, hb
+        in_order = n < 2 or not np.any(np.diff(t) < 0)
+        co = col[:-1].astype(np.uint64)
         with self._lock:
             self._check_open()
             self._busy = True
@@ -441,18 +457,24 @@ class BagWriter:
                     base = len(self._chunk)
                     self._chunk += block[row:stop].tobytes()
                     ts = t[row:stop]
-                    offs = np.arange(stop - row, dtype=np.uint64) * np.uint64(width) + np.uint64(base)
-                    for ch, co in zip(chans, col_offsets):
-                        entries = np.empty((stop - row, 2), dtype="<u8")
-                        entries[:, 0] = ts
-                        entries[:, 1] = offs + np.uint64(co)
+                    m = stop - row
+                    entries = np.empty((v, m, 2), dtype="<u8")
+                    entries[:, :, 0] = ts[None, :]
+                    entries[:, :, 1] = (np.arange(m, dtype=np.uint64) * np.uint64(width) + np.uint64(base))[None, :] \
+                        + co[:, None]
+                    first, last = int(ts[0]), int(ts.max())
+                    for j, ch in enumerate(chans):
                         idx = self._chunk_idx.get(ch.cid)
                         if idx is None:
                             idx = self._chunk_idx[ch.cid] = array("Q")
-                        idx.frombytes(entries.tobytes())
+                        idx.frombytes(entries[j].tobytes())
+                        if not in_order or first < ch.last:
+                            self._unordered.add(ch.cid)
+                        if last > ch.last:
+                            ch.last = last
                     self._chunk_start = min(self._chunk_start, int(ts.min()))
-                    self._chunk_end = max(self._chunk_end, int(ts.max()))
-                    self._message_count += (stop - row) * v
+                    self._chunk_end = max(self._chunk_end, last)
+                    self._message_count += m * v
                     row = stop
                     if len(self._chunk) + width > self.chunk_size or \
                             time.monotonic() - self._chunk_opened >= self.max_chunk_age_s:
@@ -470,18 +492,33 @@ class BagWriter:
         """Compress and write the pending chunk and its message indexes; flush to the OS."""
         if not self._chunk:
             return
-        raw = bytes(self._chunk)
+        raw = self._chunk
         comp = self._compress(raw)
         rec = R.chunk(self._chunk_start, self._chunk_end, raw, self.compression, comp)
         chunk_off = self._emit(rec)
         mi_start = self._pos
         mi_offsets = {}
+        # Message Index records, one per channel in the chunk, built into one buffer: a
+        # 1000-UAV bag has 6000 channels, so this loop is the chunk's hot path
+        parts = []
+        pos = self._pos
+        unordered = self._unordered
+        hdr = _MI_HDR.pack
         for cid in sorted(self._chunk_idx):
             idx = self._chunk_idx[cid]
-            ent = np.frombuffer(idx, dtype=np.uint64).reshape(-1, 2)
-            if ent.shape[0] > 1 and np.any(np.diff(ent[:, 0].astype(np.int64)) < 0):
-                ent = ent[np.argsort(ent[:, 0], kind="stable")]
-            mi_offsets[cid] = self._emit(R.message_index(cid, ent.astype("<u8").tobytes()))
+            if cid in unordered:
+                ent = np.frombuffer(idx, dtype=np.uint64).reshape(-1, 2)
+                ent = ent[np.argsort(ent[:, 0].astype(np.int64), kind="stable")]
+                body = ent.astype("<u8").tobytes()
+            else:
+                body = idx.tobytes()
+            mi_offsets[cid] = pos
+            head = hdr(R.OP_MESSAGE_INDEX, 6 + len(body), cid, len(body))
+            parts.append(head)
+            parts.append(body)
+            pos += len(head) + len(body)
+        self._emit(b"".join(parts))
+        unordered.clear()
         self._chunk_index_recs.append(R.chunk_index(
             self._chunk_start, self._chunk_end, chunk_off, len(rec), mi_offsets, self._pos - mi_start,
             self.compression, len(comp), len(raw)))

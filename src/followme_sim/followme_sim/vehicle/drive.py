@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import kernels as K
+from .kernels import ARMED, LANDED, M_LOITER, MODE, POS, RC, VEL, YAW, YAW_RATE, _jit, step_kernel
 
 COLLISION, RECORD = 0, 1
 STREAMS = 2
@@ -82,6 +83,8 @@ class Snapshots:
     def of(self, stream: int) -> "Snapshots":
         """The snapshots taken for ``stream``."""
         sel = (self.kind >> stream) & 1 == 1
+        if sel.all():  # the usual case (streams on one period): views, no copies
+            return self
         return Snapshots(self.t[sel], self.kind[sel], self.pos[sel], self.vel[sel], self.yaw[sel],
                          self.yaw_rate[sel], self.landed[sel])
 
@@ -98,21 +101,20 @@ def snapshot_capacity(k: int, dt: float, clock: SnapshotClock) -> int:
     return max(1, min(k, STREAMS * per_stream))
 
 
-@K._jit
+@_jit
 def take_snapshot(F, B, t, kind, m, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed):  # pragma: no cover
     n = F.shape[0]
     s_t[m] = t
     s_kind[m] = kind
     for i in range(n):
         for c in range(3):
-            s_pos[m, i, c] = F[i, K.POS + c]
-            s_vel[m, i, c] = F[i, K.VEL + c]
-        s_yaw[m, i] = F[i, K.YAW]
-        s_rate[m, i] = F[i, K.YAW_RATE]
-        s_landed[m, i] = B[i, K.LANDED]
+            s_pos[m, i, c] = F[i, POS + c]
+            s_vel[m, i, c] = F[i, VEL + c]
+        s_yaw[m, i] = F[i, YAW]
+        s_rate[m, i] = F[i, YAW_RATE]
+        s_landed[m, i] = B[i, LANDED]
 
 
-@K._jit
 def drive_kernel(nsteps, t, F, B, I, P, S, R, random, rc_row, rc_t, rc_pwm, rc_start, rc_cur, liftoff_us,
                  snap_next, snap_period, count, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed):  # pragma: no cover
     """``nsteps`` steps from ``t`` with the stick and snapshot schedules; returns the new time.
@@ -127,16 +129,16 @@ def drive_kernel(nsteps, t, F, B, I, P, S, R, random, rc_row, rc_t, rc_pwm, rc_s
                 c += 1
             if c != c0:
                 for j in range(4):
-                    F[rc_row, K.RC + j] = rc_pwm[c - 1, j]
+                    F[rc_row, RC + j] = rc_pwm[c - 1, j]
                 rc_cur[0] = c
             # LOITER lift-off (SwarmModel._loiter_liftoff) for the stick-driven vehicle
-            if (B[rc_row, K.ARMED] and B[rc_row, K.LANDED] and I[rc_row, K.MODE] == K.M_LOITER
-                    and F[rc_row, K.RC + 2] > 1500.0 + liftoff_us):
-                B[rc_row, K.LANDED] = False
+            if (B[rc_row, ARMED] and B[rc_row, LANDED] and I[rc_row, MODE] == M_LOITER
+                    and F[rc_row, RC + 2] > 1500.0 + liftoff_us):
+                B[rc_row, LANDED] = False
         if random:
-            t = K.step_kernel(1, t, F, B, I, P, S, R[s:s + 1])
+            t = step_kernel(1, t, F, B, I, P, S, R[s:s + 1])
         else:
-            t = K.step_kernel(1, t, F, B, I, P, S, R)
+            t = step_kernel(1, t, F, B, I, P, S, R)
         kind = 0
         for q in range(snap_next.shape[0]):
             if t + 1e-9 >= snap_next[q]:
@@ -148,3 +150,23 @@ def drive_kernel(nsteps, t, F, B, I, P, S, R, random, rc_row, rc_t, rc_pwm, rc_s
                 take_snapshot(F, B, t, kind, m, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed)
             count[0] = m + 1
     return t
+
+
+def _with_step(fn, step, name: str):
+    """``fn`` compiled with ``step_kernel`` bound to ``step`` (numba resolves globals at compile
+    time, so the serial and the parallel drive are two functions of one source)."""
+    import types
+
+    g = dict(fn.__globals__)
+    g["step_kernel"] = step
+    f = types.FunctionType(fn.__code__, g, name, fn.__defaults__, fn.__closure__)
+    f.__qualname__ = name
+    f.__module__ = fn.__module__
+    return f
+
+
+_drive_py = drive_kernel
+drive_kernel = K._jit(_drive_py)
+drive_kernel_par = K._jit_parallel(_with_step(_drive_py, K.step_kernel_par, "drive_kernel_par")) if K.AVAILABLE \
+    else drive_kernel
+

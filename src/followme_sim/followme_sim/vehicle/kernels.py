@@ -33,6 +33,8 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
     AVAILABLE = True
     NUMBA_VERSION = _numba.__version__
     _jit = _numba.njit(cache=True, error_model="numpy", nogil=True)
+    _jit_parallel = _numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
+    prange = _numba.prange
 except ImportError:  # pragma: no cover
     _numba = None
     AVAILABLE = False
@@ -40,6 +42,9 @@ except ImportError:  # pragma: no cover
 
     def _jit(f):
         return f
+
+    _jit_parallel = _jit
+    prange = range
 
 GRAVITY = 9.80665
 TWO_PI = 2.0 * math.pi
@@ -421,8 +426,9 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
             if B[i, ARMED] and not B[i, LANDED]:
                 any_fly = True
                 break
-        new_lim = False
-        for i in range(n):
+        nlim = 0   # reductions: prange (parallel build) needs counters, not flags
+        nchg = 0
+        for i in prange(n):
             armed = B[i, ARMED]
             landed = B[i, LANDED]
             flying = armed and not landed
@@ -457,7 +463,7 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                 plan_pva(F, i, t, P, any_lim, False)
             elif kind == K_RTL:
                 if rtl_update(F, B, I, i, t, P):
-                    changed = True
+                    nchg += 1
                 plan_pva(F, i, t, P, any_lim, False)
             elif kind == K_BRAKE:
                 shape(F, i, 0.0, 0.0, 7.5, dt, P[P_JERK], any_lim)
@@ -518,7 +524,7 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                 acy = kp_vel * evy + viy + F[i, AD + 1]
                 an = math.hypot(acx, acy)
                 if an > a_lean:
-                    new_lim = True
+                    nlim += 1
                     q = 1.0 / max(an, 1e-9)
                     F[i, LIM] = acx * q
                     F[i, LIM + 1] = acy * q
@@ -606,8 +612,11 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                         F[i, VI + 1] = 0.0
                         if m == M_LAND or m == M_RTL:
                             B[i, ARMED] = False
-                        changed = True
+                        nchg += 1
                 F[i, VEL + 2] = max(F[i, VEL + 2], 0.0)
+        new_lim = nlim > 0
+        if nchg > 0:
+            changed = True
         if any_fly:
             if not new_lim and lim_was:
                 for i in range(n):
@@ -621,6 +630,11 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
     if changed:
         S[S_CHANGED] = 1.0
     return t
+
+
+# The same step, its vehicle loop spread over numba's threads: for big swarms (a step of 1000
+# vehicles is ~150 µs; a parallel region costs ~10 µs, so small swarms keep the serial one).
+step_kernel_par = _jit_parallel(step_kernel.py_func) if AVAILABLE else step_kernel
 
 
 @_jit

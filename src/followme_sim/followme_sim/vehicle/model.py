@@ -32,6 +32,9 @@ from .shaping import limit_norm, norm2, sqrt_controller, wrap_pi
 
 GRAVITY = 9.80665
 LIFTOFF_MARGIN_US = 50.0
+# from this many vehicles a step is spread over numba's threads (a parallel region costs ~10 µs,
+# a vehicle-step ~0.15 µs); FOLLOWME_PARALLEL_MIN overrides (a huge value turns it off)
+PARALLEL_MIN_VEHICLES = int(os.environ.get("FOLLOWME_PARALLEL_MIN", "256"))
 Index = Union[int, Sequence[int], np.ndarray, slice]
 
 _GUIDED = int(Mode.GUIDED)
@@ -182,7 +185,7 @@ class SwarmModel:
 
     def __getstate__(self) -> dict:
         # views would be pickled as independent copies: rebuild them from the packed arrays
-        d = {k: v for k, v in self.__dict__.items() if k not in _VIEW_NAMES and k != "_kern"}
+        d = {k: v for k, v in self.__dict__.items() if k not in _VIEW_NAMES and k not in ("_kern", "_snap_buf")}
         return d
 
     def __setstate__(self, d: dict) -> None:
@@ -662,12 +665,18 @@ class SwarmModel:
                 clock: "SnapshotClock | None" = None) -> "Snapshots":
         """Advance ``k`` steps like :meth:`step`, applying ``sticks`` as their samples fall due and
         copying the state out whenever a ``clock`` stream fires (see :mod:`.drive`).  Both
-        schedules are updated in place (cursor, next times); returns the snapshots taken."""
-        from .drive import SnapshotClock, Snapshots, drive_kernel, snapshot_capacity, take_snapshot
+        schedules are updated in place (cursor, next times); returns the snapshots taken, as
+        views of a buffer that the next call overwrites (copy what you keep)."""
+        from .drive import SnapshotClock, Snapshots, drive_kernel, drive_kernel_par, snapshot_capacity, take_snapshot
 
         k = int(k)
         clock = clock if clock is not None else SnapshotClock()
-        snaps = Snapshots.empty(snapshot_capacity(k, self.dt, clock), self.n)
+        # one buffer for the model's life: fresh memory costs page faults on every call
+        need = snapshot_capacity(k, self.dt, clock)
+        snaps = self.__dict__.get("_snap_buf")
+        if snaps is None or len(snaps) < need:
+            snaps = Snapshots.empty(max(need, 2 * len(snaps) if snaps is not None else 64), self.n)
+            object.__setattr__(self, "_snap_buf", snaps)
         count = np.zeros(1, np.int64)
         self._loiter_liftoff()
         if sticks is not None:
@@ -697,7 +706,8 @@ class SwarmModel:
         while True:
             kk = min(k, self._R_steps) if self._random else k
             R = self._draw(kk) if self._random else self._R0
-            self.time = drive_kernel(kk, self.time, self._F, self._B, self._I, self._P, self._S, R, self._random,
+            drive = drive_kernel_par if self.n >= PARALLEL_MIN_VEHICLES else drive_kernel
+            self.time = drive(kk, self.time, self._F, self._B, self._I, self._P, self._S, R, self._random,
                                      row, rc_t, rc_pwm, start, cur, LIFTOFF_MARGIN_US, clock.next, clock.period,
                                      count, snaps.t, snaps.kind, snaps.pos, snaps.vel, snaps.yaw, snaps.yaw_rate,
                                      snaps.landed)
