@@ -98,3 +98,14 @@ def test_summary_json_is_serialisable(flight):
 def test_bad_missions_are_refused(kw):
     with pytest.raises(MissionError):
         Mission(**kw)
+
+
+def test_record_rate_defaults_to_a_swarm_budget_and_can_be_set():
+    from followme_sim.mission import Mission, MissionError, auto_record_rate
+
+    assert [auto_record_rate(n) for n in (2, 9, 100, 200, 1000, 2001)] == [10.0, 10.0, 10.0, 5.0, 1.0, 1.0]
+    assert Mission(uavs=1000).record_rate_hz == 1.0 and Mission(uavs=9).record_rate_hz == 10.0
+    m = Mission(uavs=1000, record_rate_hz=10.0)
+    assert m.record_rate_hz == 10.0 and Mission.from_dict(m.to_dict()).record_rate_hz == 10.0
+    with pytest.raises(MissionError, match="record_rate_hz"):
+        Mission(record_rate_hz=0.0)

@@ -22,6 +22,18 @@ PILOTS = ("sticks", "telemetry", "straight", "yaw_turns", "figure_eight", "sudde
 DEFAULT_ORIGIN = (39.725298, -0.733694, 393.62)
 
 
+RECORD_RATE_HZ = 10.0            # vehicle states recorded per second, per UAV, up to ...
+RECORD_BUDGET_MSGS_S = 1000.0    # ... this many Odometry messages a second for the whole swarm
+
+
+def auto_record_rate(uavs: int) -> float:
+    """The default record rate (Hz per UAV): 10 Hz up to 100 UAVs, then the rate that keeps the
+    swarm at 1000 Odometry messages a second (1 Hz at 1000 UAVs), never below 1 Hz.  A 10 Hz
+    bag of 1000 UAVs is 7 million messages and 550 MB for the 684 s trace; σ/ε are resampled
+    on their own grid either way.  Ask for a rate explicitly to override it."""
+    return max(1.0, min(RECORD_RATE_HZ, RECORD_BUDGET_MSGS_S / max(int(uavs), 1)))
+
+
 class MissionError(ValueError):
     """Impossible or inconsistent mission parameters."""
 
@@ -59,7 +71,7 @@ class Mission:
     extra_latency_s: float = 0.0
     radio_range_m: float = 800.0
     dt_s: float = 0.02  # the vehicle model's calibration step (50 Hz, as the SITL recordings); 0.05 drifts 4-20 %
-    record_rate_hz: float = 10.0
+    record_rate_hz: float | None = None  # None: auto_record_rate(uavs), resolved at construction
     telemetry_hz: float | None = None
     collision_horizontal_m: float = 10.0
     collision_vertical_m: float = 20.0
@@ -80,6 +92,8 @@ class Mission:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        if self.record_rate_hz is None and isinstance(self.uavs, int):
+            object.__setattr__(self, "record_rate_hz", auto_record_rate(self.uavs))
         try:
             FormationKind.parse(self.formation)
         except ValueError as exc:

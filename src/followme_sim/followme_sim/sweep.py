@@ -49,6 +49,7 @@ FIXED_FIELDS: dict[str, tuple[str, type]] = {
     "dt": ("dt_s", float), "pilot": ("pilot", str), "altitude": ("altitude_m", float),
     "extra-latency": ("extra_latency_s", float), "gps-noise": ("gps_noise_m", float),
     "start-layout": ("start_layout", str), "trace": ("trace", str), "custom-formation": ("custom_formation", str),
+    "record-rate": ("record_rate_hz", float),
 }
 ENGINES = ("batch", "ros")
 SUMMARY_COLUMNS = ("sigma_mean", "sigma_max", "sigma_std", "epsilon_mean", "epsilon_max", "epsilon_std")

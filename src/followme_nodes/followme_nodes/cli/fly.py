@@ -36,6 +36,9 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--dt", type=float, default=d.dt_s, help="simulation step, s (default %(default)s)")
     g.add_argument("--telemetry-hz", type=float, default=None,
                    help="rate at which the protocol reads vehicle state (ArduSim: 4 Hz; default every step)")
+    g.add_argument("--record-rate", type=float, default=None,
+                   help="vehicle states recorded per UAV, Hz (default: 10 Hz up to 100 UAVs, then 1000 "
+                        "Odometry messages a second for the swarm, at least 1 Hz)")
     g.add_argument("--start-layout", choices=("formation", "grid"), default="formation",
                    help="slaves start under their slots, or on a grid behind the master")
     g.add_argument("--gps-noise", type=float, default=d.gps_noise_m, help="GPS noise std, m")
@@ -50,7 +53,8 @@ def mission_from_args(args: argparse.Namespace) -> Mission:
                        trace=str(pathlib.Path(args.trace).resolve()) if args.trace else None, pilot=args.pilot,
                        firmware=args.firmware, altitude_m=args.altitude, speed_mps=args.speed, dt_s=args.dt,
                        gps_noise_m=args.gps_noise, stop_on_collision=args.stop_on_collision,
-                       telemetry_hz=args.telemetry_hz, start_layout=args.start_layout)
+                       telemetry_hz=args.telemetry_hz, start_layout=args.start_layout,
+                       record_rate_hz=getattr(args, "record_rate", None))
     except MissionError as exc:
         raise UserError(str(exc)) from None
 

@@ -16,7 +16,8 @@ FIXED_FLAGS = (("duration", float, "flight duration, s (default: the whole trace
                ("speed", float, "slaves' WPNAV_SPEED, m/s"),
                ("dt", float, "simulation step, s"),
                ("pilot", str, "how the master is flown"),
-               ("trace", str, "pilot trace file"))
+               ("trace", str, "pilot trace file"),
+               ("record-rate", float, "vehicle states recorded per UAV, Hz (default: 10, less above 100 UAVs)"))
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
