@@ -46,7 +46,7 @@ def probed(n: int) -> list[int]:
 
 
 def make_probe(n: int, store: dict):
-    def probe(ctx):
+    def probe(ctx, context_of=None):
         import rclpy
         from nav_msgs.msg import Odometry  # noqa: F401
         from rosgraph_msgs.msg import Clock
@@ -60,8 +60,11 @@ def make_probe(n: int, store: dict):
 
         from rclpy.parameter import Parameter
 
-        node = rclpy.create_node("bench_probe", context=ctx, start_parameter_services=False, enable_rosout=False,
-                                 parameter_overrides=[Parameter("start_type_description_service", value=False)])
+        kw = dict(start_parameter_services=False, enable_rosout=False,
+                  parameter_overrides=[Parameter("start_type_description_service", value=False)])
+        node = rclpy.create_node("bench_probe", context=ctx, **kw)
+        made = [node]
+        by_ctx = {id(ctx): node}  # one probe node per context holding probed vehicles (vehicle blocks)
         store.update(lat=[], coord=None, clock0=None, clock1=None)
 
         def on_tx(data):
@@ -87,9 +90,14 @@ def make_probe(n: int, store: dict):
 
         node.create_subscription(UInt8MultiArray, "/uav0/protocol_tx", on_tx, qos.PROTOCOL_QOS, raw=True)
         for i in probed(n):
-            node.create_subscription(MultiDOFJointTrajectory, f"/uav{i}/setpoint", on_sp, qos.SETPOINT_QOS, raw=True)
+            c = ctx if context_of is None else context_of(i)
+            if id(c) not in by_ctx:
+                by_ctx[id(c)] = rclpy.create_node(f"bench_probe{len(made)}", context=c, **kw)
+                made.append(by_ctx[id(c)])
+            by_ctx[id(c)].create_subscription(MultiDOFJointTrajectory, f"/uav{i}/setpoint", on_sp,
+                                              qos.SETPOINT_QOS, raw=True)
         node.create_subscription(Clock, "/clock", on_clock, qos.CLOCK_QOS, raw=True)
-        return node
+        return made
     return probe
 
 

@@ -74,3 +74,35 @@ def test_shared_decoder_same_result_and_failures_raise_each_time():
     for _ in range(2):
         with pytest.raises(DecodeError):
             dec(bad)
+
+
+@pytest.mark.slow
+def test_vehicle_blocks_on_their_own_domains(tmp_path):
+    """Followers in blocks, each block's interfaces and SlaveGroupNode on its own Context and DDS
+    domain, one executor: the same flight and bag; a block's topics are on its domain only."""
+    from followme_nodes.launch import run_ros
+
+    from test_ros_flight import assert_sane_flight  # test/ros is on sys.path (rootdir-relative import mode)
+
+    seen: dict = {}
+
+    def probe(ctx, context_of):
+        import rclpy
+
+        nodes = [rclpy.create_node("probe_main", context=ctx)]
+        for uid in (1, 4):
+            nodes.append(rclpy.create_node(f"probe_uav{uid}", context=context_of(uid)))
+        seen["domains"] = [ctx.get_domain_id(), context_of(1).get_domain_id(), context_of(2).get_domain_id(),
+                           context_of(4).get_domain_id()]
+        seen["nodes"] = nodes
+        return nodes
+
+    m = Mission(uavs=6, formation="matrix", duration_s=40.0, loss="unrestricted", seed=6)
+    bag = tmp_path / "blocks.mcap"
+    # domains 200+: clear of the test workers' 40..119
+    r = run_ros(m, bag, progress=False, wall_timeout_s=150, block_size=2, block_domain=200 + (m.seed % 4) * 8,
+                probe=lambda ctx, context_of: probe(ctx, context_of))
+    assert_sane_flight(r, bag, 6)
+    main, d1, d2, d4 = seen["domains"]
+    assert d1 == d2 == 200 + (m.seed % 4) * 8 and d4 == d1 + 1 and main not in (d1, d4)
+    assert all(r.counters[uid]["setpoints_sent"] >= 25 for uid in range(1, 6)), r.counters

@@ -32,6 +32,13 @@ from followme_sim.result import FlightResult
 from .env import ensure_localhost_discovery
 from .executors import SharedSimTime, load_params_file, overrides, params_for
 
+# Above BLOCK_ABOVE vehicles an in-process flight puts the vehicle interfaces and followers of each
+# BLOCK_SIZE vehicles in their own rclpy Context on their own DDS domain (see run_ros): Fast DDS
+# pairs every new endpoint with every endpoint of the other kind in its participant, so one
+# participant holding the whole swarm costs (writers x readers) at bring-up and teardown.
+BLOCK_SIZE = 100
+BLOCK_ABOVE = 200
+MAX_DOMAIN_ID = 232  # the highest domain id of Fast DDS's default port mapping
 LAND_TIMEOUT_S = 240.0   # sim seconds allowed after the pilot's trace ends for every slave to land
 SETUP_ALLOWANCE_S = 300.0  # sim seconds allowed for hello / take-off / slot before the pilot starts
 
@@ -191,13 +198,26 @@ def destroy_nodes(nodes: list) -> None:
 def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,
             progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
-            probe: Any = None, slave_group: bool | None = None) -> FlightResult:
+            probe: Any = None, slave_group: bool | None = None, block_size: int | None = None,
+            block_domain: int | None = None) -> FlightResult:
     """Fly ``mission`` through the ROS graph, record ``bag``, return the FlightResult.
 
     ``probe``: optional callable(context) → node added to the executor (benchmarks, tests).
     ``slave_group`` (in-process only): every follower in one
     :class:`~followme_nodes.slave_group.SlaveGroupNode` (same per-vehicle topics and endpoints)
     instead of a node each; None: only for swarms over 50 whose followers share their parameters.
+
+    ``block_size`` (in-process only; None: ``BLOCK_SIZE`` above ``BLOCK_ABOVE`` vehicles, else 0 =
+    off): followers 1..N−1 in blocks of this many, each block's vehicle interfaces (the sim's
+    endpoints for them) and its SlaveGroupNode in their own rclpy Context on DDS domain
+    ``block_domain + k`` (default: this process's domain + 1 + k).  Topics and endpoints stay
+    per vehicle, one executor spins every context, the sim, master, recorder, monitor, /clock and
+    /followme/origin stay on the process's domain; but a tool outside the process sees block k's
+    vehicles only on domain ``block_domain + k``.  Bring-up and teardown then grow linearly with
+    the swarm instead of with the product of its writers and readers.
+
+    ``probe(context, context_of)``: ``context_of(uav_id)`` is the Context of that vehicle's interface;
+    it may return one node or a list of nodes.
     """
     if vehicles == "mavlink":
         from .launch_mavlink import run_mavlink
@@ -227,9 +247,13 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     # and each node's ~/get_type_description service: two more endpoints per node in the graph
     # messages every endpoint creation republishes (bring-up cost grows with the square of the total)
     lean = {"start_type_description_service": False} if big else {}
+    if block_size is None:
+        block_size = BLOCK_SIZE if n > BLOCK_ABOVE and not processes else 0
+    block_size = 0 if processes else max(int(block_size), 0)
     wall0 = time.monotonic()
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
+    contexts = [ctx]
     nodes: list = []
     children: list[subprocess.Popen] = []
     log_dir = pathlib.Path(tempfile.mkdtemp(prefix="followme-ros-"))
@@ -241,11 +265,35 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     shared = None if processes else SharedSimTime()
     own_clock = {"use_sim_time": shared is None}
     try:
+        blocks: list = []  # (context, the sim's interface node, follower ids) per block
+        if block_size and n > 1:
+            base = ctx.get_domain_id() + 1 if block_domain is None else int(block_domain)
+            ids = list(range(1, n))
+            chunks = [ids[k:k + block_size] for k in range(0, len(ids), block_size)]
+            if base < 0 or base + len(chunks) - 1 > MAX_DOMAIN_ID:
+                raise ValueError(f"{len(chunks)} vehicle blocks from domain {base} pass domain {MAX_DOMAIN_ID}: "
+                                 f"use a lower ROS_DOMAIN_ID or larger blocks")
+            for k, chunk in enumerate(chunks):
+                c = rclpy.Context()
+                rclpy.init(context=c, domain_id=base + k)
+                contexts.append(c)
+                nd = rclpy.create_node(f"sim_block{k}", context=c, parameter_overrides=overrides(lean), **node_kw)
+                nodes.append(nd)
+                blocks.append((c, nd, chunk))
+
+        def block_of(i: int):
+            return blocks[(i - 1) // block_size] if blocks and i > 0 else None
+
+        def context_of(i: int):
+            b = block_of(i)
+            return ctx if b is None else b[0]
+
         # /clock subscribers to wait for: each child's own, the shared one, the recorder's bag topic
         wait_subs = (n + 2) if processes else 2
         sim_over = {**params_for(params, "sim", "/"), "rtf": float(rtf), "wait_subscribers": wait_subs,
                     "clock_period": float(clock_period), **lean}
-        sim = SimNode(mission=mission, context=ctx, parameter_overrides=overrides(sim_over), **node_kw)
+        sim = SimNode(mission=mission, context=ctx, parameter_overrides=overrides(sim_over),
+                      interface_node=lambda i: (block_of(i) or (None, None))[1], **node_kw)
         nodes.append(sim)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
                     "use_sim_time": True, **own_clock, **lean}
@@ -272,9 +320,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         mon_node = rclpy.create_node("followme_launch", context=ctx, parameter_overrides=overrides(lean), **node_kw)
         nodes.append(mon_node)
         if probe is not None:
-            # before the master and slaves: an endpoint's creation costs more the more nodes the
-            # process already has (the rmw graph update), so many-endpoint nodes come first
-            nodes.append(probe(ctx))
+            made = probe(ctx, context_of)
+            nodes.extend(made if isinstance(made, (list, tuple)) else [made])
         monitor = _Monitor(mon_node, n)
         if processes:
             monitor.attach()
@@ -294,18 +341,24 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             sps = {i: {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **own_clock, **lean}
                    for i in range(1, n)}
             common = [{k: v for k, v in p.items() if k != "uav_id"} for p in sps.values()]
+            same = all(c == common[0] for c in common)
+            if blocks and not same:
+                raise ValueError("vehicle blocks need every follower to have the same parameters (block_size=0)")
             if slave_group is None:
-                slave_group = big and all(c == common[0] for c in common)
+                slave_group = big and same
             watched: dict[int, Any] = {0: master}
-            if slave_group and n > 1:
+            if (slave_group or blocks) and n > 1:
                 from .slave_group import SlaveGroupNode
 
-                gp = {**params_for(params, "slaves", "/"), **common[0], "uav_ids": list(range(1, n)),
-                      "counters_topic": not big, "log_transitions": not big}
-                group = SlaveGroupNode(context=ctx, parameter_overrides=overrides(gp), tap=node_tap, **node_kw)
-                nodes.append(group)
-                shared.attach(group)
-                watched.update({u.uav_id: u for u in group.units})
+                groups = [(c, chunk) for c, _nd, chunk in blocks] or [(ctx, list(range(1, n)))]
+                for k, (c, chunk) in enumerate(groups):
+                    gp = {**params_for(params, "slaves", "/"), **common[0], "uav_ids": chunk,
+                          "counters_topic": not big, "log_transitions": not big}
+                    group = SlaveGroupNode(context=c, node_name="slaves" if len(groups) == 1 else f"slaves{k}",
+                                           parameter_overrides=overrides(gp), tap=node_tap, **node_kw)
+                    nodes.append(group)
+                    shared.attach(group)
+                    watched.update({u.uav_id: u for u in group.units})
             else:
                 for i in range(1, n):
                     nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sps[i]),
@@ -386,7 +439,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         if recorder is not None:
             recorder.close()
         destroy_nodes(nodes)
-        ctx.try_shutdown()
+        for c in contexts:
+            c.try_shutdown()
     wall = time.monotonic() - wall0
     errors, window = None, None
     try:

@@ -62,8 +62,12 @@ def _declare(node, name, default, description):
 
 
 class SimNode(Node):
-    def __init__(self, *, mission: Mission | None = None, node_name: str = "sim", **kwargs) -> None:
+    def __init__(self, *, mission: Mission | None = None, node_name: str = "sim", interface_node=None,
+                 **kwargs) -> None:
+        """``interface_node(i)``: the node that holds vehicle i's endpoints (None or no callable: this
+        one); a launcher can spread a large swarm's vehicle interfaces over several nodes and contexts."""
         super().__init__(node_name, **kwargs)
+        self._iface = lambda i: (interface_node(i) if interface_node is not None else None) or self
         mjson = _declare(self, "mission", (mission or Mission()).to_json(),
                          "the flight as Mission JSON (followme_sim.mission.Mission.to_json)")
         self.mission = Mission.from_dict(json.loads(mjson))
@@ -142,26 +146,27 @@ class SimNode(Node):
             self.get_logger().info("MAVLink vehicles on " + ", ".join(self.endpoints.url(k) for k in range(n)))
         for i in range(n):
             u = topics.ns(i)
-            self._rx.append(self.create_publisher(UInt8MultiArray, f"{u}/{topics.PROTOCOL_RX}", qos.PROTOCOL_QOS))
-            self.create_subscription(UInt8MultiArray, f"{u}/{topics.PROTOCOL_TX}",
-                                     lambda d, i=i: self._on_tx(i, d), qos.PROTOCOL_QOS, raw=True)
+            nd = self._iface(i)
+            self._rx.append(nd.create_publisher(UInt8MultiArray, f"{u}/{topics.PROTOCOL_RX}", qos.PROTOCOL_QOS))
+            nd.create_subscription(UInt8MultiArray, f"{u}/{topics.PROTOCOL_TX}",
+                                   lambda d, i=i: self._on_tx(i, d), qos.PROTOCOL_QOS, raw=True)
             if not self.vehicle_interface:
                 if not self.mavlink:  # vehicles elsewhere: the radio needs their positions
-                    self.create_subscription(Odometry, f"{u}/{topics.ODOM}", lambda d, i=i: self._on_odom(i, d),
-                                             qos.STATE_QOS, raw=True)
+                    nd.create_subscription(Odometry, f"{u}/{topics.ODOM}", lambda d, i=i: self._on_odom(i, d),
+                                           qos.STATE_QOS, raw=True)
                 continue
-            self._odom.append(self.create_publisher(Odometry, f"{u}/{topics.ODOM}", qos.STATE_QOS))
-            self._fix.append(self.create_publisher(NavSatFix, f"{u}/{topics.FIX}", qos.STATE_QOS))
-            self._status.append(self.create_publisher(String, f"{u}/{topics.VEHICLE_STATUS}", qos.STATE_QOS))
-            self.create_subscription(MultiDOFJointTrajectory, f"{u}/{topics.SETPOINT}",
-                                     lambda data, i=i: self._on_setpoint(i, data), qos.SETPOINT_QOS, raw=True)
-            self.create_subscription(Bool, f"{u}/{topics.CMD_ARM}", lambda msg, i=i: self._on_arm(i, msg),
-                                     qos.COMMAND_QOS)
-            self.create_subscription(Float64, f"{u}/{topics.CMD_TAKEOFF}",
-                                     lambda msg, i=i: self._on_takeoff(i, msg), qos.COMMAND_QOS)
-            self.create_subscription(Empty, f"{u}/{topics.CMD_LAND}", lambda _m, i=i: w.land(i), qos.COMMAND_QOS)
-            self.create_subscription(String, f"{u}/{topics.CMD_MODE}", lambda msg, i=i: self._on_mode(i, msg),
-                                     qos.COMMAND_QOS)
+            self._odom.append(nd.create_publisher(Odometry, f"{u}/{topics.ODOM}", qos.STATE_QOS))
+            self._fix.append(nd.create_publisher(NavSatFix, f"{u}/{topics.FIX}", qos.STATE_QOS))
+            self._status.append(nd.create_publisher(String, f"{u}/{topics.VEHICLE_STATUS}", qos.STATE_QOS))
+            nd.create_subscription(MultiDOFJointTrajectory, f"{u}/{topics.SETPOINT}",
+                                   lambda data, i=i: self._on_setpoint(i, data), qos.SETPOINT_QOS, raw=True)
+            nd.create_subscription(Bool, f"{u}/{topics.CMD_ARM}", lambda msg, i=i: self._on_arm(i, msg),
+                                   qos.COMMAND_QOS)
+            nd.create_subscription(Float64, f"{u}/{topics.CMD_TAKEOFF}",
+                                   lambda msg, i=i: self._on_takeoff(i, msg), qos.COMMAND_QOS)
+            nd.create_subscription(Empty, f"{u}/{topics.CMD_LAND}", lambda _m, i=i: w.land(i), qos.COMMAND_QOS)
+            nd.create_subscription(String, f"{u}/{topics.CMD_MODE}", lambda msg, i=i: self._on_mode(i, msg),
+                                   qos.COMMAND_QOS)
         self.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), self._on_master_state, qos.FM_STATE_QOS)
         # A zero-period wall timer in both modes: every message already queued is handled between two
         # calls.  (Finite-period timers next to many sim-time timers stalled the EventsExecutor here.)
@@ -181,7 +186,7 @@ class SimNode(Node):
             return True
         if self._clock.get_subscription_count() < self._wait_subs:
             return False
-        return all(self.count_publishers(topics.uav_topic(i, topics.PROTOCOL_TX)) > 0 for i in range(self.n))
+        return all(self._iface(i).count_publishers(topics.uav_topic(i, topics.PROTOCOL_TX)) > 0 for i in range(self.n))
 
     def _on_timer(self) -> None:
         if self.finished:
