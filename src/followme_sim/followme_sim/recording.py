@@ -17,7 +17,7 @@ from followme_core.headings import compass_to_enu_yaw
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag import BagWriter
 from followme_msgs_py.bag.qos_yaml import dump_qos, qos_dict_from_profile
-from followme_msgs_py.bag.cdr import (encode_clock_batch, encode_navsatfix, encode_navsatfix_batch, encode_setpoint,
+from followme_msgs_py.bag.cdr import (encode_clock_batch, encode_navsatfix, encode_navsatfix_group, encode_setpoint, same_length_groups,
                                       encode_setpoint_batch, encode_string, encode_uint8_multiarray)
 
 from followme_core.control import Setpoint, SetpointBatch
@@ -104,6 +104,8 @@ class FlightRecorder:
         q = {name: dump_qos([qos_dict_from_profile(getattr(qos, name))]) for name in names}
         self._odom = [topics.uav_topic(i, topics.ODOM) for i in range(self.n)]
         self._fix_topics = [topics.uav_topic(i, topics.FIX) for i in range(self.n)]
+        self._fix_frames = [f"uav{i}/gps" for i in range(self.n)]
+        self._fix_groups = [np.array(g) for g in same_length_groups(self._fix_frames)]
         self._proto = {d: [topics.uav_topic(i, name) for i in range(self.n)]
                        for d, name in (("tx", topics.PROTOCOL_TX), ("rx", topics.PROTOCOL_RX))}
         self._sp_topics = [topics.uav_topic(i, topics.SETPOINT) for i in range(self.n)]
@@ -179,9 +181,10 @@ class FlightRecorder:
             lat, lon, alt = self.frame.enu_to_wgs84(pos[:, fix].reshape(-1, 3))
             shape = (self.n, fix.size)
             lat, lon, alt = lat.reshape(shape), lon.reshape(shape), alt.reshape(shape)
-            w.write_batch(self._fix_topics, t_ns[fix],
-                          [encode_navsatfix_batch(t_ns[fix], f"uav{i}/gps", lat[i], lon[i], alt[i])
-                           for i in range(self.n)])
+            for g in self._fix_groups:
+                w.write_batch([self._fix_topics[i] for i in g], t_ns[fix],
+                              encode_navsatfix_group(t_ns[fix], [self._fix_frames[i] for i in g], lat[g], lon[g],
+                                                     alt[g]))
         ang = np.zeros((self.n, m, 3))
         ang[..., 2] = -blk.rate[:m].T  # compass rate (clockwise) → ENU yaw rate (counter-clockwise)
         w.write_odometry_batch(self._odom, t_ns, pos, heading=blk.head[:m].T, velocity=blk.vel[:m].swapaxes(0, 1),

@@ -204,6 +204,64 @@ def encode_odometry_batch(
     return out
 
 
+def same_length_groups(names: Sequence[str]) -> list[list[int]]:
+    """Indices of ``names`` grouped by encoded length, first-seen order: strings of one length
+    give one CDR layout, so each group encodes in one vectorised call."""
+    groups: dict[int, list[int]] = {}
+    for i, name in enumerate(names):
+        groups.setdefault(len(name.encode()), []).append(i)
+    return list(groups.values())
+
+
+def encode_odometry_group(stamp_ns: np.ndarray, frame_id: str, child_frame_ids: Sequence[str], position: np.ndarray,
+                          orientation_xyzw: np.ndarray | None = None, linear: np.ndarray | None = None,
+                          angular: np.ndarray | None = None) -> np.ndarray:
+    """:func:`encode_odometry_batch` for V vehicles at once: (V, N, size) uint8.  The child frame
+    ids must all have the same length (same layout); arrays are (V, N, 3) / (V, N, 4)."""
+    stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
+    n, v = stamp_ns.shape[0], len(child_frame_ids)
+    layouts = [odometry_layout(frame_id, c) for c in child_frame_ids]
+    _, doff, size = layouts[0]
+    if any(lay[1:] != (doff, size) for lay in layouts):
+        raise BagError("encode_odometry_group needs child frame ids of one length")
+    out = np.empty((v, n, size), dtype=np.uint8)
+    out[:, :, :4] = np.frombuffer(ENCAPSULATION, dtype=np.uint8)
+    prefixes = np.frombuffer(b"".join(lay[0] for lay in layouts), dtype=np.uint8).reshape(v, doff - 4)
+    out[:, :, 4:doff] = prefixes[:, None, :]
+    out[:, :, 4:12] = _stamped_rows(b"\x00" * 12, stamp_ns)[None, :, 4:12]
+    d = np.zeros((v, n, 85), dtype="<f8")
+    d[..., 0:3] = position
+    if orientation_xyzw is None:
+        d[..., 6] = 1.0
+    else:
+        d[..., 3:7] = orientation_xyzw
+    if linear is not None:
+        d[..., 43:46] = linear
+    if angular is not None:
+        d[..., 46:49] = angular
+    out[:, :, doff:] = d.view(np.uint8).reshape(v, n, 85 * 8)
+    return out
+
+
+def encode_navsatfix_group(stamp_ns: np.ndarray, frame_ids: Sequence[str], latitude_deg: np.ndarray,
+                           longitude_deg: np.ndarray, altitude_m: np.ndarray) -> np.ndarray:
+    """:func:`encode_navsatfix_batch` for V vehicles at once: (V, N, size) uint8; frame ids of
+    one length; lat/lon/alt (V, N)."""
+    templates = [encode_navsatfix(0, f, 0.0, 0.0, 0.0) for f in frame_ids]
+    size = len(templates[0])
+    if any(len(x) != size for x in templates):
+        raise BagError("encode_navsatfix_group needs frame ids of one length")
+    v, n = len(frame_ids), int(np.asarray(stamp_ns).shape[0])
+    out = np.empty((v, n, size), dtype=np.uint8)
+    out[:] = np.frombuffer(b"".join(templates), dtype=np.uint8).reshape(v, 1, size)
+    out[:, :, 4:12] = _stamped_rows(b"\x00" * 12, stamp_ns)[None, :, 4:12]
+    d = np.empty((v, n, 3), dtype="<f8")
+    d[..., 0], d[..., 1], d[..., 2] = latitude_deg, longitude_deg, altitude_m
+    at = size - 1 - 12 * 8
+    out[:, :, at:at + 24] = d.view(np.uint8).reshape(v, n, 24)
+    return out
+
+
 def encode_string(text: str) -> bytes:
     """CDR of std_msgs/msg/String."""
     b = text.encode() + b"\x00"

@@ -33,7 +33,7 @@ import yaml
 import zstandard
 
 from . import _records as R
-from .cdr import encode_odometry_batch, heading_to_quaternion
+from .cdr import encode_odometry_group, heading_to_quaternion, same_length_groups
 from .errors import BagError
 from .qos_yaml import SafeDumper, SafeLoader, default_qos_yaml, dump_qos, parse_qos_yaml, qos_dict_from_profile
 from .schemas import get_message, message_definition, msgtype_of, normalize_type, type_hash
@@ -70,14 +70,11 @@ def encode_mission(mission: Mapping[str, Any]) -> dict[str, str]:
 
 
 class _Channel:
-    __slots__ = ("cid", "topic", "msgtype", "qos", "hash", "cls", "seq", "count", "last")
+    __slots__ = ("cid", "topic", "msgtype", "qos", "hash", "cls")
 
     def __init__(self, cid: int, topic: str, msgtype: str, qos: str, thash: str) -> None:
         self.cid, self.topic, self.msgtype, self.qos, self.hash = cid, topic, msgtype, qos, thash
         self.cls: Any = None
-        self.seq = 0
-        self.count = 0
-        self.last = -1   # log time of the channel's newest message in the open chunk
 
 
 class BagWriter:
@@ -134,8 +131,14 @@ class BagWriter:
         self._chunk = bytearray()
         self._chunk_start = _U64_MAX
         self._chunk_end = 0
-        self._chunk_idx: dict[int, array] = {}
-        self._unordered: set[int] = set()   # channels whose entries in this chunk went back in time
+        # per channel id: last sequence number and message count (arrays, so bulk writes are
+        # vectorised); the open chunk's index as (channel, log time, offset) columns, scalar
+        # writes in the arrays and bulk writes as numpy blocks, sorted into Message Index
+        # records when the chunk is written
+        self._seq = np.zeros(64, np.int64)
+        self._count = np.zeros(64, np.int64)
+        self._ix_c, self._ix_t, self._ix_o = array("Q"), array("Q"), array("Q")
+        self._ix_blocks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._chunk_opened = 0.0
         self._busy = False
         self._deferred: Any = None
@@ -206,6 +209,9 @@ class BagWriter:
                 self._schema_recs.append(rec)
                 self._emit(rec)
             cid = len(self._channels) + 1
+            if cid >= len(self._seq):
+                self._seq = np.concatenate([self._seq, np.zeros(len(self._seq), np.int64)])
+                self._count = np.concatenate([self._count, np.zeros(len(self._count), np.int64)])
             ch = _Channel(cid, topic, msgtype, qos, thash)
             rec = R.channel(cid, sid, topic, "cdr", {"offered_qos_profiles": qos, "topic_type_hash": thash})
             self._channels[topic] = ch
@@ -249,19 +255,16 @@ class BagWriter:
                 if not chunk:
                     self._chunk_opened = time.monotonic()
                 off = len(chunk)
-                ch.seq = (ch.seq + 1) & 0xFFFFFFFF
-                ch.count += 1
-                chunk += _MSG_HDR.pack(5, 22 + len(cdr_bytes), ch.cid, ch.seq, t,
+                cid = ch.cid
+                seq = (int(self._seq[cid]) + 1) & 0xFFFFFFFF
+                self._seq[cid] = seq
+                self._count[cid] += 1
+                chunk += _MSG_HDR.pack(5, 22 + len(cdr_bytes), cid, seq, t,
                                        t if publish_time_ns is None else int(publish_time_ns))
                 chunk += cdr_bytes
-                idx = self._chunk_idx.get(ch.cid)
-                if idx is None:
-                    idx = self._chunk_idx[ch.cid] = array("Q")
-                idx.append(t)
-                idx.append(off)
-                if t < ch.last:
-                    self._unordered.add(ch.cid)
-                ch.last = t
+                self._ix_c.append(cid)
+                self._ix_t.append(t)
+                self._ix_o.append(off)
                 if t < self._chunk_start:
                     self._chunk_start = t
                 if t > self._chunk_end:
@@ -331,15 +334,19 @@ class BagWriter:
         for ch in chans:
             if ch.msgtype != "nav_msgs/msg/Odometry":
                 raise BagError(f"topic {ch.topic} has type {ch.msgtype}, not nav_msgs/msg/Odometry")
-        rows = [encode_odometry_batch(stamp, frame_id, cfs[i], pos[i], None if quat is None else quat[i],
-                                      None if vel is None else vel[i], None if ang is None else ang[i])
-                for i in range(v)]
-        return self._write_rows(chans, t, rows)
+        written = 0
+        for g in same_length_groups(cfs):  # one vectorised encode per child-frame-id length
+            rows = encode_odometry_group(stamp, frame_id, [cfs[i] for i in g], pos[g],
+                                         None if quat is None else quat[g], None if vel is None else vel[g],
+                                         None if ang is None else ang[g])
+            written += self._write_rows([chans[i] for i in g], t, rows)
+        return written
 
-    def write_batch(self, topics: Sequence[str], log_time_ns: np.ndarray, rows: Sequence[np.ndarray]) -> int:
+    def write_batch(self, topics: Sequence[str], log_time_ns: np.ndarray, rows: Sequence[np.ndarray] | np.ndarray) -> int:
         """Write already-serialised messages of V registered topics sharing one time vector:
         ``rows[v]`` is a (N, S_v) uint8 array, row i the CDR of topic v's message at
-        ``log_time_ns[i]`` (see the ``encode_*_batch`` functions).  Interleaved time-major, like
+        ``log_time_ns[i]`` (see the ``encode_*_batch`` functions), or ``rows`` is one (V, N, S)
+        array (the ``encode_*_group`` functions).  Interleaved time-major, like
         :meth:`write_odometry_batch`.  Returns the number of messages written."""
         t = np.asarray(log_time_ns, dtype=np.int64).reshape(-1)
         if len(topics) != len(rows):
@@ -356,7 +363,7 @@ class BagWriter:
             if r.dtype != np.uint8 or r.ndim != 2 or r.shape[0] != t.shape[0]:
                 raise BagError(f"rows for {tp} must be ({t.shape[0]}, size) uint8, got {r.shape} {r.dtype}")
             chans.append(ch)
-        return self._write_rows(chans, t, list(rows))
+        return self._write_rows(chans, t, rows if isinstance(rows, np.ndarray) else list(rows))
 
     def write_fanout(self, topics: Sequence[str], log_time_ns: int, rows: np.ndarray) -> int:
         """One message on each of k registered topics at the same time: ``rows`` (k, S) uint8,
@@ -377,35 +384,29 @@ class BagWriter:
             if ch is None:
                 raise BagError(f"unknown topic {tp}: call add_topic() first")
             chans.append(ch)
+        cids = np.array([ch.cid for ch in chans], dtype=np.int64)
         hdr = np.empty(k, dtype=_MSG_DTYPE)
         hdr["op"] = 5
         hdr["len"] = 22 + rows.shape[1]
-        hdr["cid"] = [ch.cid for ch in chans]
-        hdr["seq"] = [(ch.seq + 1) & 0xFFFFFFFF for ch in chans]
+        hdr["cid"] = cids
         hdr["log"] = t
         hdr["pub"] = t
         width = _MSG_DTYPE.itemsize + rows.shape[1]
-        block = np.concatenate([hdr.view(np.uint8).reshape(k, _MSG_DTYPE.itemsize), rows], axis=1)
         with self._lock:
             self._check_open()
             self._busy = True
             try:
+                seq = (self._seq[cids] + 1) & 0xFFFFFFFF
+                self._seq[cids] = seq   # a topic twice in one fan-out keeps its last number
+                np.add.at(self._count, cids, 1)
+                hdr["seq"] = seq.astype(np.uint32)
+                block = np.concatenate([hdr.view(np.uint8).reshape(k, _MSG_DTYPE.itemsize), rows], axis=1)
                 if not self._chunk:
                     self._chunk_opened = time.monotonic()
                 base = len(self._chunk)
-                self._chunk += block.tobytes()
-                idx_of = self._chunk_idx
-                for j, ch in enumerate(chans):
-                    ch.seq = (ch.seq + 1) & 0xFFFFFFFF
-                    ch.count += 1
-                    idx = idx_of.get(ch.cid)
-                    if idx is None:
-                        idx = idx_of[ch.cid] = array("Q")
-                    idx.append(t)
-                    idx.append(base + j * width)
-                    if t < ch.last:
-                        self._unordered.add(ch.cid)
-                    ch.last = t
+                self._chunk += block.data  # the buffer itself: one copy, not two
+                self._ix_blocks.append((cids.astype(np.uint64), np.full(k, t, np.uint64),
+                                        base + np.arange(k, dtype=np.uint64) * np.uint64(width)))
                 self._chunk_start = min(self._chunk_start, t)
                 self._chunk_end = max(self._chunk_end, t)
                 self._message_count += k
@@ -417,32 +418,37 @@ class BagWriter:
             self._run_deferred()
         return k
 
-    def _write_rows(self, chans: list[_Channel], t: np.ndarray, rows: list[np.ndarray]) -> int:
+    def _write_rows(self, chans: list[_Channel], t: np.ndarray, rows: list[np.ndarray] | np.ndarray) -> int:
+        """``rows``: V arrays (N, S_v), or one (V, N, S) array (one layout: fully vectorised)."""
         n, v = t.shape[0], len(chans)
         # One (N, W) block: row i = time step i, the V message records side by side.  Headers
         # for every channel come from one structured array; the per-channel work left is two
         # slice copies and one index append, so a 1000-UAV block costs a few ms.
-        sizes = np.array([r.shape[1] for r in rows], dtype=np.int64)
+        sizes = (np.full(v, rows.shape[2], np.int64) if isinstance(rows, np.ndarray)
+                 else np.array([r.shape[1] for r in rows], dtype=np.int64))
         widths = _MSG_DTYPE.itemsize + sizes
         col = np.concatenate([[0], np.cumsum(widths)])
         width = int(col[-1])
         hdr = np.empty((n, v), dtype=_MSG_DTYPE)
         hdr["op"] = 5
         hdr["len"] = (22 + sizes)[None, :]
-        hdr["cid"] = np.array([ch.cid for ch in chans])[None, :]
-        seq0 = np.array([ch.seq for ch in chans], dtype=np.int64)
+        cids = np.array([ch.cid for ch in chans], dtype=np.int64)
+        hdr["cid"] = cids[None, :]
+        seq0 = self._seq[cids]
         hdr["seq"] = ((seq0[None, :] + 1 + np.arange(n, dtype=np.int64)[:, None]) & 0xFFFFFFFF).astype(np.uint32)
         hdr["log"] = t[:, None]
         hdr["pub"] = t[:, None]
         hb = hdr.view(np.uint8).reshape(n, v, _MSG_DTYPE.itemsize)
-        block = np.empty((n, width), dtype=np.uint8)
         h = _MSG_DTYPE.itemsize
-        for j in range(v):
-            c = int(col[j])
-            block[:, c:c + h] = hb[:, j]
-            block[:, c + h:c + h + int(sizes[j])] = rows[j]
+        if isinstance(rows, np.ndarray):
+            block = np.concatenate([hb, rows.transpose(1, 0, 2)], axis=2).reshape(n, width)
+        else:
+            block = np.empty((n, width), dtype=np.uint8)
+            for j in range(v):
+                c = int(col[j])
+                block[:, c:c + h] = hb[:, j]
+                block[:, c + h:c + h + int(sizes[j])] = rows[j]
         del hdr, hb
-        in_order = n < 2 or not np.any(np.diff(t) < 0)
         co = col[:-1].astype(np.uint64)
         with self._lock:
             self._check_open()
@@ -455,23 +461,13 @@ class BagWriter:
                     if not self._chunk:
                         self._chunk_opened = time.monotonic()
                     base = len(self._chunk)
-                    self._chunk += block[row:stop].tobytes()
+                    self._chunk += block[row:stop].data
                     ts = t[row:stop]
                     m = stop - row
-                    entries = np.empty((v, m, 2), dtype="<u8")
-                    entries[:, :, 0] = ts[None, :]
-                    entries[:, :, 1] = (np.arange(m, dtype=np.uint64) * np.uint64(width) + np.uint64(base))[None, :] \
-                        + co[:, None]
-                    first, last = int(ts[0]), int(ts.max())
-                    for j, ch in enumerate(chans):
-                        idx = self._chunk_idx.get(ch.cid)
-                        if idx is None:
-                            idx = self._chunk_idx[ch.cid] = array("Q")
-                        idx.frombytes(entries[j].tobytes())
-                        if not in_order or first < ch.last:
-                            self._unordered.add(ch.cid)
-                        if last > ch.last:
-                            ch.last = last
+                    offs = (np.arange(m, dtype=np.uint64) * np.uint64(width) + np.uint64(base))[:, None] + co[None, :]
+                    self._ix_blocks.append((np.broadcast_to(cids.astype(np.uint64), (m, v)).ravel(),
+                                            np.repeat(ts.astype(np.uint64), v), offs.ravel()))
+                    last = int(ts.max())
                     self._chunk_start = min(self._chunk_start, int(ts.min()))
                     self._chunk_end = max(self._chunk_end, last)
                     self._message_count += m * v
@@ -479,9 +475,8 @@ class BagWriter:
                     if len(self._chunk) + width > self.chunk_size or \
                             time.monotonic() - self._chunk_opened >= self.max_chunk_age_s:
                         self._flush_chunk()
-                for ch in chans:
-                    ch.seq = (ch.seq + n) & 0xFFFFFFFF
-                    ch.count += n
+                self._seq[cids] = (self._seq[cids] + n) & 0xFFFFFFFF
+                self._count[cids] += n
             finally:
                 self._busy = False
         if self._deferred is not None:
@@ -498,27 +493,31 @@ class BagWriter:
         chunk_off = self._emit(rec)
         mi_start = self._pos
         mi_offsets = {}
-        # Message Index records, one per channel in the chunk, built into one buffer: a
-        # 1000-UAV bag has 6000 channels, so this loop is the chunk's hot path
+        # Message Index records, one per channel in the chunk: the (channel, time, offset)
+        # columns sorted by channel then time, cut into runs, one record per run
+        cols = [(np.frombuffer(self._ix_c, np.uint64), np.frombuffer(self._ix_t, np.uint64),
+                 np.frombuffer(self._ix_o, np.uint64))] + self._ix_blocks
+        c = np.concatenate([x[0] for x in cols])
+        tt = np.concatenate([x[1] for x in cols])
+        oo = np.concatenate([x[2] for x in cols])
+        order = np.lexsort((tt, c))
+        c, ent = c[order], np.empty((len(order), 2), dtype="<u8")
+        ent[:, 0], ent[:, 1] = tt[order], oo[order]
+        cuts = np.flatnonzero(np.diff(c)) + 1
+        starts = np.concatenate([[0], cuts]).tolist()
+        stops = np.concatenate([cuts, [len(c)]]).tolist()
+        flat = ent.tobytes()
         parts = []
         pos = self._pos
-        unordered = self._unordered
         hdr = _MI_HDR.pack
-        for cid in sorted(self._chunk_idx):
-            idx = self._chunk_idx[cid]
-            if cid in unordered:
-                ent = np.frombuffer(idx, dtype=np.uint64).reshape(-1, 2)
-                ent = ent[np.argsort(ent[:, 0].astype(np.int64), kind="stable")]
-                body = ent.astype("<u8").tobytes()
-            else:
-                body = idx.tobytes()
+        for lo, hi, cid in zip(starts, stops, c[starts].tolist()):
+            body = flat[16 * lo:16 * hi]
             mi_offsets[cid] = pos
             head = hdr(R.OP_MESSAGE_INDEX, 6 + len(body), cid, len(body))
             parts.append(head)
             parts.append(body)
             pos += len(head) + len(body)
         self._emit(b"".join(parts))
-        unordered.clear()
         self._chunk_index_recs.append(R.chunk_index(
             self._chunk_start, self._chunk_end, chunk_off, len(rec), mi_offsets, self._pos - mi_start,
             self.compression, len(comp), len(raw)))
@@ -526,7 +525,8 @@ class BagWriter:
         self._end = max(self._end, self._chunk_end)
         self.bytes_in += len(raw)
         self._chunk = bytearray()
-        self._chunk_idx = {}
+        self._ix_c, self._ix_t, self._ix_o = array("Q"), array("Q"), array("Q")
+        self._ix_blocks = []
         self._chunk_start, self._chunk_end = _U64_MAX, 0
         self._f.flush()
         if self._fsync:
@@ -572,12 +572,11 @@ class BagWriter:
             "custom_data": None, "ros_distro": ROS_DISTRO,
         }
 
-    @staticmethod
-    def _topic_entry(c: _Channel, name: str | None = None, count: int | None = None) -> dict[str, Any]:
+    def _topic_entry(self, c: _Channel, name: str | None = None, count: int | None = None) -> dict[str, Any]:
         return {"topic_metadata": {
             "name": c.topic if name is None else name, "type": c.msgtype, "serialization_format": "cdr",
             "offered_qos_profiles": yaml.load(c.qos, Loader=SafeLoader) or [], "type_description_hash": c.hash},
-            "message_count": c.count if count is None else count}
+            "message_count": int(self._count[c.cid]) if count is None else count}
 
     def _bag_metadata_yaml(self) -> str:
         """The BagMetadata YAML.  PyYAML's representer costs ~0.4 ms per topic (2.5 s for a
@@ -602,7 +601,7 @@ class BagWriter:
                 a, rest = text.split(name_ph)
                 tpl = templates[key] = (a, rest)
             a, rest = tpl
-            lines.append(a + json.dumps(c.topic) + rest.replace(str(count_ph), str(int(c.count))))
+            lines.append(a + json.dumps(c.topic) + rest.replace(str(count_ph), str(int(self._count[c.cid]))))
         return head.replace(marker, "topics_with_message_count:\n" + "".join(lines), 1)
 
     # ---------------------------------------------------------------- close
@@ -621,7 +620,7 @@ class BagWriter:
                 summary_start = self._pos
                 summary = bytearray()
                 offsets = []
-                counts = {c.cid: c.count for c in self._channels.values()}
+                counts = {c.cid: int(self._count[c.cid]) for c in self._channels.values()}
                 groups = [
                     (R.OP_SCHEMA, self._schema_recs), (R.OP_CHANNEL, self._channel_recs),
                     (R.OP_STATISTICS, [R.statistics(
