@@ -104,3 +104,30 @@ def test_setpoint_batch_equals_scalar_and_fanout_reads_back(tmp_path, with_veloc
         tr = first[tp].points[0].transforms[0].translation
         assert (tr.x, tr.y, tr.z) == pytest.approx(tuple(pos[j]))
         assert len(first[tp].points[0].velocities) == (1 if with_velocity else 0)
+
+
+def test_group_encoders_equal_the_per_vehicle_ones():
+    import numpy as np
+
+    from followme_msgs_py.bag import BagError
+    from followme_msgs_py.bag.cdr import (encode_navsatfix_batch, encode_navsatfix_group, encode_odometry_batch,
+                                          encode_odometry_group, same_length_groups)
+
+    names = ["uav7/base_link", "uav42/base_link", "uav3/base_link", "uav100/base_link", "uav55/base_link"]
+    groups = same_length_groups(names)
+    assert groups == [[0, 2], [1, 4], [3]]
+    rng = np.random.default_rng(1)
+    t = np.array([0, 5, 1_000_000_001, 7_000_000_000], dtype=np.int64)
+    pos, quat = rng.normal(size=(5, 4, 3)), rng.normal(size=(5, 4, 4))
+    lin, ang = rng.normal(size=(5, 4, 3)), rng.normal(size=(5, 4, 3))
+    for g in groups:
+        rows = encode_odometry_group(t, "map", [names[i] for i in g], pos[g], quat[g], lin[g], ang[g])
+        for j, i in enumerate(g):
+            assert np.array_equal(rows[j], encode_odometry_batch(t, "map", names[i], pos[i], quat[i], lin[i], ang[i]))
+    frames = ["uav1/gps", "uav2/gps"]
+    lat, lon, alt = rng.normal(size=(2, 4)), rng.normal(size=(2, 4)), rng.normal(size=(2, 4))
+    rows = encode_navsatfix_group(t, frames, lat, lon, alt)
+    for j in range(2):
+        assert np.array_equal(rows[j], encode_navsatfix_batch(t, frames[j], lat[j], lon[j], alt[j]))
+    with pytest.raises(BagError, match="one length"):
+        encode_odometry_group(t, "map", ["a", "bb"], pos[:2])
