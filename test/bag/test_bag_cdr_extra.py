@@ -130,4 +130,4 @@ def test_group_encoders_equal_the_per_vehicle_ones():
     for j in range(2):
         assert np.array_equal(rows[j], encode_navsatfix_batch(t, frames[j], lat[j], lon[j], alt[j]))
     with pytest.raises(BagError, match="one length"):
-        encode_odometry_group(t, "map", ["a", "bb"], pos[:2])
+        encode_odometry_group(t, "map", ["a", "abcdefghijklmnop"], pos[:2])
