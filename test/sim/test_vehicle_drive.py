@@ -147,34 +147,3 @@ def test_world_advance_to_equals_world_step(tmp_path):
     assert np.max(np.abs(a.model.pos - b.model.pos)) < 1e-9
     assert np.linalg.norm(a.model.pos[0, :2]) > 20.0, "the trace's master must have moved"
     assert np.allclose(rec.t, t_ref) and np.max(np.abs(np.stack(rec.pos) - np.stack(pos_ref))) < 1e-9
-
-
-@pytest.mark.skipif(not K.AVAILABLE, reason="numba not installed")
-def test_parallel_drive_equals_serial(monkeypatch):
-    """Big swarms step on numba's threads (prange over vehicles, counters for the any-saturated
-    and flags-changed reductions): the same state as the serial kernel, with lean saturation
-    (far targets) and touchdowns (LAND) happening during the run."""
-    from followme_sim.vehicle import model as model_mod
-
-    def run(parallel_min):
-        monkeypatch.setattr(model_mod, "PARALLEL_MIN_VEHICLES", parallel_min)
-        m = SwarmModel(300, profile=load_profile("arducopter-4.7"), dt=0.02, seed=5, gps_noise_std_m=0.3)
-        ids = np.arange(300)
-        m.set_mode(ids, Mode.GUIDED)
-        m.arm(ids)
-        m.takeoff(ids, 8.0)
-        m.advance(400)
-        far = np.column_stack([np.linspace(-900, 900, 300), np.full(300, 700.0), np.full(300, 8.0)])
-        m.set_position_target(ids, far)
-        m.advance(300)
-        lim = float(np.abs(m._F[:, K.LIM:K.LIM + 2]).max())
-        m.land(ids[::2])
-        m.advance(2500)
-        return m, lim
-
-    a, lim = run(10**9)
-    b, _ = run(1)
-    assert lim > 0.5, "targets 1 km away must saturate the lean angle"
-    assert a.landed[::2].all() and not a.landed[1::2].any()
-    assert np.max(np.abs(a._F - b._F)) <= 1e-12
-    assert np.array_equal(a._B, b._B) and np.array_equal(a._I, b._I) and np.array_equal(a._S, b._S)

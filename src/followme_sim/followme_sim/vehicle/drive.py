@@ -115,6 +115,7 @@ def take_snapshot(F, B, t, kind, m, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_
         s_landed[m, i] = B[i, LANDED]
 
 
+@_jit
 def drive_kernel(nsteps, t, F, B, I, P, S, R, random, rc_row, rc_t, rc_pwm, rc_start, rc_cur, liftoff_us,
                  snap_next, snap_period, count, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed):  # pragma: no cover
     """``nsteps`` steps from ``t`` with the stick and snapshot schedules; returns the new time.
@@ -150,23 +151,3 @@ def drive_kernel(nsteps, t, F, B, I, P, S, R, random, rc_row, rc_t, rc_pwm, rc_s
                 take_snapshot(F, B, t, kind, m, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed)
             count[0] = m + 1
     return t
-
-
-def _with_step(fn, step, name: str):
-    """``fn`` compiled with ``step_kernel`` bound to ``step`` (numba resolves globals at compile
-    time, so the serial and the parallel drive are two functions of one source)."""
-    import types
-
-    g = dict(fn.__globals__)
-    g["step_kernel"] = step
-    f = types.FunctionType(fn.__code__, g, name, fn.__defaults__, fn.__closure__)
-    f.__qualname__ = name
-    f.__module__ = fn.__module__
-    return f
-
-
-_drive_py = drive_kernel
-drive_kernel = K._jit(_drive_py)
-drive_kernel_par = K._jit_parallel(_with_step(_drive_py, K.step_kernel_par, "drive_kernel_par")) if K.AVAILABLE \
-    else drive_kernel
-

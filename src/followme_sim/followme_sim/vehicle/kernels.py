@@ -33,8 +33,6 @@ try:  # pragma: no cover - exercised by whichever environment runs the tests
     AVAILABLE = True
     NUMBA_VERSION = _numba.__version__
     _jit = _numba.njit(cache=True, error_model="numpy", nogil=True)
-    _jit_parallel = _numba.njit(cache=True, error_model="numpy", nogil=True, parallel=True)
-    prange = _numba.prange
 except ImportError:  # pragma: no cover
     _numba = None
     AVAILABLE = False
@@ -42,9 +40,6 @@ except ImportError:  # pragma: no cover
 
     def _jit(f):
         return f
-
-    _jit_parallel = _jit
-    prange = range
 
 GRAVITY = 9.80665
 TWO_PI = 2.0 * math.pi
@@ -426,9 +421,9 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
             if B[i, ARMED] and not B[i, LANDED]:
                 any_fly = True
                 break
-        nlim = 0   # reductions: prange (parallel build) needs counters, not flags
+        nlim = 0   # vehicles whose lean angle saturated this step
         nchg = 0
-        for i in prange(n):
+        for i in range(n):
             armed = B[i, ARMED]
             landed = B[i, LANDED]
             flying = armed and not landed
@@ -630,11 +625,6 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
     if changed:
         S[S_CHANGED] = 1.0
     return t
-
-
-# The same step, its vehicle loop spread over numba's threads: for big swarms (a step of 1000
-# vehicles is ~150 µs; a parallel region costs ~10 µs, so small swarms keep the serial one).
-step_kernel_par = _jit_parallel(step_kernel.py_func) if AVAILABLE else step_kernel
 
 
 @_jit

@@ -32,9 +32,6 @@ from .shaping import limit_norm, norm2, sqrt_controller, wrap_pi
 
 GRAVITY = 9.80665
 LIFTOFF_MARGIN_US = 50.0
-# from this many vehicles a step is spread over numba's threads (a parallel region costs ~10 µs,
-# a vehicle-step ~0.15 µs); FOLLOWME_PARALLEL_MIN overrides (a huge value turns it off)
-PARALLEL_MIN_VEHICLES = int(os.environ.get("FOLLOWME_PARALLEL_MIN", "256"))
 Index = Union[int, Sequence[int], np.ndarray, slice]
 
 _GUIDED = int(Mode.GUIDED)
@@ -667,7 +664,7 @@ class SwarmModel:
         copying the state out whenever a ``clock`` stream fires (see :mod:`.drive`).  Both
         schedules are updated in place (cursor, next times); returns the snapshots taken, as
         views of a buffer that the next call overwrites (copy what you keep)."""
-        from .drive import SnapshotClock, Snapshots, drive_kernel, drive_kernel_par, snapshot_capacity, take_snapshot
+        from .drive import SnapshotClock, Snapshots, drive_kernel, snapshot_capacity, take_snapshot
 
         k = int(k)
         clock = clock if clock is not None else SnapshotClock()
@@ -706,8 +703,7 @@ class SwarmModel:
         while True:
             kk = min(k, self._R_steps) if self._random else k
             R = self._draw(kk) if self._random else self._R0
-            drive = drive_kernel_par if self.n >= PARALLEL_MIN_VEHICLES else drive_kernel
-            self.time = drive(kk, self.time, self._F, self._B, self._I, self._P, self._S, R, self._random,
+            self.time = drive_kernel(kk, self.time, self._F, self._B, self._I, self._P, self._S, R, self._random,
                                      row, rc_t, rc_pwm, start, cur, LIFTOFF_MARGIN_US, clock.next, clock.period,
                                      count, snaps.t, snaps.kind, snaps.pos, snaps.vel, snaps.yaw, snaps.yaw_rate,
                                      snaps.landed)
