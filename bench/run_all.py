@@ -100,15 +100,24 @@ def _machine_of(doc: dict) -> str:
 
 
 def _batch_section(doc: dict) -> list[str]:
-    out = ["| N | RTF (bag) | RTF (no bag) | goal | met | peak RSS (MB) | bag (MB) | bag write cost (s) | "
-           "bag write (MB/s) | wall (s) | load before/after |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    prev = {(p.get("n"), p.get("record_rate_hz")): p for p in (doc.get("previous") or {}).get("runs", [])}
+    out = ["| N | record rate (Hz) | RTF (bag) | RTF (no bag) | goal | met | previous RTF (bag / no bag) | "
+           "peak RSS (MB) | bag (MB) | bag write cost (s) | bag write (MB/s) | wall (s) | load before/after |",
+           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in doc.get("runs", []):
         wb = r.get("with_bag", {})
-        out.append(f"| {r['n']} | {_fmt(r['rtf'])} | {_fmt(r['rtf_no_bag'])} | {_fmt(r.get('goal_rtf') or '-')} | "
-                   f"{'-' if r.get('goal_met') is None else ('yes' if r['goal_met'] else '**no**')} | "
+        p = prev.get((r["n"], r.get("record_rate_hz")))
+        before = f"{_fmt(p.get('rtf'))} / {_fmt(p.get('rtf_no_bag'))}" if p else "-"
+        out.append(f"| {r['n']} | {_fmt(r.get('record_rate_hz') or 10.0)} | {_fmt(r['rtf'])} | {_fmt(r['rtf_no_bag'])} | "
+                   f"{_fmt(r.get('goal_rtf') or '-')} | "
+                   f"{'-' if r.get('goal_met') is None else ('yes' if r['goal_met'] else '**no**')} | {before} | "
                    f"{_fmt(r['peak_rss_mb'])} | {_fmt(r['bag_mb'])} | {_fmt(r['bag_write_cost_s'])} | "
                    f"{_fmt(r.get('bag_write_mb_per_s'))} | {_fmt(wb.get('engine_wall_s'))} | "
                    f"{_fmt(wb.get('loadavg_1min_before_after'))} |")
+    if doc.get("previous"):
+        pv = doc["previous"]
+        out += ["", f"Previous: the run of {pv.get('started')} (commit {pv.get('commit') or 'not recorded'}), kept by "
+                    "`bench_batch` as the baseline for this one."]
     cmds = sorted({r.get("with_bag", {}).get("command", "") for r in doc.get("runs", [])} - {""})
     if cmds:
         out += ["", "Per-figure commands (each in a fresh process): " + "; ".join(f"`{c}`" for c in cmds)]
