@@ -8,11 +8,16 @@ Each size runs in its own subprocess (clean peak RSS).  Writes bench/results/ros
 RTF "stepping" = sim time advanced / wall time while the sim steps (bring-up excluded);
 RTF "total" = FlightResult.rtf (bring-up, discovery and bag writing included).  bringup_s = wall time
 outside the stepping window = startup_s (run_ros called → first tick) + teardown_s (last tick →
-run_ros returned: node teardown, bag close, σ/ε from the bag).
+run_ros returned: node teardown, bag close, σ/ε from the bag).  startup_split_s: run_ros called →
+sim and recorder created (the probe is made next) → master, followers, executor up (the probe's
+first /clock) → first tick (the sim's start-up wait, the world's first steps).
 Latency: wall time from the probe's receipt of the master's Coordinates on /uav0/protocol_tx to its
 receipt of each slave's setpoint (one probe node on the same executor; radio delay + one sim step
 of queueing included, since the medium releases frames after a world step); above 50 slaves only an
 even spread of 50 slaves' setpoints is subscribed.
+Above 200 UAVs run_ros puts every block of BLOCK_SIZE followers (their vehicle interfaces and one
+SlaveGroupNode) in its own Context on DDS domain ROS_DOMAIN_ID + 1 + k, on the one executor
+(block_size in each entry; --block-sizes compares block sizes, 0 = one participant for everything).
 Each size runs with its own ROS_DOMAIN_ID (BENCH_DOMAIN unless ROS_DOMAIN_ID is set), so other ROS
 processes on the machine (tests, other benchmarks) add no endpoints to discover and match; load
 average before and after each size is recorded.
@@ -31,7 +36,7 @@ import time
 
 RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "ros.json"
 DEFAULT = {9: None, 100: 120.0, 1000: 60.0}
-DISTANCE = {1000: 20.0}
+DISTANCE = {1000: 20.0, 2000: 20.0}
 BENCH_DOMAIN = 87  # formation distance (m) where the mission default does not fit the radio
 
 
@@ -65,7 +70,7 @@ def make_probe(n: int, store: dict):
         node = rclpy.create_node("bench_probe", context=ctx, **kw)
         made = [node]
         by_ctx = {id(ctx): node}  # one probe node per context holding probed vehicles (vehicle blocks)
-        store.update(lat=[], coord=None, clock0=None, clock1=None)
+        store.update(lat=[], coord=None, clock0=None, clock1=None, spin0=None, probe_at=time.perf_counter())
 
         def on_tx(data):
             try:
@@ -84,6 +89,8 @@ def make_probe(n: int, store: dict):
 
             sec, nsec = struct.unpack_from("<iI", data, 4)
             t = sec + nsec * 1e-9
+            if store["spin0"] is None:  # the first /clock the probe gets: the executor is spinning
+                store["spin0"] = time.perf_counter()
             if t > 0 and store["clock0"] is None:
                 store["clock0"] = (t, time.perf_counter())
             store["clock1"] = (t, time.perf_counter())
@@ -101,7 +108,7 @@ def make_probe(n: int, store: dict):
     return probe
 
 
-def one(n: int, duration: float | None) -> dict:
+def one(n: int, duration: float | None, block_size: int | None = None) -> dict:
     from followme_nodes.env import ensure_localhost_discovery
 
     ensure_localhost_discovery()
@@ -117,14 +124,20 @@ def one(n: int, duration: float | None) -> dict:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
         r = run_ros(m, pathlib.Path(d) / "bench.mcap", progress=False, probe=make_probe(n, store),
-                    wall_timeout_s=3600)
+                    wall_timeout_s=3600, block_size=block_size)
     wall = time.perf_counter() - t0
     lat = np.asarray(store["lat"]) * 1e3
     (s0, w0), (s1, w1) = store["clock0"], store["clock1"]
-    return {"uavs": n, "duration_s": duration, "ok": r.ok, "sim_time_s": round(r.sim_time_s, 1),
+    from followme_nodes.launch import BLOCK_ABOVE, BLOCK_SIZE
+
+    blocks = (BLOCK_SIZE if n > BLOCK_ABOVE else 0) if block_size is None else block_size
+    return {"uavs": n, "duration_s": duration, "block_size": blocks, "ok": r.ok, "sim_time_s": round(r.sim_time_s, 1),
             "wall_time_s": round(wall, 2), "rtf_total": round(r.sim_time_s / wall, 1),
             "rtf_stepping": round((s1 - s0) / (w1 - w0), 1), "bringup_s": round(wall - (w1 - w0), 2),
             "startup_s": round(w0 - t0, 2), "teardown_s": round(t0 + wall - w1, 2),
+            "startup_split_s": {"to_sim_and_recorder_created": round(store["probe_at"] - t0, 2),
+                                "to_spinning": round(store["spin0"] - store["probe_at"], 2),
+                                "to_first_tick": round(w0 - store["spin0"], 2)},
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
             "latency_ms": {"p50": round(float(np.percentile(lat, 50)), 3), "p99": round(float(np.percentile(lat, 99)), 3),
                            "samples": int(lat.size)} if lat.size else None,
@@ -139,18 +152,24 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=None, help="pilot seconds for every size (0: whole trace)")
     ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--one-duration", type=float, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--block-size", type=int, default=None,
+                    help="followers per Context/DDS domain (run_ros block_size; default: run_ros's choice)")
+    ap.add_argument("--block-sizes", type=int, nargs="*", default=None,
+                    help="run every size once per block size (a comparison; entries keep their block_size)")
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument("--merge", action="store_true", help="replace only the sizes run in the existing results file")
     a = ap.parse_args()
     if a.one:
-        print(json.dumps(one(a.one, a.one_duration or None)))
+        print(json.dumps(one(a.one, a.one_duration or None, a.block_size)))
         return 0
     results = []
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.setdefault("ROS_DOMAIN_ID", str(BENCH_DOMAIN))
-    for n in a.sizes:
+    runs = [(n, b) for n in a.sizes for b in (a.block_sizes if a.block_sizes else [a.block_size])]
+    for n, block in runs:
         dur = DEFAULT.get(n) if a.duration is None else (a.duration or None)
         cmd = [sys.executable, "-m", "bench.bench_ros", "--one", str(n)] + (["--one-duration", str(dur)] if dur else [])
+        cmd += ["--block-size", str(block)] if block is not None else []
         load0 = [round(x, 2) for x in os.getloadavg()]
         p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=RESULTS.parent.parent.parent)
         line = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
@@ -160,10 +179,14 @@ def main() -> int:
         results.append(res)
     if not a.no_write:
         RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        if a.merge and RESULTS.exists():  # keep the other sizes' entries of the previous file
-            ran = {r.get("uavs") for r in results}
-            old = [r for r in json.loads(RESULTS.read_text()).get("results", []) if r.get("uavs") not in ran]
-            results = sorted(old + results, key=lambda r: r.get("uavs", 0))
+        if a.merge and RESULTS.exists():  # keep the other (size, duration, block size) entries of the previous file
+            def key(r):
+                return r.get("uavs"), r.get("duration_s"), r.get("block_size")
+
+            ran = {key(r) for r in results}
+            old = [r for r in json.loads(RESULTS.read_text()).get("results", []) if key(r) not in ran]
+            results = sorted(old + results, key=lambda r: (r.get("uavs", 0), r.get("duration_s") or 1e9,
+                                                           r.get("block_size") or 0))
         import platform
 
         machine = {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),

@@ -10,7 +10,7 @@ pytestmark = [pytest.mark.ros]
 
 
 @pytest.mark.slow
-def test_slave_group_flight_matches_node_per_slave(tmp_path):
+def test_slave_group_flight_records_every_follower(tmp_path):
     from followme_msgs_py.bag import BagReader
     from followme_nodes.launch import run_ros
 
@@ -106,3 +106,29 @@ def test_vehicle_blocks_on_their_own_domains(tmp_path):
     main, d1, d2, d4 = seen["domains"]
     assert d1 == d2 == 200 + (m.seed % 4) * 8 and d4 == d1 + 1 and main not in (d1, d4)
     assert all(r.counters[uid]["setpoints_sent"] >= 25 for uid in range(1, 6)), r.counters
+
+
+def test_follower_faults_only_when_a_link_that_was_up_is_lost():
+    import json
+
+    import rclpy
+    from std_msgs.msg import String
+
+    from followme_nodes.slave_node import SlaveNode
+
+    def status(ok: bool) -> String:
+        return String(data=json.dumps({"mode": "STABILIZE", "armed": False, "landed": True, "link_ok": ok}))
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        slave = SlaveNode(uav_id=9, context=ctx)
+        slave.unit._on_status(status(False))  # no heartbeat yet: not a fault
+        slave.unit._on_status(status(False))
+        assert slave.machine.state.value == "start"
+        slave.unit._on_status(status(True))
+        slave.unit._on_status(status(False))  # the link was up and is lost
+        assert slave.machine.state.value == "fault"
+        slave.destroy_node()
+    finally:
+        ctx.try_shutdown()

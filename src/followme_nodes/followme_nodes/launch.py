@@ -33,10 +33,10 @@ from .env import ensure_localhost_discovery
 from .executors import SharedSimTime, load_params_file, overrides, params_for
 
 # Above BLOCK_ABOVE vehicles an in-process flight puts the vehicle interfaces and followers of each
-# BLOCK_SIZE vehicles in their own rclpy Context on their own DDS domain (see run_ros): Fast DDS
+# BLOCK_SIZE followers in their own rclpy Context on their own DDS domain (see run_ros): Fast DDS
 # pairs every new endpoint with every endpoint of the other kind in its participant, so one
 # participant holding the whole swarm costs (writers x readers) at bring-up and teardown.
-BLOCK_SIZE = 100
+BLOCK_SIZE = 50  # the block-size comparison at N = 1000 is in bench/results/ros.json (bench_ros --block-sizes)
 BLOCK_ABOVE = 200
 MAX_DOMAIN_ID = 232  # the highest domain id of Fast DDS's default port mapping
 LAND_TIMEOUT_S = 240.0   # sim seconds allowed after the pilot's trace ends for every slave to land

@@ -214,7 +214,9 @@ class SlaveUnit:
             st = VehicleStatus.from_json(msg.data)
         except (ValueError, TypeError, AttributeError):
             return
-        if not st.link_ok and (self._status is None or self._status.link_ok):
+        # a fault is losing a link that was up: an autopilot bridge reports link_ok false until the
+        # first heartbeat, and that must not fault a follower that has not started yet
+        if not st.link_ok and self._status is not None and self._status.link_ok:
             self._handle(VehicleFault(now=self._now(), reason="vehicle link lost"))
         self._status = st
 
