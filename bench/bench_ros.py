@@ -18,6 +18,8 @@ even spread of 50 slaves' setpoints is subscribed.
 Above 200 UAVs run_ros puts every block of BLOCK_SIZE followers (their vehicle interfaces and one
 SlaveGroupNode) in its own Context on DDS domain ROS_DOMAIN_ID + 1 + k, on the one executor
 (block_size in each entry; --block-sizes compares block sizes, 0 = one participant for everything).
+odom_hz: the sim's odometry rate = Mission.record_rate_hz (by default 10 Hz up to 100 UAVs, then
+1000 messages a second for the swarm: 1 Hz at N = 1000); --record-rate overrides it.
 Each size runs with its own ROS_DOMAIN_ID (BENCH_DOMAIN unless ROS_DOMAIN_ID is set), so other ROS
 processes on the machine (tests, other benchmarks) add no endpoints to discover and match; load
 average before and after each size is recorded.
@@ -108,7 +110,7 @@ def make_probe(n: int, store: dict):
     return probe
 
 
-def one(n: int, duration: float | None, block_size: int | None = None) -> dict:
+def one(n: int, duration: float | None, block_size: int | None = None, record_rate: float | None = None) -> dict:
     from followme_nodes.env import ensure_localhost_discovery
 
     ensure_localhost_discovery()
@@ -119,7 +121,8 @@ def one(n: int, duration: float | None, block_size: int | None = None) -> dict:
 
     # N = 1000: 20 m spacing (with the default 75 m the far corners of the matrix are out of wifi_5ghz range)
     m = Mission(uavs=n, formation="matrix", duration_s=duration, loss="wifi_5ghz", seed=1,
-                **({"distance_m": DISTANCE[n]} if n in DISTANCE else {}))
+                **({"distance_m": DISTANCE[n]} if n in DISTANCE else {}),
+                **({"record_rate_hz": record_rate} if record_rate else {}))
     store: dict = {}
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory() as d:
@@ -131,7 +134,7 @@ def one(n: int, duration: float | None, block_size: int | None = None) -> dict:
     from followme_nodes.launch import BLOCK_ABOVE, BLOCK_SIZE
 
     blocks = (BLOCK_SIZE if n > BLOCK_ABOVE else 0) if block_size is None else block_size
-    return {"uavs": n, "duration_s": duration, "block_size": blocks, "ok": r.ok, "sim_time_s": round(r.sim_time_s, 1),
+    return {"uavs": n, "duration_s": duration, "block_size": blocks, "odom_hz": m.record_rate_hz, "ok": r.ok, "sim_time_s": round(r.sim_time_s, 1),
             "wall_time_s": round(wall, 2), "rtf_total": round(r.sim_time_s / wall, 1),
             "rtf_stepping": round((s1 - s0) / (w1 - w0), 1), "bringup_s": round(wall - (w1 - w0), 2),
             "startup_s": round(w0 - t0, 2), "teardown_s": round(t0 + wall - w1, 2),
@@ -146,6 +149,37 @@ def one(n: int, duration: float | None, block_size: int | None = None) -> dict:
             "collisions": len(r.collisions), "notes": r.notes}
 
 
+NOTES = [
+    "Blocks: above 200 UAVs run_ros puts each block of 50 followers (the sim's vehicle-interface endpoints for "
+    "them and one SlaveGroupNode) in its own rclpy Context on DDS domain ROS_DOMAIN_ID + 1 + k, all on one "
+    "EventsExecutor. Cause: Fast DDS 2.14 pairs every new endpoint with every endpoint of the other kind in its "
+    "participant (EDP::pairing_*_with_any_local_*, copying each one's proxy data), and a deletion visits them "
+    "again, so one participant with the whole swarm costs writers x readers (~1e8 pairs at N = 1000) at bring-up "
+    "and teardown: block_size 0 below.",
+    "odom_hz is Mission.record_rate_hz, the sim's odometry rate: 10 Hz up to 100 UAVs, then 1000 messages a "
+    "second for the swarm (1 Hz at N = 1000); the N = 1000 entry with odom_hz 10 is the old rate.",
+    "Latency above 50 slaves: an even spread of 50 slaves' setpoints is probed.",
+]
+
+
+def summary(results: list[dict]) -> dict[str, str]:
+    """One line per run: the figures that matter, for the report."""
+    out = {}
+    for r in results:
+        if "error" in r:
+            out[f"N={r.get('uavs')}"] = "error (see the entry)"
+            continue
+        lat = r.get("latency_ms") or {}
+        pilot = f"{r['duration_s']:g} s pilot" if r.get("duration_s") else "whole pilot trace"
+        key = (f"N={r['uavs']}, {pilot}, blocks {r.get('block_size')}, "
+               f"odom {r.get('odom_hz', 0):.3g} Hz")
+        out[key] = (f"stepping {r['rtf_stepping']}x, total {r['rtf_total']}x, bring-up {r['bringup_s']} s "
+                    f"(start {r['startup_s']} + teardown {r['teardown_s']}), latency p50/p99 "
+                    f"{lat.get('p50')}/{lat.get('p99')} ms, peak RSS {r['peak_rss_mb']} MB, ok {r['ok']}, "
+                    f"collisions {r['collisions']}, load {(r.get('loadavg_before_after') or [[None]])[0][0]}")
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="*", default=list(DEFAULT))
@@ -156,11 +190,13 @@ def main() -> int:
                     help="followers per Context/DDS domain (run_ros block_size; default: run_ros's choice)")
     ap.add_argument("--block-sizes", type=int, nargs="*", default=None,
                     help="run every size once per block size (a comparison; entries keep their block_size)")
+    ap.add_argument("--record-rate", type=float, default=None,
+                    help="Mission.record_rate_hz = the sim's odometry rate (default: the mission's, by swarm size)")
     ap.add_argument("--no-write", action="store_true")
     ap.add_argument("--merge", action="store_true", help="replace only the sizes run in the existing results file")
     a = ap.parse_args()
     if a.one:
-        print(json.dumps(one(a.one, a.one_duration or None, a.block_size)))
+        print(json.dumps(one(a.one, a.one_duration or None, a.block_size, a.record_rate)))
         return 0
     results = []
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -170,6 +206,7 @@ def main() -> int:
         dur = DEFAULT.get(n) if a.duration is None else (a.duration or None)
         cmd = [sys.executable, "-m", "bench.bench_ros", "--one", str(n)] + (["--one-duration", str(dur)] if dur else [])
         cmd += ["--block-size", str(block)] if block is not None else []
+        cmd += ["--record-rate", str(a.record_rate)] if a.record_rate else []
         load0 = [round(x, 2) for x in os.getloadavg()]
         p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=RESULTS.parent.parent.parent)
         line = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
@@ -181,17 +218,18 @@ def main() -> int:
         RESULTS.parent.mkdir(parents=True, exist_ok=True)
         if a.merge and RESULTS.exists():  # keep the other (size, duration, block size) entries of the previous file
             def key(r):
-                return r.get("uavs"), r.get("duration_s"), r.get("block_size")
+                return r.get("uavs"), r.get("duration_s"), r.get("block_size"), r.get("odom_hz")
 
             ran = {key(r) for r in results}
             old = [r for r in json.loads(RESULTS.read_text()).get("results", []) if key(r) not in ran]
             results = sorted(old + results, key=lambda r: (r.get("uavs", 0), r.get("duration_s") or 1e9,
-                                                           r.get("block_size") or 0))
+                                                           r.get("block_size") or 0, r.get("odom_hz") or 0))
         import platform
 
         machine = {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
                    "written": time.strftime("%Y-%m-%d %H:%M")}
-        RESULTS.write_text(json.dumps({"machine": machine, "results": results}, indent=2) + "\n")
+        RESULTS.write_text(json.dumps({"machine": machine, "summary": summary(results), "notes": NOTES,
+                                       "results": results}, indent=2) + "\n")
     return 0
 
 
