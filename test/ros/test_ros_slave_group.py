@@ -132,3 +132,28 @@ def test_follower_faults_only_when_a_link_that_was_up_is_lost():
         slave.destroy_node()
     finally:
         ctx.try_shutdown()
+
+
+def test_vehicle_blocks_past_the_last_domain_are_refused(tmp_path):
+    from followme_nodes.launch import MAX_DOMAIN_ID, run_ros
+
+    m = Mission(uavs=6, formation="matrix", duration_s=10.0)
+    with pytest.raises(ValueError, match="domain"):
+        run_ros(m, tmp_path / "x.mcap", progress=False, wall_timeout_s=30, block_size=1,
+                block_domain=MAX_DOMAIN_ID - 2)
+
+
+def test_one_argument_probe_still_works(tmp_path):
+    from followme_nodes.launch import run_ros
+
+    made = []
+
+    def probe(ctx):
+        import rclpy
+
+        made.append(rclpy.create_node("probe_one_arg", context=ctx))
+        return made[-1]
+
+    m = Mission(uavs=3, formation="linear", duration_s=10.0, loss="unrestricted", seed=2)
+    run_ros(m, tmp_path / "p.mcap", progress=False, wall_timeout_s=60, probe=probe)
+    assert len(made) == 1

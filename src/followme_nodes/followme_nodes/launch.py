@@ -216,8 +216,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     vehicles only on domain ``block_domain + k``.  Bring-up and teardown then grow linearly with
     the swarm instead of with the product of its writers and readers.
 
-    ``probe(context, context_of)``: ``context_of(uav_id)`` is the Context of that vehicle's interface;
-    it may return one node or a list of nodes.
+    ``probe(context)`` or ``probe(context, context_of)``: ``context_of(uav_id)`` is the Context of
+    that vehicle's interface; it may return one node or a list of nodes.
     """
     if vehicles == "mavlink":
         from .launch_mavlink import run_mavlink
@@ -320,7 +320,13 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         mon_node = rclpy.create_node("followme_launch", context=ctx, parameter_overrides=overrides(lean), **node_kw)
         nodes.append(mon_node)
         if probe is not None:
-            made = probe(ctx, context_of)
+            import inspect
+
+            try:  # probe(context) as before, or probe(context, context_of)
+                two = len(inspect.signature(probe).parameters) >= 2
+            except (TypeError, ValueError):
+                two = True
+            made = probe(ctx, context_of) if two else probe(ctx)
             nodes.extend(made if isinstance(made, (list, tuple)) else [made])
         monitor = _Monitor(mon_node, n)
         if processes:
