@@ -159,6 +159,9 @@ NOTES = [
     "odom_hz is Mission.record_rate_hz, the sim's odometry rate: 10 Hz up to 100 UAVs, then 1000 messages a "
     "second for the swarm (1 Hz at N = 1000); the N = 1000 entry with odom_hz 10 is the old rate.",
     "Latency above 50 slaves: an even spread of 50 slaves' setpoints is probed.",
+    "Collisions at N = 1000 are the mission's (20 m matrix; the pilot flies the master within 10 m of its nearest "
+    "followers): the batch engine flies the same missions with the same counts (2 in the 60 s flight, 20 in the "
+    "whole trace).",
 ]
 
 
