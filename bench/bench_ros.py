@@ -160,8 +160,8 @@ NOTES = [
     "second for the swarm (1 Hz at N = 1000); the N = 1000 entry with odom_hz 10 is the old rate.",
     "Latency above 50 slaves: an even spread of 50 slaves' setpoints is probed.",
     "Collisions at N = 1000 are the mission's (20 m matrix; the pilot flies the master within 10 m of its nearest "
-    "followers): the batch engine flies the same missions with the same counts (2 in the 60 s flight, 20 in the "
-    "whole trace).",
+    "followers): the batch engine on the same missions counts 2 in the 60 s flight (here 2 to 3) and 20 in the "
+    "whole trace (here 20).",
 ]
 
 
