@@ -68,3 +68,21 @@ def test_bad_model_parameters():
 def test_scalar_and_array_hash_paths_agree():
     arr = hash_uniform(9, 4, np.arange(50), 17)
     assert all(hash_uniform(9, 4, int(k), 17) == arr[k] for k in range(50))
+
+
+@pytest.mark.parametrize("kind", ["unrestricted", "fixed_range", "wifi_5ghz"])
+def test_transmit_one_equals_transmit(kind):
+    """The one-receiver path (the uplink) decides exactly as the vectorised one."""
+    rng = np.random.default_rng(4)
+    ch = ChannelModel(kind, range_m=500.0, extra_latency_s=0.003, seed=9)
+    pos = rng.uniform(-900, 900, (400, 3))
+    mixed = 0
+    for k in range(400):
+        t = float(rng.uniform(0, 50))
+        many = ch.transmit(0, [0.0, 0.0, 0.0], [k + 1], pos[k:k + 1], t, 40)
+        ok, delay = ch.transmit_one(0, [0.0, 0.0, 0.0], k + 1, pos[k], t, 40)
+        assert ok == bool(many.delivered[0]) and delay == pytest.approx(float(many.delay_s[0]), abs=0)
+        mixed += ok
+    assert kind == "unrestricted" or 0 < mixed < 400
+    assert airtime_s(40) == pytest.approx(float(airtime_s(np.array([40]))[0]), abs=0)
+    assert wifi_5ghz_loss(321.5) == pytest.approx(float(wifi_5ghz_loss(np.array([321.5]))[0]), abs=0)

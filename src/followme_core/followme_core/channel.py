@@ -17,6 +17,7 @@ Every delivered message also costs an airtime delay of 20 µs + 4 µs·⌊(bytes
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,14 +60,20 @@ def hash_uniform(seed: int, *keys: ArrayLike) -> NDArray[np.float64] | float:
     return (h >> np.uint64(11)).astype(np.float64) * (1.0 / 9007199254740992.0)
 
 
-def wifi_5ghz_loss(distance_m: ArrayLike) -> NDArray[np.float64]:
-    """ArduSim's 802.11a packet-loss probability at a horizontal distance (m)."""
+def wifi_5ghz_loss(distance_m: ArrayLike) -> NDArray[np.float64] | float:
+    """ArduSim's 802.11a packet-loss probability at a horizontal distance (m).  A Python float
+    in gives a float out (the uplink path, one receiver), with the same arithmetic."""
+    if isinstance(distance_m, float):
+        return min(max(5.335e-7 * distance_m * distance_m + 3.395e-5 * distance_m, 0.0), 1.0)
     d = np.asarray(distance_m, dtype=float)
     return np.clip(5.335e-7 * d * d + 3.395e-5 * d, 0.0, 1.0)
 
 
-def airtime_s(n_bytes: ArrayLike) -> NDArray[np.float64]:
-    """802.11a airtime (s) of a frame carrying ``n_bytes`` of payload: 20 µs + 4 µs·⌊(bytes+61)/3⌋."""
+def airtime_s(n_bytes: ArrayLike) -> NDArray[np.float64] | float:
+    """802.11a airtime (s) of a frame carrying ``n_bytes`` of payload: 20 µs + 4 µs·⌊(bytes+61)/3⌋.
+    A Python int in gives a float out."""
+    if isinstance(n_bytes, int):
+        return 20e-6 + 4e-6 * ((n_bytes + 61) // 3)
     b = np.asarray(n_bytes, dtype=np.int64)
     return 20e-6 + 4e-6 * np.floor_divide(b + 61, 3)
 
@@ -108,6 +115,18 @@ class ChannelModel:
             return (d > self.range_m).astype(float)
         return wifi_5ghz_loss(d)
 
+    def transmit_one(self, sender_id: int, sender_pos: ArrayLike, receiver_id: int, receiver_pos: ArrayLike,
+                     t: float, n_bytes: int) -> tuple[bool, float]:
+        """:meth:`transmit` for one receiver, in plain floats: (delivered, delay s)."""
+        d = math.hypot(float(receiver_pos[0]) - float(sender_pos[0]), float(receiver_pos[1]) - float(sender_pos[1]))
+        if self.kind == "unrestricted":
+            ok = True
+        elif self.kind == "fixed_range":
+            ok = d <= self.range_m
+        else:
+            ok = hash_uniform(self.seed, int(sender_id), int(receiver_id), math.floor(t)) >= wifi_5ghz_loss(d)
+        return ok, airtime_s(int(n_bytes)) + self.extra_latency_s
+
     def transmit(self, sender_id: int, sender_pos: ArrayLike, receiver_ids: ArrayLike,
                  receiver_pos: ArrayLike, t: float, n_bytes: int) -> Delivery:
         """Deliver one message sent at time ``t`` (s) by ``sender_id`` at ``sender_pos`` (ENU m) to
@@ -120,9 +139,6 @@ class ChannelModel:
             ok = np.ones(len(rx), dtype=bool)
         elif self.kind == "fixed_range":
             ok = d <= self.range_m
-        elif len(rx) == 1:  # the uplink: one receiver, no numpy round trip
-            u = hash_uniform(self.seed, int(sender_id), int(rx[0]), int(np.floor(t)))
-            ok = np.array([u >= float(wifi_5ghz_loss(d[0]))])
         else:
             u = hash_uniform(self.seed, sender_id, rx, int(np.floor(t)))
             ok = u >= wifi_5ghz_loss(d)

@@ -128,7 +128,9 @@ def validate(msg: Message) -> str | None:
         ids = msg.slave_ids
         if len(ids) > MAX_SLAVES:
             return f"{len(ids)} slaves is more than {MAX_SLAVES}"
-        if any(not isinstance(i, numbers.Integral) or not 0 <= i <= 0xFFFF for i in ids):
+        # plain ints (every decoded frame) take the cheap exact-type test; a 999-id TakeOff is
+        # validated by every follower that decodes it
+        if any(not (type(i) is int or isinstance(i, numbers.Integral)) or not 0 <= i <= 0xFFFF for i in ids):
             return "slave ids must be uint16"
         if len(set(ids)) != len(ids):
             return "slave ids must be unique"

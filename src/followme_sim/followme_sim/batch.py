@@ -8,6 +8,8 @@ once for all receivers, and setpoints reach the vehicle model in one vectorised 
 """
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import pathlib
 import time
@@ -127,15 +129,8 @@ class BatchEngine:
     def _deliver(self, now: float) -> None:
         """Hand every frame due now to its receivers.  Frames arrive grouped per transmission
         (one decode each); a Coordinates broadcast goes to its slaves in one batched call."""
-        due = self.world.deliveries()
-        i = 0
-        while i < len(due):
-            frame = due[i][2]
-            j = i + 1
-            while j < len(due) and due[j][2] is frame:
-                j += 1
-            self._deliver_frame(now, frame, [rx for rx, _tx, _f in due[i:j]])
-            i = j
+        for receivers, _tx, frame in self.world.deliveries_grouped():
+            self._deliver_frame(now, frame, receivers.tolist())
 
     def _deliver_frame(self, now: float, frame: bytes, receivers: list[int]) -> None:
         rec = self.recorder
@@ -163,6 +158,10 @@ class BatchEngine:
 
     # --- main loop -------------------------------------------------------------------------
     def run(self, progress: bool = False) -> FlightResult:
+        with _no_cyclic_gc():
+            return self._run(progress)
+
+    def _run(self, progress: bool) -> FlightResult:
         m, w = self.mission, self.world
         wall0 = time.perf_counter()
         if self.recorder:
@@ -263,6 +262,20 @@ class BatchEngine:
 
             self.recorder.close({"summary": json.dumps(result.summary())})
         return result
+
+
+@contextlib.contextmanager
+def _no_cyclic_gc():
+    """A flight allocates millions of short-lived, acyclic objects (events, actions, setpoints)
+    that reference counting frees at once; the cyclic collector only rescans them (8 % of a
+    1000-UAV flight).  It is off for the flight and back on, as it was, afterwards."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
 
 
 def _progress(enabled: bool, total: float):

@@ -45,6 +45,7 @@ class RadioMedium:
 
     def __post_init__(self) -> None:
         self.stats = LinkStats(np.zeros(self.n, np.int64), np.zeros(self.n, np.int64))
+        self._in_flight = 0
 
     def send(self, sender: int, frame: bytes, positions: NDArray[np.float64], now: float,
              receivers: NDArray[np.int64] | None = None) -> int:
@@ -54,22 +55,47 @@ class RadioMedium:
         receivers = np.asarray(receivers, dtype=np.int64)
         if receivers.size == 0:
             return 0
+        if receivers.size == 1:  # the uplink: one receiver, plain floats (most messages of a set-up)
+            rx = int(receivers[0])
+            ok1, delay = self.channel.transmit_one(sender, positions[sender], rx, positions[rx], now, len(frame))
+            self.stats.offered[rx] += 1
+            if not ok1:
+                return 0
+            self.stats.delivered[rx] += 1
+            heapq.heappush(self._queue, (now + delay, next(self._counter), receivers, sender, frame))
+            self._in_flight += 1
+            return 1
         out = self.channel.transmit(sender, positions[sender], receivers, positions[receivers], now, len(frame))
         self.stats.offered[receivers] += 1
         ok = receivers[out.delivered]
         self.stats.delivered[ok] += 1
-        for rx, delay in zip(ok.tolist(), out.delay_s[out.delivered].tolist()):
-            heapq.heappush(self._queue, (now + delay, next(self._counter), rx, sender, frame))
+        if ok.size == 0:
+            return 0
+        # one queue entry per distinct delivery time, holding every receiver due then (a
+        # broadcast to 999 followers is one entry, not 999 heap operations)
+        delays = out.delay_s[out.delivered]
+        if ok.size == 1 or np.all(delays == delays[0]):
+            heapq.heappush(self._queue, (now + float(delays[0]), next(self._counter), ok, sender, frame))
+        else:
+            for d in np.unique(delays).tolist():
+                heapq.heappush(self._queue, (now + d, next(self._counter), ok[delays == d], sender, frame))
+        self._in_flight += int(ok.size)
         return int(ok.size)
 
-    def deliver_due(self, now: float) -> list[tuple[int, int, bytes]]:
-        """Pop every message whose delivery time is ≤ ``now``: (receiver, sender, frame)."""
+    def deliver_due_grouped(self, now: float) -> list[tuple[NDArray[np.int64], int, bytes]]:
+        """Pop every message whose delivery time is ≤ ``now``, grouped: (receivers (k,), sender,
+        frame), in delivery-time order, receivers ascending within a group."""
         out = []
         q = self._queue
         while q and q[0][0] <= now:
             _, _, rx, tx, frame = heapq.heappop(q)
+            self._in_flight -= int(rx.size)
             out.append((rx, tx, frame))
         return out
+
+    def deliver_due(self, now: float) -> list[tuple[int, int, bytes]]:
+        """Pop every message whose delivery time is ≤ ``now``: (receiver, sender, frame)."""
+        return [(rx, tx, frame) for group, tx, frame in self.deliver_due_grouped(now) for rx in group.tolist()]
 
     def next_delivery_time(self) -> float:
         """Delivery time (s) of the next message in flight, inf if none."""
@@ -77,4 +103,5 @@ class RadioMedium:
 
     @property
     def in_flight(self) -> int:
-        return len(self._queue)
+        """Messages (one per receiver) sent and not yet delivered."""
+        return self._in_flight

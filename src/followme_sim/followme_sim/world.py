@@ -285,7 +285,12 @@ class World:
         return self.radio.send(sender, frame, self._positions, self.time, receivers)
 
     def deliveries(self) -> list[tuple[int, int, bytes]]:
+        """(receiver, sender, frame) of every message due now."""
         return self.radio.deliver_due(self.time)
+
+    def deliveries_grouped(self) -> list[tuple[NDArray[np.int64], int, bytes]]:
+        """(receivers, sender, frame) of every transmission due now (see RadioMedium)."""
+        return self.radio.deliver_due_grouped(self.time)
 
     # --- state -----------------------------------------------------------------------------
     def heading(self) -> NDArray[np.float64]:

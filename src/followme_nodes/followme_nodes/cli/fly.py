@@ -73,6 +73,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--params-file", help="ros2 param YAML applied to the nodes")
     g.add_argument("--vehicles", choices=("sim", "mavlink"), default="sim", help="simulated or MAVLink vehicles")
     g.add_argument("--connect", action="append", default=[], help="MAVLink URL per vehicle (first = master)")
+    g.add_argument("--vehicle-blocks", type=int, default=None, metavar="K",
+                   help="ROS engine, in-process: put each K followers (their vehicle interfaces and one "
+                        "slave_group node) in their own Context on DDS domain ROS_DOMAIN_ID+1+block; "
+                        "0 = everything on one domain (default: 50 above 200 UAVs, else 0)")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -90,6 +94,8 @@ def run(args: argparse.Namespace) -> int:
     bag = pathlib.Path(args.bag)
     if bag.parent and not bag.parent.exists():
         raise UserError(f"the bag's folder {bag.parent} does not exist")
+    if args.vehicle_blocks is not None and args.vehicle_blocks < 0:
+        raise UserError(f"--vehicle-blocks must be 0 or more followers, got {args.vehicle_blocks}")
     if args.engine == "batch":
         from followme_sim.batch import run_batch
 
@@ -98,7 +104,8 @@ def run(args: argparse.Namespace) -> int:
         from ..launch import run_ros
 
         result = run_ros(mission, bag, processes=args.processes, rtf=args.rtf, progress=not args.no_progress,
-                         params_file=args.params_file, vehicles=args.vehicles, connect=args.connect)
+                         params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
+                         block_size=args.vehicle_blocks)
     print(json.dumps(result.summary(), indent=2) if args.json else result.table(), file=sys.stdout)
     print(f"bag: {bag.resolve()}")
     return 0 if result.ok else 1
