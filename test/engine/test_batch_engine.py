@@ -109,3 +109,15 @@ def test_record_rate_defaults_to_a_swarm_budget_and_can_be_set():
     assert m.record_rate_hz == 10.0 and Mission.from_dict(m.to_dict()).record_rate_hz == 10.0
     with pytest.raises(MissionError, match="record_rate_hz"):
         Mission(record_rate_hz=0.0)
+
+
+def test_fly_refuses_bad_record_rate_and_vehicle_blocks(tmp_path, capsys):
+    from followme_nodes.cli import main
+
+    assert main(["fly", "--engine", "batch", "--record-rate", "0", "--bag", str(tmp_path / "a.mcap")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "record_rate_hz must be a positive number" in err[0]
+    assert main(["fly", "--vehicle-blocks", "-3", "--bag", str(tmp_path / "b.mcap")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--vehicle-blocks must be 0 or more" in err[0]
+    assert not (tmp_path / "a.mcap").exists() and not (tmp_path / "b.mcap").exists()
