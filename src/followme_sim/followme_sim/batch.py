@@ -148,11 +148,12 @@ class BatchEngine:
         res = receive_coordinates([self.machines[rx] for rx in slaves], msg, now)
         if res.following:
             ids = [slaves[k] for k in res.following]
-            self.world.goto_many(np.asarray(ids), res.setpoints)
+            idx = np.asarray(ids)
+            self.world.goto_many(idx, res.setpoints)
             if rec:
                 rec.setpoints(now, ids, res.setpoints)
-            for uav in ids:
-                self.deadline[uav] = self.machines[uav].next_deadline()
+            machines = self.machines
+            self.deadline[idx] = [machines[uav].next_deadline() for uav in ids]
         for k, actions in res.others.items():
             self._do(slaves[k], actions, now)
 

@@ -46,6 +46,45 @@ if _nb is not None:
                     m += 1
         return m
 
+    @_nb.njit(cache=True)
+    def _close_pairs_many(P, air, order, h, v, out_s, out_a, out_b):  # pragma: no cover - compiled
+        """Airborne pairs (a < b) closer than (h, v) in each snapshot s of P (S, n, 3), from a sweep
+        along x; fills out_s/out_a/out_b up to their length and returns the pair count.
+        ``order`` (n,) is the previous x order, re-sorted in place by insertion (positions move
+        little between checks)."""
+        S, n = P.shape[0], P.shape[1]
+        m = 0
+        for s in range(S):
+            for a in range(1, n):
+                k = order[a]
+                x = P[s, k, 0]
+                b = a - 1
+                while b >= 0 and P[s, order[b], 0] > x:
+                    order[b + 1] = order[b]
+                    b -= 1
+                order[b + 1] = k
+            for ii in range(n):
+                i = order[ii]
+                if not air[s, i]:
+                    continue
+                xi, yi, zi = P[s, i, 0], P[s, i, 1], P[s, i, 2]
+                for jj in range(ii + 1, n):
+                    k = order[jj]
+                    ex = P[s, k, 0] - xi
+                    if ex >= h:
+                        break
+                    if not air[s, k]:
+                        continue
+                    ey = P[s, k, 1] - yi
+                    ez = P[s, k, 2] - zi
+                    if ex * ex + ey * ey < h * h and -v < ez < v:
+                        if m < out_s.shape[0]:
+                            out_s[m] = s
+                            out_a[m] = min(i, k)
+                            out_b[m] = max(i, k)
+                        m += 1
+        return m
+
     def _sweep_pairs_kernel(p, h, v):
         order = np.argsort(p[:, 0], kind="stable")
         out_a = np.empty(4 * len(p), np.int64)
@@ -113,6 +152,7 @@ class CollisionMonitor:
     vertical_m: float = 20.0
     events: list[CollisionEvent] = field(default_factory=list)
     _active: set[tuple[int, int]] = field(default_factory=set)
+    _order: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))  # x order, kept between checks
 
     def __post_init__(self) -> None:
         if not (self.horizontal_m > 0 and self.vertical_m > 0):
@@ -147,6 +187,8 @@ class CollisionMonitor:
         n = p.shape[1]
         if n < 2:
             return []
+        if n > 64 and _nb is not None:
+            return self._check_many_swept(np.asarray(t, float), p, airborne)
         if n <= 64 and not self._active:
             a, b = _all_pairs(n)
             dh2 = (p[:, a, 0] - p[:, b, 0]) ** 2 + (p[:, a, 1] - p[:, b, 1]) ** 2
@@ -159,5 +201,45 @@ class CollisionMonitor:
         new: list[CollisionEvent] = []
         for s in range(p.shape[0]):
             new.extend(self.check(float(t[s]), p[s], None if airborne is None else airborne[s]))
+        return new
+
+    def _check_many_swept(self, t: NDArray[np.float64], p: NDArray[np.float64],
+                          airborne: NDArray[np.bool_] | None) -> list[CollisionEvent]:
+        """check_many for big swarms: one compiled sweep over every snapshot finds the close
+        pairs, then the onsets are booked as :meth:`check` books them (same filter, same order)."""
+        S, n = p.shape[0], p.shape[1]
+        if len(self._order) != n:
+            self._order = np.argsort(p[0, :, 0], kind="stable").astype(np.int64)
+        air = np.ones((S, n), bool) if airborne is None else np.ascontiguousarray(airborne, dtype=bool)
+        p = np.ascontiguousarray(p)
+        h, v = float(self.horizontal_m), float(self.vertical_m)
+        order0 = self._order.copy()
+        cap = 4 * n
+        while True:
+            out_s, out_a, out_b = np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap, np.int64)
+            m = _close_pairs_many(p, air, self._order, h, v, out_s, out_a, out_b)
+            if m <= cap:
+                break
+            cap, self._order = m, order0.copy()  # rare: more close pairs than room, sweep again
+        ss, aa, bb = out_s[:m], out_a[:m], out_b[:m]
+        dh = np.hypot(p[ss, aa, 0] - p[ss, bb, 0], p[ss, aa, 1] - p[ss, bb, 1])
+        dv = np.abs(p[ss, aa, 2] - p[ss, bb, 2])
+        keep = (dh < h) & (dv < v)
+        ss, aa, bb, dh, dv = ss[keep], aa[keep], bb[keep], dh[keep], dv[keep]
+        srt = np.lexsort((bb, aa, ss))
+        ss, aa, bb, dh, dv = ss[srt], aa[srt], bb[srt], dh[srt], dv[srt]
+        cuts = np.searchsorted(ss, np.arange(S + 1))
+        new: list[CollisionEvent] = []
+        for s in range(S):
+            lo, hi = int(cuts[s]), int(cuts[s + 1])
+            if lo == hi:
+                self._active = set()
+                continue
+            pairs = list(zip(aa[lo:hi].tolist(), bb[lo:hi].tolist()))
+            for j, pair in enumerate(pairs):
+                if pair not in self._active:
+                    new.append(CollisionEvent(float(t[s]), pair[0], pair[1], float(dh[lo + j]), float(dv[lo + j])))
+            self._active = set(pairs)
+        self.events.extend(new)
         return new
 

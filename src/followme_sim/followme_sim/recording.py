@@ -119,6 +119,9 @@ class FlightRecorder:
                 w.add_topic(topics.uav_topic(i, topics.SETPOINT), topics.TYPES[topics.SETPOINT], q["SETPOINT_QOS"])
         w.add_topic(topics.CLOCK, topics.TYPES[topics.CLOCK], q["CLOCK_QOS"])
         w.add_topic(topics.ORIGIN, topics.TYPES[topics.ORIGIN], q["ORIGIN_QOS"])
+        # channel ids per UAV, so a fan-out to 999 receivers is one array index, not 999 lookups
+        self._proto_cid = {d: np.array([w.channel_id(tp) for tp in names]) for d, names in self._proto.items()}
+        self._sp_cid = np.array([w.channel_id(tp) if i else 0 for i, tp in enumerate(self._sp_topics)])
 
     # --- continuous state ------------------------------------------------------------------
     def next_sample_time(self) -> float:
@@ -206,7 +209,7 @@ class FlightRecorder:
             self.writer.write_raw(names[uavs[0]], _ns(t), cdr)
             return
         rows = np.broadcast_to(np.frombuffer(cdr, np.uint8), (len(uavs), len(cdr)))
-        self.writer.write_fanout([names[i] for i in uavs], _ns(t), rows)
+        self.writer.write_fanout(self._proto_cid[direction][uavs], _ns(t), rows)
 
     def setpoints(self, t: float, uavs: list[int], batch: SetpointBatch) -> None:
         """The setpoints of ``uavs`` at ``t`` (one row of ``batch`` each), as :meth:`setpoint`."""
@@ -214,7 +217,7 @@ class FlightRecorder:
         q = np.zeros((len(uavs), 4))
         q[:, 2], q[:, 3] = np.sin(yaw / 2), np.cos(yaw / 2)
         rows = encode_setpoint_batch(_ns(t), "map", batch.position, q, batch.velocity)
-        self.writer.write_fanout([self._sp_topics[i] for i in uavs], _ns(t), rows)
+        self.writer.write_fanout(self._sp_cid[uavs], _ns(t), rows)
 
     def setpoint(self, t: float, uav: int, sp: Setpoint) -> None:
         self.writer.write_raw(self._sp_topics[uav], _ns(t), setpoint_cdr(t, sp))

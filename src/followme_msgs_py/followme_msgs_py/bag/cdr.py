@@ -213,18 +213,28 @@ def same_length_groups(names: Sequence[str]) -> list[list[int]]:
     return list(groups.values())
 
 
+def odometry_size(frame_id: str, child_frame_id: str) -> int:
+    """Bytes of one Odometry CDR with these frame ids."""
+    return odometry_layout(frame_id, child_frame_id)[2]
+
+
 def encode_odometry_group(stamp_ns: np.ndarray, frame_id: str, child_frame_ids: Sequence[str], position: np.ndarray,
                           orientation_xyzw: np.ndarray | None = None, linear: np.ndarray | None = None,
-                          angular: np.ndarray | None = None) -> np.ndarray:
+                          angular: np.ndarray | None = None, out: np.ndarray | None = None) -> np.ndarray:
     """:func:`encode_odometry_batch` for V vehicles at once: (V, N, size) uint8.  The child frame
-    ids must all have the same length (same layout); arrays are (V, N, 3) / (V, N, 4)."""
+    ids must all have the same length (same layout); arrays are (V, N, 3) / (V, N, 4).  ``out``:
+    a (V, N, size) uint8 array or view to encode into (e.g. the message slots of a chunk block,
+    saving a copy of the whole batch)."""
     stamp_ns = np.asarray(stamp_ns, dtype=np.int64)
     n, v = stamp_ns.shape[0], len(child_frame_ids)
     layouts = [odometry_layout(frame_id, c) for c in child_frame_ids]
     _, doff, size = layouts[0]
     if any(lay[1:] != (doff, size) for lay in layouts):
         raise BagError("encode_odometry_group needs child frame ids of one length")
-    out = np.empty((v, n, size), dtype=np.uint8)
+    if out is None:
+        out = np.empty((v, n, size), dtype=np.uint8)
+    elif out.shape != (v, n, size) or out.dtype != np.uint8:
+        raise BagError(f"out must be ({v}, {n}, {size}) uint8, got {out.shape} {out.dtype}")
     out[:, :, :4] = np.frombuffer(ENCAPSULATION, dtype=np.uint8)
     prefixes = np.frombuffer(b"".join(lay[0] for lay in layouts), dtype=np.uint8).reshape(v, doff - 4)
     out[:, :, 4:doff] = prefixes[:, None, :]

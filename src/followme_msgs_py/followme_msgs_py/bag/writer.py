@@ -33,7 +33,7 @@ import yaml
 import zstandard
 
 from . import _records as R
-from .cdr import encode_odometry_group, heading_to_quaternion, same_length_groups
+from .cdr import encode_odometry_group, heading_to_quaternion, odometry_size, same_length_groups
 from .errors import BagError
 from .qos_yaml import SafeDumper, SafeLoader, default_qos_yaml, dump_qos, parse_qos_yaml, qos_dict_from_profile
 from .schemas import get_message, message_definition, msgtype_of, normalize_type, type_hash
@@ -335,11 +335,14 @@ class BagWriter:
             if ch.msgtype != "nav_msgs/msg/Odometry":
                 raise BagError(f"topic {ch.topic} has type {ch.msgtype}, not nav_msgs/msg/Odometry")
         written = 0
+        h = _MSG_DTYPE.itemsize
         for g in same_length_groups(cfs):  # one vectorised encode per child-frame-id length
-            rows = encode_odometry_group(stamp, frame_id, [cfs[i] for i in g], pos[g],
-                                         None if quat is None else quat[g], None if vel is None else vel[g],
-                                         None if ang is None else ang[g])
-            written += self._write_rows([chans[i] for i in g], t, rows)
+            # encoded straight into the block's message slots: (time, vehicle, header + CDR)
+            framed = np.empty((n, len(g), h + odometry_size(frame_id, cfs[g[0]])), dtype=np.uint8)
+            encode_odometry_group(stamp, frame_id, [cfs[i] for i in g], pos[g], None if quat is None else quat[g],
+                                  None if vel is None else vel[g], None if ang is None else ang[g],
+                                  out=framed[:, :, h:].transpose(1, 0, 2))
+            written += self._write_rows([chans[i] for i in g], t, None, framed=framed)
         return written
 
     def write_batch(self, topics: Sequence[str], log_time_ns: np.ndarray, rows: Sequence[np.ndarray] | np.ndarray) -> int:
@@ -365,10 +368,18 @@ class BagWriter:
             chans.append(ch)
         return self._write_rows(chans, t, rows if isinstance(rows, np.ndarray) else list(rows))
 
-    def write_fanout(self, topics: Sequence[str], log_time_ns: int, rows: np.ndarray) -> int:
+    def channel_id(self, topic: str) -> int:
+        """The channel id of a registered topic (for :meth:`write_fanout` with ids)."""
+        ch = self._channels.get(topic)
+        if ch is None:
+            raise BagError(f"unknown topic {topic}: call add_topic() first")
+        return ch.cid
+
+    def write_fanout(self, topics: Sequence[str] | np.ndarray, log_time_ns: int, rows: np.ndarray) -> int:
         """One message on each of k registered topics at the same time: ``rows`` (k, S) uint8,
         row j the CDR for ``topics[j]`` (a broadcast received by k UAVs, k setpoints of one
-        instant).  Returns k."""
+        instant).  ``topics`` may also be an int array of channel ids (:meth:`channel_id`), which
+        skips the k name lookups.  Returns k."""
         k = len(topics)
         rows = np.asarray(rows)
         if rows.dtype != np.uint8 or rows.ndim != 2 or rows.shape[0] != k:
@@ -378,13 +389,12 @@ class BagWriter:
             raise BagError(f"negative log time {t} ns")
         if k == 0:
             return 0
-        chans = []
-        for tp in topics:
-            ch = self._channels.get(tp)
-            if ch is None:
-                raise BagError(f"unknown topic {tp}: call add_topic() first")
-            chans.append(ch)
-        cids = np.array([ch.cid for ch in chans], dtype=np.int64)
+        if isinstance(topics, np.ndarray):
+            cids = topics.astype(np.int64)
+            if cids.min() < 1 or cids.max() > len(self._channels):
+                raise BagError(f"channel ids must be 1..{len(self._channels)}")
+        else:
+            cids = np.array([self.channel_id(tp) for tp in topics], dtype=np.int64)
         hdr = np.empty(k, dtype=_MSG_DTYPE)
         hdr["op"] = 5
         hdr["len"] = 22 + rows.shape[1]
@@ -418,14 +428,22 @@ class BagWriter:
             self._run_deferred()
         return k
 
-    def _write_rows(self, chans: list[_Channel], t: np.ndarray, rows: list[np.ndarray] | np.ndarray) -> int:
-        """``rows``: V arrays (N, S_v), or one (V, N, S) array (one layout: fully vectorised)."""
+    def _write_rows(self, chans: list[_Channel], t: np.ndarray, rows: list[np.ndarray] | np.ndarray | None,
+                    framed: np.ndarray | None = None) -> int:
+        """``rows``: V arrays (N, S_v), or one (V, N, S) array (one layout: fully vectorised); or
+        ``framed`` (N, V, header + S) with the CDR already in place after each header slot."""
         n, v = t.shape[0], len(chans)
+        if framed is not None:
+            rows = framed
         # One (N, W) block: row i = time step i, the V message records side by side.  Headers
         # for every channel come from one structured array; the per-channel work left is two
         # slice copies and one index append, so a 1000-UAV block costs a few ms.
-        sizes = (np.full(v, rows.shape[2], np.int64) if isinstance(rows, np.ndarray)
-                 else np.array([r.shape[1] for r in rows], dtype=np.int64))
+        if framed is not None:
+            sizes = np.full(v, framed.shape[2] - _MSG_DTYPE.itemsize, np.int64)
+        elif isinstance(rows, np.ndarray):
+            sizes = np.full(v, rows.shape[2], np.int64)
+        else:
+            sizes = np.array([r.shape[1] for r in rows], dtype=np.int64)
         widths = _MSG_DTYPE.itemsize + sizes
         col = np.concatenate([[0], np.cumsum(widths)])
         width = int(col[-1])
@@ -440,7 +458,10 @@ class BagWriter:
         hdr["pub"] = t[:, None]
         hb = hdr.view(np.uint8).reshape(n, v, _MSG_DTYPE.itemsize)
         h = _MSG_DTYPE.itemsize
-        if isinstance(rows, np.ndarray):
+        if framed is not None:
+            framed[:, :, :h] = hb
+            block = framed.reshape(n, width)
+        elif isinstance(rows, np.ndarray):
             block = np.concatenate([hb, rows.transpose(1, 0, 2)], axis=2).reshape(n, width)
         else:
             block = np.empty((n, width), dtype=np.uint8)
