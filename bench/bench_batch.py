@@ -1,7 +1,8 @@
 """Batch-engine benchmark: real-time factor of the whole 684 s pilot trace at N = 9, 100 and 1000,
 peak RSS, bag write throughput, and a cProfile of what limits it.
 
-Each figure is measured in a fresh subprocess (so peak RSS is that flight's own), with the mission
+Each figure is the fastest of ``--repeat`` (3) flights, each in a fresh subprocess (so peak RSS is
+that flight's own; every run's RTF is kept in ``rtf_engine_all``), with the mission
 defaults (matrix, 75 m, 1 s, paper law, wifi_5ghz, arducopter-4.7, dt 0.02 s) except ``uavs``
 (and 20 m above 200 UAVs, see :func:`bench_mission`):
 once writing a bag and once without one (``bag=None``); the difference is what recording costs, so
@@ -85,7 +86,18 @@ def one(n: int, bag: str | None, duration: float | None, record_rate: float | No
     return out
 
 
-def measure(n: int, with_bag: bool, duration: float | None, record_rate: float | None = None) -> dict:
+def measure(n: int, with_bag: bool, duration: float | None, record_rate: float | None = None,
+            repeat: int = 3) -> dict:
+    """The fastest of ``repeat`` fresh-process flights (wall time on a shared VM varies by ±10 %
+    between identical back-to-back runs; the fastest is the least disturbed), with every run's
+    real-time factor kept beside it."""
+    runs = [_measure_once(n, with_bag, duration, record_rate) for _ in range(max(1, repeat))]
+    best = max(runs, key=lambda r: r["rtf_engine"])
+    best = dict(best, rtf_engine_all=[round(r["rtf_engine"], 1) for r in runs], repeats=len(runs))
+    return best
+
+
+def _measure_once(n: int, with_bag: bool, duration: float | None, record_rate: float | None) -> dict:
     cmd = [sys.executable, "-m", "bench.bench_batch", "--one", str(n)]
     if duration:
         cmd += ["--duration", str(duration)]
@@ -142,6 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bag", help=argparse.SUPPRESS)
     ap.add_argument("--record-rate", type=float, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--out", default=RESULTS)
+    ap.add_argument("--repeat", type=int, default=3, help="flights per figure; the fastest is reported (default 3)")
     a = ap.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     if a.one is not None:
@@ -167,8 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     if not a.profile_only:
         for spec in [x for x in a.sizes.split(",") if x]:
             n, rate = parse_size(spec)
-            with_bag = measure(n, True, a.duration, rate)
-            without = measure(n, False, a.duration, rate)
+            with_bag = measure(n, True, a.duration, rate, a.repeat)
+            without = measure(n, False, a.duration, rate, a.repeat)
             extra = with_bag["engine_wall_s"] - without["engine_wall_s"]
             entry = {"n": n, "record_rate_hz": with_bag.get("record_rate_hz"), "with_bag": with_bag, "without_bag": without,
                      "rtf": round(with_bag["rtf_engine"], 1), "rtf_no_bag": round(without["rtf_engine"], 1),

@@ -108,7 +108,9 @@ def _batch_section(doc: dict) -> list[str]:
         wb = r.get("with_bag", {})
         p = prev.get((r["n"], r.get("record_rate_hz")))
         before = f"{_fmt(p.get('rtf'))} / {_fmt(p.get('rtf_no_bag'))}" if p else "-"
-        out.append(f"| {r['n']} | {_fmt(r.get('record_rate_hz') or 10.0)} | {_fmt(r['rtf'])} | {_fmt(r['rtf_no_bag'])} | "
+        runs_b = wb.get("rtf_engine_all")
+        rtf_b = _fmt(r['rtf']) + (f" (runs {', '.join(map(str, runs_b))})" if runs_b else "")
+        out.append(f"| {r['n']} | {_fmt(r.get('record_rate_hz') or 10.0)} | {rtf_b} | {_fmt(r['rtf_no_bag'])} | "
                    f"{_fmt(r.get('goal_rtf') or '-')} | "
                    f"{'-' if r.get('goal_met') is None else ('yes' if r['goal_met'] else '**no**')} | {before} | "
                    f"{_fmt(r['peak_rss_mb'])} | {_fmt(r['bag_mb'])} | {_fmt(r['bag_write_cost_s'])} | "
