@@ -192,13 +192,16 @@ class BagReader:
             raise BagError(f"{self.path} has no topic(s) {unknown}; it has {sorted(self.topics)}")
         return wanted
 
-    def raw_messages(self, topics: str | Iterable[str] | None = None) -> Iterator[tuple[str, int, bytes]]:
-        """(topic, log_time_ns, cdr_bytes) in log-time order. ``topics``: regex string or list."""
+    def raw_messages(self, topics: str | Iterable[str] | None = None,
+                     ordered: bool = True) -> Iterator[tuple[str, int, bytes]]:
+        """(topic, log_time_ns, cdr_bytes) in log-time order. ``topics``: regex string or list.
+        ``ordered=False``: in file order instead (no merge of the chunks; much faster for a
+        reader that sorts what it keeps)."""
         sel = self._select(topics)
         if sel is not None and not sel:
             return
         try:
-            for _, ch, msg in self._reader.iter_messages(topics=sel, log_time_order=True):
+            for _, ch, msg in self._reader.iter_messages(topics=sel, log_time_order=ordered):
                 yield ch.topic, msg.log_time, msg.data
         except BagError:
             raise

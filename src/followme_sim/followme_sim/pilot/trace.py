@@ -80,7 +80,7 @@ def _load_mcap(path: Path) -> PilotTrace:
             if missing:
                 raise TraceError(f"{path} is not a pilot trace bag: no {missing}")
             rc_t, rc_pwm, fix, scal = [], [], [], {t: ([], []) for t in need[2:]}
-            for topic, t, data in r.raw_messages(need):
+            for topic, t, data in r.raw_messages(need, ordered=False):  # sorted per topic below
                 body = data[4:]
                 if topic == "/pilot/rc":
                     p = _header_len(body)
@@ -103,11 +103,17 @@ def _load_mcap(path: Path) -> PilotTrace:
         raise TraceError(str(exc)) from None
     except struct.error as exc:
         raise TraceError(f"{path}: malformed pilot message: {exc}") from None
+    fix.sort(key=lambda f: f[0])
     fa = np.array(fix, dtype=np.float64).reshape(-1, 4)
     gps_t_ns = np.array([f[0] for f in fix], dtype=np.int64)
+    rc_order = np.argsort(np.array(rc_t, dtype=np.int64), kind="stable")
+    rc_t = [rc_t[i] for i in rc_order]
+    rc_pwm = [rc_pwm[i] for i in rc_order]
 
     def aligned(topic: str) -> np.ndarray:
         ts, vs = np.array(scal[topic][0], dtype=np.int64), np.array(scal[topic][1])
+        order = np.argsort(ts, kind="stable")
+        ts, vs = ts[order], vs[order]
         if not np.array_equal(ts, gps_t_ns):
             raise TraceError(f"{path}: {topic} samples do not line up with /pilot/fix")
         return vs
