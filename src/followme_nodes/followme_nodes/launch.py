@@ -186,6 +186,23 @@ def stop_children(children: list, log_dir: Any) -> list[str]:
     return [f"{len(failed)} node process(es) failed; logs in {log_dir}"] if failed else []
 
 
+def spin_to_end(executor: Any, done: Any, state: dict, wall_timeout_s: float | None, notes: list[str]) -> None:
+    """Spin until the monitor settles ``done`` (its reason in ``state["reason"]``) or the wall
+    timeout; an end other than every slave landed goes into ``notes``."""
+    executor.spin_until_future_complete(done, timeout_sec=None if wall_timeout_s is None else wall_timeout_s + 30)
+    if not done.done():
+        state["reason"] = "executor stopped without reaching the end"
+    if state["reason"] != "all slaves landed":
+        notes.append(f"ended early: {state['reason']}")
+
+
+def monitor_outcome(monitor: Any) -> tuple[dict[int, str], dict[int, dict[str, int]]]:
+    """The final state of every UAV and the slaves' counters, as the monitor last saw them."""
+    final_states = dict(sorted(monitor.states.items()))
+    counters = {i: {k: v for k, v in c.items() if k != "state"} for i, c in monitor.counters.items() if i != 0}
+    return final_states, counters
+
+
 def destroy_nodes(nodes: list) -> None:
     """Destroy in-process nodes; a node already torn down by its context is no error."""
     for nd in nodes:
@@ -424,11 +441,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                 done.set_result(reason)
 
         mon_node.create_timer(0.1, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        executor.spin_until_future_complete(done, timeout_sec=None if wall_timeout_s is None else wall_timeout_s + 30)
-        if not done.done():
-            state["reason"] = "executor stopped without reaching the end"
-        if state["reason"] != "all slaves landed":
-            notes.append(f"ended early: {state['reason']}")
+        spin_to_end(executor, done, state, wall_timeout_s, notes)
         # let the last fm_state / counters arrive: one more spin, ended by check() (a spin_once loop
         # here re-collected every node's entities on each call: minutes with 1000 nodes)
         if done.done():
@@ -436,8 +449,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         monitor.poll()
         sim_time = sim.world.time
         collisions = list(sim.collisions)
-        final_states = dict(sorted(monitor.states.items()))
-        counters = {i: {k: v for k, v in c.items() if k != "state"} for i, c in monitor.counters.items() if i != 0}
+        final_states, counters = monitor_outcome(monitor)
     finally:
         if bar is not None:
             bar.close()

@@ -215,8 +215,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 rtf: float = 0.0, progress: bool = True, params_file: str | None = None,
                 wall_timeout_s: float | None = None, clock_period: float = 0.1, probe: Any = None) -> FlightResult:
     """Fly ``mission`` with MAVLink vehicles (see the module doc), record ``bag``, return the result."""
-    from .launch import (_Monitor, _spawn, bag_topics, destroy_nodes, errors_from_bag, master_params, slave_params,
-                         stop_children)
+    from .launch import (_Monitor, _spawn, bag_topics, destroy_nodes, errors_from_bag, master_params, monitor_outcome,
+                         slave_params, spin_to_end, stop_children)
     from .mavlink.connection import ConnectionError_, parse_url
 
     n = mission.uavs
@@ -420,18 +420,13 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 done.set_result(reason)
 
         mon_node.create_timer(0.1, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        executor.spin_until_future_complete(done, timeout_sec=None if wall_timeout_s is None else wall_timeout_s + 30)
-        if not done.done():
-            state["reason"] = "executor stopped without reaching the end"
-        if state["reason"] != "all slaves landed":
-            notes.append(f"ended early: {state['reason']}")
+        spin_to_end(executor, done, state, wall_timeout_s, notes)
         t_end = time.monotonic() + (1.0 if processes else 0.2)
         while time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.05)
         sim_time = now_sim()
         collisions = list(sim.collisions) if sim is not None else []
-        final_states = dict(sorted(monitor.states.items()))
-        counters = {i: {k: v for k, v in c.items() if k != "state"} for i, c in monitor.counters.items() if i != 0}
+        final_states, counters = monitor_outcome(monitor)
         vehicle_status = {k: dict(b.last_status or {}) for k, b in enumerate(bridges)}
         bridge_stats = {k: dict(b.core.stats) for k, b in enumerate(bridges)}
         if remote is not None:
