@@ -188,6 +188,28 @@ def test_vehicle_io_round_trips():
         assert back2.yaw == pytest.approx(sp.yaw)
 
 
+def test_odometry_events_ready_once_and_bad_messages_logged():
+    from followme_core.protocol import VehicleReady, VehicleState
+    from followme_nodes import vehicle_io as vio
+
+    class Log:
+        def __init__(self):
+            self.lines = []
+
+        def warning(self, text):
+            self.lines.append(text)
+
+    log = Log()
+    (data,) = vio.odometry_cdr_batch(3.0, [4], np.array([[1.0, 2.0, 3.0]]), np.zeros((1, 3)), np.array([0.5]),
+                                      np.zeros(1))
+    first = vio.odometry_events(data, 7.0, False, vio.VehicleStatus(armed=True, landed=False), log)
+    assert [type(e) for e in first] == [VehicleReady, VehicleState]
+    assert first[1].now == 7.0 and first[1].armed and not first[1].landed and np.allclose(first[1].position, [1, 2, 3])
+    assert [type(e) for e in vio.odometry_events(data, 8.0, True, None, log)] == [VehicleState]
+    assert vio.odometry_events(data[:20], 9.0, True, None, log) == [] and len(log.lines) == 1
+    assert log.lines[0].startswith("bad odometry")
+
+
 def test_params_file_and_mavlink_refusal(tmp_path):
     from followme_nodes.cli import UserError
     from followme_nodes.executors import load_params_file, params_for

@@ -25,13 +25,13 @@ from rclpy.node import Node
 from std_msgs.msg import Empty, String
 
 from followme_core.protocol import (Log, MasterConfig, MasterMachine, MissingSlaves, OperatorLand, OperatorProceed,
-                                    OperatorSetup, OperatorStart, Received, Send, StateChanged, Tick, VehicleReady)
+                                    OperatorSetup, OperatorStart, Received, Send, StateChanged, Tick)
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
 from followme_msgs_py.codec import DecodeError, decode, encode
 
 from .executors import carrier_payload, declare, log_text, node_main
-from .vehicle_io import VehicleStatus, parse_odometry_cdr, vehicle_state
+from .vehicle_io import VehicleStatus, odometry_events
 
 
 class MasterNode(Node):
@@ -123,16 +123,9 @@ class MasterNode(Node):
 
     # --- callbacks ----------------------------------------------------------------------------
     def _on_odom(self, data: bytes) -> None:
-        try:
-            odom = parse_odometry_cdr(data)
-        except (ValueError, IndexError) as exc:
-            self.get_logger().warning(f"bad odometry: {exc}")
-            return
-        now = self._now()
-        if not self._ready_sent:
+        for event in odometry_events(data, self._now(), self._ready_sent, self._status, self.get_logger()):
             self._ready_sent = True
-            self._handle(VehicleReady(now=now))
-        self._handle(vehicle_state(now, odom, self._status))
+            self._handle(event)
 
     def _on_status(self, msg: String) -> None:
         try:

@@ -26,13 +26,13 @@ from std_msgs.msg import Bool, Empty, Float64, String
 
 from followme_core.control import make_control_law
 from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send, SlaveConfig,
-                                    SlaveMachine, StateChanged, TakeOffTo, Tick, VehicleFault, VehicleReady)
+                                    SlaveMachine, StateChanged, TakeOffTo, Tick, VehicleFault)
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
 from followme_msgs_py.codec import DecodeError, decode, encode
 
 from .executors import carrier_payload, declare, log_text, node_main
-from .vehicle_io import VehicleStatus, parse_odometry_cdr, setpoint_cdr, vehicle_state
+from .vehicle_io import VehicleStatus, odometry_events, setpoint_cdr
 
 
 def declare_slave_parameters(node) -> dict[str, Any]:
@@ -198,16 +198,9 @@ class SlaveUnit:
     def _on_odom(self, data: bytes) -> None:
         if self._ready_sent and not self.machine.needs_vehicle_state:
             return  # a VehicleState would change nothing in this state: skip decoding it
-        try:
-            odom = parse_odometry_cdr(data)
-        except (ValueError, IndexError) as exc:
-            self._logger.warning(f"bad odometry: {exc}")
-            return
-        now = self._now()
-        if not self._ready_sent:
+        for event in odometry_events(data, self._now(), self._ready_sent, self._status, self._logger):
             self._ready_sent = True
-            self._handle(VehicleReady(now=now))
-        self._handle(vehicle_state(now, odom, self._status))
+            self._handle(event)
 
     def _on_status(self, msg: String) -> None:
         try:

@@ -20,12 +20,13 @@ import json
 import math
 import struct
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from followme_core.control import Setpoint
 from followme_core.headings import compass_to_enu_yaw, enu_yaw_to_compass
-from followme_core.protocol import VehicleState
+from followme_core.protocol import Event, VehicleReady, VehicleState
 from followme_msgs_py.bag.cdr import encode_odometry_batch, encode_setpoint
 
 MAP_FRAME = "map"
@@ -163,6 +164,20 @@ def vehicle_state(now: float, odom: Odom, status: "VehicleStatus | None") -> Veh
     armed = False if status is None else status.armed
     return VehicleState(now=now, position=odom.position, velocity=odom.velocity, heading=odom.heading,
                         yaw_rate=odom.yaw_rate, landed=landed, armed=armed)
+
+
+def odometry_events(data: bytes, now: float, ready_sent: bool, status: "VehicleStatus | None",
+                    logger: Any) -> list[Event]:
+    """The protocol events of one odometry message (raw CDR): VehicleReady before the first
+    VehicleState, then the VehicleState.  A malformed message is logged and gives none."""
+    try:
+        odom = parse_odometry_cdr(data)
+    except (ValueError, IndexError) as exc:
+        logger.warning(f"bad odometry: {exc}")
+        return []
+    events: list[Event] = [] if ready_sent else [VehicleReady(now=now)]
+    events.append(vehicle_state(now, odom, status))
+    return events
 
 
 # --- vehicle status ------------------------------------------------------------------------------
