@@ -172,7 +172,7 @@ def odometry_events(data: bytes, now: float, ready_sent: bool, status: "VehicleS
     VehicleState, then the VehicleState.  A malformed message is logged and gives none."""
     try:
         odom = parse_odometry_cdr(data)
-    except (ValueError, IndexError) as exc:
+    except (ValueError, IndexError, struct.error) as exc:  # truncated CDR raises struct.error
         logger.warning(f"bad odometry: {exc}")
         return []
     events: list[Event] = [] if ready_sent else [VehicleReady(now=now)]
