@@ -118,7 +118,15 @@ class Odom:
 
 
 def parse_odometry_cdr(data: bytes) -> Odom:
-    """Decode the fields of a serialized nav_msgs/msg/Odometry (little-endian CDR) that the protocol uses."""
+    """Decode the fields of a serialized nav_msgs/msg/Odometry (little-endian CDR) that the protocol
+    uses.  Raises ValueError for anything that is not one (wrong encoding, truncated)."""
+    try:
+        return _parse_odometry_cdr(data)
+    except struct.error as exc:
+        raise ValueError(f"truncated Odometry CDR: {exc}") from None
+
+
+def _parse_odometry_cdr(data: bytes) -> Odom:
     if len(data) < 16 or data[1] != 1:
         raise ValueError("not little-endian CDR Odometry")
     sec, nsec, l1 = struct.unpack_from("<iII", data, 4)
@@ -172,7 +180,7 @@ def odometry_events(data: bytes, now: float, ready_sent: bool, status: "VehicleS
     VehicleState, then the VehicleState.  A malformed message is logged and gives none."""
     try:
         odom = parse_odometry_cdr(data)
-    except (ValueError, IndexError, struct.error) as exc:  # truncated CDR raises struct.error
+    except (ValueError, IndexError) as exc:
         logger.warning(f"bad odometry: {exc}")
         return []
     events: list[Event] = [] if ready_sent else [VehicleReady(now=now)]

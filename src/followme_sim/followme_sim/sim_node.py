@@ -364,13 +364,11 @@ class SimNode(Node):
             self.get_logger().warning(f"uav{i}: unknown mode {msg.data!r}")
 
     def _on_odom(self, i: int, data: bytes) -> None:
-        import struct
-
         from followme_nodes.vehicle_io import parse_odometry_cdr
 
         try:
             odom = parse_odometry_cdr(data)
-        except (ValueError, IndexError, struct.error):  # malformed (e.g. truncated) CDR: ignored
+        except (ValueError, IndexError):  # malformed (e.g. truncated) CDR: ignored
             return
         self.world.model.pos[i] = odom.position
 
