@@ -244,3 +244,36 @@ def test_metadata_yaml_fast_path_equals_reference_dump(tmp_path):
         assert fast["topics_with_message_count"][1]["message_count"] == 1
     finally:
         w.close()
+
+
+def test_batch_writes_refuse_mismatched_or_repeated_topics(tmp_path):
+    w = BagWriter(str(tmp_path / "d.mcap"), autoflush=False)
+    try:
+        t = np.arange(3, dtype=np.int64)
+        for tp in ("/u1/odom", "/u2/odom", "/u3/odom"):
+            w.add_topic(tp, "nav_msgs/msg/Odometry")
+        w.add_topic("/b", "std_msgs/msg/String")
+        with pytest.raises(BagError, match="2 child frame ids for 3"):
+            w.write_odometry_batch(["/u1/odom", "/u2/odom", "/u3/odom"], t, np.zeros((3, 3, 3)), child_frame_ids=["a", "b"])
+        with pytest.raises(BagError, match="twice"):
+            w.write_odometry_batch(["/u1/odom", "/u1/odom"], t, np.zeros((2, 3, 3)))
+        with pytest.raises(BagError, match="twice"):
+            w.write_batch(["/b", "/b"], t, [np.zeros((3, 8), np.uint8)] * 2)
+        with pytest.raises(BagError, match="uint8"):
+            w.write_batch(["/b"], t, [b"\x00" * 8])
+        with pytest.raises(BagError, match="twice"):
+            w.write_fanout(["/b", "/b"], 5, np.zeros((2, 8), np.uint8))
+        with pytest.raises(BagError, match="integers"):
+            w.write_fanout(np.array([1.7]), 5, np.zeros((1, 8), np.uint8))
+        assert w.message_count == 0
+    finally:
+        w.close()
+
+
+def test_metadata_keeps_non_bmp_topic_names(tmp_path):
+    with BagWriter(str(tmp_path / "u.mcap")) as w:
+        w.add_topic("/uav1/😀", "std_msgs/msg/String")
+        w.write_raw("/uav1/😀", 1, b"\x00\x01\x00\x00\x02\x00\x00\x00a\x00")
+    with BagReader(str(tmp_path / "u.mcap")) as r:
+        names = [t["topic_metadata"]["name"] for t in r.rosbag2_metadata["topics_with_message_count"]]
+    assert names == ["/uav1/😀"]

@@ -121,3 +121,12 @@ def test_fly_refuses_bad_record_rate_and_vehicle_blocks(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--vehicle-blocks must be 0 or more" in err[0]
     assert not (tmp_path / "a.mcap").exists() and not (tmp_path / "b.mcap").exists()
+
+
+def test_default_record_rate_follows_the_swarm_size():
+    from followme_sim.mission import Mission
+
+    assert Mission(uavs=5).with_(uavs=1000).record_rate_hz == 1.0
+    assert Mission(uavs=5, record_rate_hz=10.0).with_(uavs=1000, record_rate_hz=10.0).record_rate_hz == 10.0
+    assert Mission(uavs=1000, record_rate_hz=4.0).with_(uavs=9).record_rate_hz == 4.0
+    assert Mission(uavs=500.0).record_rate_hz == 2.0

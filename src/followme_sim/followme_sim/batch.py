@@ -186,8 +186,8 @@ class BatchEngine:
                 # happen inside the world's advance, in compiled code.
                 now = w.time
                 t_next = min(float(self.deadline.min()), w.radio.next_delivery_time(), now + MAX_SEGMENT_S)
-                if self.master.needs_vehicle_state:
-                    t_next = min(t_next, now + MAX_ADVANCE_S)
+                if self.master.needs_vehicle_state or m.stop_on_collision:
+                    t_next = min(t_next, now + MAX_ADVANCE_S)  # (stop within 0.1 s of a first collision)
                 if telemetry_period:
                     t_next = min(t_next, next_telemetry)
                 if self._watch:

@@ -92,8 +92,6 @@ class Mission:
     extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.record_rate_hz is None and isinstance(self.uavs, int):
-            object.__setattr__(self, "record_rate_hz", auto_record_rate(self.uavs))
         try:
             FormationKind.parse(self.formation)
         except ValueError as exc:
@@ -102,6 +100,8 @@ class Mission:
             raise MissionError("--formation custom needs --custom-formation FILE (YAML or CSV offsets)")
         if int(self.uavs) != self.uavs or not 2 <= self.uavs <= 2001:
             raise MissionError(f"--uavs must be an integer from 2 to 2001 (master included), got {self.uavs}")
+        if self.record_rate_hz is None:
+            object.__setattr__(self, "record_rate_hz", auto_record_rate(int(self.uavs)))
         for name, lo in (("distance_m", 0.0), ("period_s", 0.0), ("dt_s", 0.0), ("record_rate_hz", 0.0),
                          ("altitude_m", 0.0), ("radio_range_m", 0.0), ("ground_spacing_m", 0.0)):
             v = getattr(self, name)
@@ -163,4 +163,9 @@ class Mission:
             raise MissionError(f"malformed mission record: {exc}") from None
 
     def with_(self, **changes: Any) -> "Mission":
+        """A copy with ``changes``.  A record rate that was the default for the old ``uavs``
+        follows a new ``uavs`` (it is the default again), unless ``record_rate_hz`` is given."""
+        if "uavs" in changes and "record_rate_hz" not in changes and \
+                self.record_rate_hz == auto_record_rate(int(self.uavs)):
+            changes["record_rate_hz"] = None
         return replace(self, **changes)

@@ -62,7 +62,7 @@ class RadioMedium:
             if not ok1:
                 return 0
             self.stats.delivered[rx] += 1
-            heapq.heappush(self._queue, (now + delay, next(self._counter), receivers, sender, frame))
+            heapq.heappush(self._queue, (now + delay, next(self._counter), np.array([rx]), sender, frame))
             self._in_flight += 1
             return 1
         out = self.channel.transmit(sender, positions[sender], receivers, positions[receivers], now, len(frame))
@@ -76,7 +76,7 @@ class RadioMedium:
         delays = out.delay_s[out.delivered]
         if ok.size == 1 or np.all(delays == delays[0]):
             heapq.heappush(self._queue, (now + float(delays[0]), next(self._counter), ok, sender, frame))
-        else:
+        else:  # per-receiver delays (no channel model has them yet): one entry per distinct delay
             for d in np.unique(delays).tolist():
                 heapq.heappush(self._queue, (now + d, next(self._counter), ok[delays == d], sender, frame))
         self._in_flight += int(ok.size)

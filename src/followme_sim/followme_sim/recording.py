@@ -132,14 +132,6 @@ class FlightRecorder:
         """Seconds between record samples."""
         return 1.0 / self.record_rate_hz
 
-    def sample(self, t: float, pos: NDArray, vel: NDArray, heading: NDArray, yaw_rate: NDArray) -> None:
-        """Offer the state at time ``t``; kept if a record-rate sample is due."""
-        if t + 1e-9 < self._next_sample:
-            return
-        self._next_sample = t + self.period_s
-        self._keep(np.array([t]), np.asarray(pos, dtype=float)[None], np.asarray(vel, dtype=float)[None],
-                   np.asarray(heading, dtype=float)[None], np.asarray(yaw_rate, dtype=float)[None])
-
     def take(self, snaps: "Snapshots", next_time: float) -> None:
         """Keep the record samples taken during a world advance (already on this recorder's
         schedule: :attr:`period_s` from :meth:`next_sample_time`); the next is due at ``next_time``."""

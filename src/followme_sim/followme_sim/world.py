@@ -226,14 +226,6 @@ class World:
                 sampler.take(row, self.time + sampler.period_s)
         return events
 
-    def next_event_time(self) -> float:
-        """When the world next needs attention (s): a radio delivery, a new stick sample, or a
-        collision check.  Stepping straight to it changes nothing in the physics."""
-        t = min(self.radio.next_delivery_time(), self._next_collision_check)
-        if isinstance(self.pilot, StickPilot):
-            t = min(t, self.pilot.next_change(self.time))
-        return t
-
     # --- vehicle commands (ids are vehicle indices) -----------------------------------------
     def start_pilot(self) -> None:
         self.pilot.start(self.model, self.time)

@@ -143,14 +143,8 @@ def encode_navsatfix_batch(stamp_ns: np.ndarray, frame_id: str, latitude_deg: np
                            longitude_deg: np.ndarray, altitude_m: np.ndarray) -> np.ndarray:
     """Vectorised :func:`encode_navsatfix` (default status, service and zero covariance):
     (N, size) uint8; lat/lon deg, altitude m above WGS84, each (N,)."""
-    template = encode_navsatfix(0, frame_id, 0.0, 0.0, 0.0)
-    out = _stamped_rows(template, stamp_ns)
-    n = out.shape[0]
-    d = np.empty((n, 3), dtype="<f8")
-    d[:, 0], d[:, 1], d[:, 2] = latitude_deg, longitude_deg, altitude_m
-    at = len(template) - 1 - 12 * 8  # the 12 doubles end one byte (covariance type) before the end
-    out[:, at:at + 24] = d.view(np.uint8).reshape(n, 24)
-    return out
+    return encode_navsatfix_group(stamp_ns, [frame_id], np.asarray(latitude_deg, float)[None],
+                                  np.asarray(longitude_deg, float)[None], np.asarray(altitude_m, float)[None])[0]
 
 
 def heading_to_quaternion(heading: np.ndarray) -> np.ndarray:

@@ -45,7 +45,6 @@ _MSG_HDR = struct.Struct("<BQHIQQ")
 _MSG_DTYPE = np.dtype([("op", "u1"), ("len", "<u8"), ("cid", "<u2"), ("seq", "<u4"),
                        ("log", "<u8"), ("pub", "<u8")])
 _U64_MAX = 2**64 - 1
-_MI_HDR = struct.Struct("<BQHI")  # Message Index record: opcode, length, channel id, entries length
 
 
 def _serialize(msg: Any) -> bytes:
@@ -289,7 +288,8 @@ class BagWriter:
         (0 = north, clockwise; stored as an ENU yaw quaternion) or ``orientation_xyzw`` (...,4);
         ``velocity`` (...,3) m/s and ``angular_velocity`` (...,3) rad/s go to twist.twist as given.
         ``stamp_ns`` (header stamp) defaults to ``log_time_ns``. Messages are interleaved time-major
-        (t0: v0..vV-1, t1: ...). Topics are added as needed. Returns the number of messages written.
+        (t0: v0..vV-1, t1: ...) within each group of child frame ids of one length (one CDR
+        layout), group after group. Topics are added as needed. Returns the number of messages written.
         """
         single = isinstance(topics, str)
         tlist = [topics] if single else list(topics)
@@ -326,6 +326,10 @@ class BagWriter:
             cfs = [child_frame_ids] * v
         else:
             cfs = list(child_frame_ids)
+        if len(cfs) != v:
+            raise BagError(f"{len(cfs)} child frame ids for {v} odometry topics")
+        if len(set(tlist)) != v:
+            raise BagError("an odometry batch lists a topic twice")
         chans = []
         for tp in tlist:
             if tp not in self._channels:
@@ -358,6 +362,10 @@ class BagWriter:
             return 0
         if np.any(t < 0):
             raise BagError("negative log time in message batch")
+        if len(set(topics)) != len(topics):
+            raise BagError("a message batch lists a topic twice")
+        if not isinstance(rows, np.ndarray):
+            rows = [np.asarray(r) for r in rows]
         chans = []
         for tp, r in zip(topics, rows):
             ch = self._channels.get(tp)
@@ -390,11 +398,15 @@ class BagWriter:
         if k == 0:
             return 0
         if isinstance(topics, np.ndarray):
+            if not np.issubdtype(topics.dtype, np.integer):
+                raise BagError(f"channel ids must be integers, got {topics.dtype}")
             cids = topics.astype(np.int64)
             if cids.min() < 1 or cids.max() > len(self._channels):
                 raise BagError(f"channel ids must be 1..{len(self._channels)}")
         else:
             cids = np.array([self.channel_id(tp) for tp in topics], dtype=np.int64)
+        if len(np.unique(cids)) != k:
+            raise BagError("a fan-out lists a topic twice")
         hdr = np.empty(k, dtype=_MSG_DTYPE)
         hdr["op"] = 5
         hdr["len"] = 22 + rows.shape[1]
@@ -407,8 +419,8 @@ class BagWriter:
             self._busy = True
             try:
                 seq = (self._seq[cids] + 1) & 0xFFFFFFFF
-                self._seq[cids] = seq   # a topic twice in one fan-out keeps its last number
-                np.add.at(self._count, cids, 1)
+                self._seq[cids] = seq
+                self._count[cids] += 1
                 hdr["seq"] = seq.astype(np.uint32)
                 block = np.concatenate([hdr.view(np.uint8).reshape(k, _MSG_DTYPE.itemsize), rows], axis=1)
                 if not self._chunk:
@@ -447,34 +459,36 @@ class BagWriter:
         widths = _MSG_DTYPE.itemsize + sizes
         col = np.concatenate([[0], np.cumsum(widths)])
         width = int(col[-1])
-        hdr = np.empty((n, v), dtype=_MSG_DTYPE)
-        hdr["op"] = 5
-        hdr["len"] = (22 + sizes)[None, :]
         cids = np.array([ch.cid for ch in chans], dtype=np.int64)
-        hdr["cid"] = cids[None, :]
-        seq0 = self._seq[cids]
-        hdr["seq"] = ((seq0[None, :] + 1 + np.arange(n, dtype=np.int64)[:, None]) & 0xFFFFFFFF).astype(np.uint32)
-        hdr["log"] = t[:, None]
-        hdr["pub"] = t[:, None]
-        hb = hdr.view(np.uint8).reshape(n, v, _MSG_DTYPE.itemsize)
+        if len(np.unique(cids)) != v:
+            raise BagError("a message batch lists a topic twice")
         h = _MSG_DTYPE.itemsize
-        if framed is not None:
-            framed[:, :, :h] = hb
-            block = framed.reshape(n, width)
-        elif isinstance(rows, np.ndarray):
-            block = np.concatenate([hb, rows.transpose(1, 0, 2)], axis=2).reshape(n, width)
-        else:
-            block = np.empty((n, width), dtype=np.uint8)
-            for j in range(v):
-                c = int(col[j])
-                block[:, c:c + h] = hb[:, j]
-                block[:, c + h:c + h + int(sizes[j])] = rows[j]
-        del hdr, hb
         co = col[:-1].astype(np.uint64)
-        with self._lock:
+        with self._lock:  # held from the sequence numbers on: a concurrent write_raw must not reuse one
             self._check_open()
             self._busy = True
             try:
+                hdr = np.empty((n, v), dtype=_MSG_DTYPE)
+                hdr["op"] = 5
+                hdr["len"] = (22 + sizes)[None, :]
+                hdr["cid"] = cids[None, :]
+                hdr["seq"] = ((self._seq[cids][None, :] + 1 + np.arange(n, dtype=np.int64)[:, None])
+                              & 0xFFFFFFFF).astype(np.uint32)
+                hdr["log"] = t[:, None]
+                hdr["pub"] = t[:, None]
+                hb = hdr.view(np.uint8).reshape(n, v, h)
+                if framed is not None:
+                    framed[:, :, :h] = hb
+                    block = framed.reshape(n, width)
+                elif isinstance(rows, np.ndarray):
+                    block = np.concatenate([hb, rows.transpose(1, 0, 2)], axis=2).reshape(n, width)
+                else:
+                    block = np.empty((n, width), dtype=np.uint8)
+                    for j in range(v):
+                        c = int(col[j])
+                        block[:, c:c + h] = hb[:, j]
+                        block[:, c + h:c + h + int(sizes[j])] = rows[j]
+                del hdr, hb
                 row = 0
                 while row < n:
                     room = max(1, (self.chunk_size - len(self._chunk)) // width)
@@ -510,8 +524,8 @@ class BagWriter:
             return
         raw = self._chunk
         comp = self._compress(raw)
-        rec = R.chunk(self._chunk_start, self._chunk_end, raw, self.compression, comp)
-        chunk_off = self._emit(rec)
+        chunk_rec = R.chunk(self._chunk_start, self._chunk_end, raw, self.compression, comp)
+        chunk_off = self._emit(chunk_rec)
         mi_start = self._pos
         mi_offsets = {}
         # Message Index records, one per channel in the chunk: the (channel, time, offset)
@@ -530,17 +544,15 @@ class BagWriter:
         flat = ent.tobytes()
         parts = []
         pos = self._pos
-        hdr = _MI_HDR.pack
         for lo, hi, cid in zip(starts, stops, c[starts].tolist()):
             body = flat[16 * lo:16 * hi]
             mi_offsets[cid] = pos
-            head = hdr(R.OP_MESSAGE_INDEX, 6 + len(body), cid, len(body))
-            parts.append(head)
-            parts.append(body)
-            pos += len(head) + len(body)
+            mi = R.message_index(cid, body)
+            parts.append(mi)
+            pos += len(mi)
         self._emit(b"".join(parts))
         self._chunk_index_recs.append(R.chunk_index(
-            self._chunk_start, self._chunk_end, chunk_off, len(rec), mi_offsets, self._pos - mi_start,
+            self._chunk_start, self._chunk_end, chunk_off, len(chunk_rec), mi_offsets, self._pos - mi_start,
             self.compression, len(comp), len(raw)))
         self._start = min(self._start, self._chunk_start)
         self._end = max(self._end, self._chunk_end)
@@ -622,7 +634,7 @@ class BagWriter:
                 a, rest = text.split(name_ph)
                 tpl = templates[key] = (a, rest)
             a, rest = tpl
-            lines.append(a + json.dumps(c.topic) + rest.replace(str(count_ph), str(int(self._count[c.cid]))))
+            lines.append(a + json.dumps(c.topic, ensure_ascii=False) + rest.replace(str(count_ph), str(int(self._count[c.cid]))))
         return head.replace(marker, "topics_with_message_count:\n" + "".join(lines), 1)
 
     # ---------------------------------------------------------------- close
