@@ -97,8 +97,9 @@ class FlightRecorder:
     def __post_init__(self) -> None:
         # big swarms get big chunks: every chunk holds a Message Index record per channel (six
         # per UAV), so fewer, larger chunks keep that work down; the writer still flushes any
-        # chunk older than 1 s of wall time
-        self.writer = BagWriter(str(self.path), chunk_size=max(768 * 1024, 32 * 1024 * self.n))
+        # chunk older than 1 s of wall time.  zstd's fast level -1: 30 % less compression time
+        # than level 1 for a bag 1.5 % larger (a 1000-UAV flight: 0.9 s of 14 s)
+        self.writer = BagWriter(str(self.path), chunk_size=max(768 * 1024, 32 * 1024 * self.n), zstd_level=-1)
         w = self.writer
         names = ("STATE_QOS", "ORIGIN_QOS", "FM_STATE_QOS", "PROTOCOL_QOS", "SETPOINT_QOS", "CLOCK_QOS")
         q = {name: dump_qos([qos_dict_from_profile(getattr(qos, name))]) for name in names}
