@@ -171,6 +171,18 @@ def _shared_slave_timers(node, slaves: list) -> None:
         node.create_timer(period, publish)
 
 
+def spawn_protocol_nodes(mission: Mission, params_file: Any, log_dir: Any) -> list:
+    """Start the master and every slave node as processes of their own (DDS on loopback)."""
+    env = dict(os.environ)
+    ensure_localhost_discovery(env)
+    children = [_spawn("followme_nodes.master_node", "/uav0", "master", master_params(mission), params_file, env,
+                       log_dir)]
+    for i in range(1, mission.uavs):
+        children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", slave_params(mission, i),
+                               params_file, env, log_dir))
+    return children
+
+
 def stop_children(children: list, log_dir: Any) -> list[str]:
     """SIGINT every node process still running, wait (kill after 10 s); notes on failures."""
     for c in children:
@@ -348,14 +360,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         monitor = _Monitor(mon_node, n)
         if processes:
             monitor.attach()
-        if processes:
-            env = dict(os.environ)
-            ensure_localhost_discovery(env)
-            children.append(_spawn("followme_nodes.master_node", "/uav0", "master", master_params(mission),
-                                   params_file, env, log_dir))
-            for i in range(1, n):
-                children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", slave_params(mission, i),
-                                       params_file, env, log_dir))
+            children.extend(spawn_protocol_nodes(mission, params_file, log_dir))
         else:
             mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **own_clock, **lean}
             master = MasterNode(context=ctx, parameter_overrides=overrides(mp), tap=node_tap, **node_kw)

@@ -215,8 +215,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 rtf: float = 0.0, progress: bool = True, params_file: str | None = None,
                 wall_timeout_s: float | None = None, clock_period: float = 0.1, probe: Any = None) -> FlightResult:
     """Fly ``mission`` with MAVLink vehicles (see the module doc), record ``bag``, return the result."""
-    from .launch import (_Monitor, _spawn, bag_topics, destroy_nodes, errors_from_bag, master_params, monitor_outcome,
-                         slave_params, spin_to_end, stop_children)
+    from .launch import (_Monitor, bag_topics, destroy_nodes, errors_from_bag, master_params, monitor_outcome,
+                         slave_params, spawn_protocol_nodes, spin_to_end, stop_children)
     from .mavlink.connection import ConnectionError_, parse_url
 
     n = mission.uavs
@@ -347,13 +347,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
         mon_node.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), on_master_state, qos.FM_STATE_QOS)
         if processes:
-            env = dict(os.environ)
-            ensure_localhost_discovery(env)
-            children.append(_spawn("followme_nodes.master_node", "/uav0", "master", master_params(mission),
-                                   params_file, env, log_dir))
-            for i in range(1, n):
-                children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", slave_params(mission, i),
-                                       params_file, env, log_dir))
+            children.extend(spawn_protocol_nodes(mission, params_file, log_dir))
         else:
             mp = {**params_for(params, "master", "/uav0"), **master_params(mission)}
             nodes.append(MasterNode(context=ctx, parameter_overrides=overrides(mp)))
