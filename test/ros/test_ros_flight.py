@@ -95,21 +95,23 @@ def test_high_loss_completes_and_counts_missed_coordinates(tmp_path):
                if uid), r.final_states
 
 
-def test_malformed_frames_are_counted_and_ignored():
+def test_malformed_frames_are_counted_and_ignored(tmp_path):
     import rclpy
     from std_msgs.msg import UInt8MultiArray
 
     from followme_msgs_py import qos
+    from followme_msgs_py.auth import Signer, write_key
     from followme_msgs_py.bag.cdr import encode_uint8_multiarray
     from followme_msgs_py.codec import encode
     from followme_msgs_py.messages import Land
-    from followme_nodes.executors import make_executor
+    from followme_nodes.executors import make_executor, overrides
     from followme_nodes.slave_node import SlaveNode
 
+    key = write_key(tmp_path / "swarm.key")
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
-        slave = SlaveNode(uav_id=7, context=ctx)
+        slave = SlaveNode(uav_id=7, context=ctx, parameter_overrides=overrides({"key_file": str(tmp_path / "swarm.key")}))
         pub_node = rclpy.create_node("junk", context=ctx)
         pub = pub_node.create_publisher(UInt8MultiArray, "/uav7/protocol_rx", qos.PROTOCOL_QOS)
         ex = make_executor(ctx)
@@ -118,8 +120,9 @@ def test_malformed_frames_are_counted_and_ignored():
         deadline = time.monotonic() + 10
         while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
-        good = encode(Land(sender=0, seq=1, stamp=1.0))
-        junk = [b"", b"FM", b"XX" + good[2:], good[:-1] + b"\x00\x00", bytes(range(200)), good[:3] + b"\x09" + good[4:]]
+        good = Signer(key).encode(Land(sender=0, seq=1, stamp=0.0))
+        junk = [b"", b"FM", b"XX" + good[2:], good[:-1] + b"\x00\x00", bytes(range(200)), good[:3] + b"\x09" + good[4:],
+                encode(Land(sender=0, seq=1, stamp=0.0)), good[:-1] + bytes([good[-1] ^ 1])]
         for j in junk:
             pub.publish(encode_uint8_multiarray(j))
         pub.publish(b"\x00\x01\x00\x00\xff\xff")  # not even a carrier
@@ -128,6 +131,8 @@ def test_malformed_frames_are_counted_and_ignored():
         while slave.dropped_frames + slave.machine.counters["received"] < len(junk) + 2 and time.monotonic() < deadline:
             ex.spin_once(timeout_sec=0.05)
         assert slave.dropped_frames == len(junk) + 1
+        assert slave.counters["unsigned"] == 1 and slave.counters["bad_tag"] == 1
+        assert slave.counters["malformed"] == len(junk) - 1
         assert slave.machine.counters["received"] == 1
         assert slave.machine.state.value == "start"
         slave.destroy_node()

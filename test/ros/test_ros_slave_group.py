@@ -42,7 +42,8 @@ def test_slave_group_endpoints_are_per_vehicle():
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
-        g = SlaveGroupNode(context=ctx, parameter_overrides=overrides({"uav_ids": [3, 4], "counters_topic": False}))
+        g = SlaveGroupNode(context=ctx, parameter_overrides=overrides({"uav_ids": [3, 4], "counters_topic": False,
+                                                                               "insecure": True}))
         names = {name for name, _types in g.get_topic_names_and_types()}
         for uid in (3, 4):
             for t in ("setpoint", "protocol_tx", "cmd/arm", "cmd/takeoff", "cmd/land", "cmd/mode", "fm_state",
@@ -57,23 +58,6 @@ def test_slave_group_endpoints_are_per_vehicle():
         g.destroy_node()
     finally:
         ctx.try_shutdown()
-
-
-def test_shared_decoder_same_result_and_failures_raise_each_time():
-    from followme_msgs_py.bag.cdr import encode_uint8_multiarray
-    from followme_msgs_py.codec import DecodeError, encode
-    from followme_msgs_py.messages import Land
-    from followme_nodes.slave_node import SharedDecoder, decode_carrier
-
-    dec = SharedDecoder(size=2)
-    frames = [encode_uint8_multiarray(encode(Land(sender=0, seq=k, stamp=float(k)))) for k in range(5)]
-    for f in frames + frames:
-        assert dec(f) == decode_carrier(f)
-    assert len(dec._cache) == 2
-    bad = encode_uint8_multiarray(b"XX" + encode(Land(sender=0, seq=1, stamp=1.0))[2:])
-    for _ in range(2):
-        with pytest.raises(DecodeError):
-            dec(bad)
 
 
 @pytest.mark.slow
@@ -114,6 +98,7 @@ def test_follower_faults_only_when_a_link_that_was_up_is_lost():
     import rclpy
     from std_msgs.msg import String
 
+    from followme_nodes.executors import overrides
     from followme_nodes.slave_node import SlaveNode
 
     def status(ok: bool) -> String:
@@ -122,7 +107,7 @@ def test_follower_faults_only_when_a_link_that_was_up_is_lost():
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
-        slave = SlaveNode(uav_id=9, context=ctx)
+        slave = SlaveNode(uav_id=9, context=ctx, parameter_overrides=overrides({"insecure": True}))
         slave.unit._on_status(status(False))  # no heartbeat yet: not a fault
         slave.unit._on_status(status(False))
         assert slave.machine.state.value == "start"

@@ -27,8 +27,9 @@ Payloads (float32 unless said; positions ENU m, headings compass rad in [0, 2π)
     Coordinates  position x,y,z, heading, velocity x,y,z, yaw_rate     32 bytes (frame 54)
     Land         (empty)                                                0 bytes
 
-Tag (only when flags bit 0): uint8 length L (1..64), then L bytes.  Version 1 carries and
-checks the framing of the tag but does not interpret it; a later version will authenticate.
+Tag (only when flags bit 0): uint8 length L (1..64), then L bytes.  The codec checks its
+framing; :mod:`followme_msgs_py.auth` gives it its meaning: a 20-byte tag of the sender's epoch
+(boot id, uint32) and an HMAC-SHA256 over the whole frame, truncated to 16 bytes.
 
 Decoding is strict: every failure raises :class:`DecodeError` with a reason, and nothing else.
 """

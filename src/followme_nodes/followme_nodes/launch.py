@@ -110,7 +110,7 @@ class _Monitor:
             if self.states.get(i) != st:
                 self._state(i, st)
             if counters:
-                c = nd.counters if i else dict(nd.machine.counters, dropped_frames=nd.dropped_frames)
+                c = nd.counters
                 self.counters[i] = dict(c, state=st)
 
     def _state(self, i: int, s: str) -> None:
@@ -171,14 +171,32 @@ def _shared_slave_timers(node, slaves: list) -> None:
         node.create_timer(period, publish)
 
 
-def spawn_protocol_nodes(mission: Mission, params_file: Any, log_dir: Any) -> list:
-    """Start the master and every slave node as processes of their own (DDS on loopback)."""
+def link_params(log_dir: Any, key_file: str | os.PathLike | None = None, insecure: bool = False) -> dict[str, Any]:
+    """The protocol nodes' link parameters for one flight: ``insecure``, or the swarm key file
+    (``key_file``, checked now; default: an ephemeral key of this flight, written 0600 into
+    ``log_dir``, a private temporary folder)."""
+    from followme_msgs_py.auth import load_key, write_key
+
+    if insecure:
+        return {"insecure": True}
+    if key_file:
+        load_key(key_file)  # a bad key file: one error line before anything starts
+        return {"key_file": str(key_file)}
+    path = pathlib.Path(log_dir) / "swarm.key"
+    write_key(path)
+    return {"key_file": str(path)}
+
+
+def spawn_protocol_nodes(mission: Mission, params_file: Any, log_dir: Any, link: dict[str, Any] | None = None) -> list:
+    """Start the master and every slave node as processes of their own (DDS on loopback).
+    ``link``: :func:`link_params` (default: an ephemeral key)."""
     env = dict(os.environ)
     ensure_localhost_discovery(env)
-    children = [_spawn("followme_nodes.master_node", "/uav0", "master", master_params(mission), params_file, env,
-                       log_dir)]
+    link = link_params(log_dir) if link is None else link
+    children = [_spawn("followme_nodes.master_node", "/uav0", "master", {**master_params(mission), **link},
+                       params_file, env, log_dir)]
     for i in range(1, mission.uavs):
-        children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", slave_params(mission, i),
+        children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", {**slave_params(mission, i), **link},
                                params_file, env, log_dir))
     return children
 
@@ -228,7 +246,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
             probe: Any = None, slave_group: bool | None = None, block_size: int | None = None,
-            block_domain: int | None = None) -> FlightResult:
+            block_domain: int | None = None, key_file: str | os.PathLike | None = None,
+            insecure: bool = False) -> FlightResult:
     """Fly ``mission`` through the ROS graph, record ``bag``, return the FlightResult.
 
     ``probe``: optional callable(context) → node added to the executor (benchmarks, tests).
@@ -247,6 +266,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
 
     ``probe(context)`` or ``probe(context, context_of)``: ``context_of(uav_id)`` is the Context of
     that vehicle's interface; it may return one node or a list of nodes.
+
+    ``key_file``: the swarm key (default: an ephemeral key of this flight); ``insecure``: the
+    protocol frames are neither signed nor verified.
     """
     if vehicles == "mavlink":
         from .launch_mavlink import run_mavlink
@@ -286,6 +308,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     nodes: list = []
     children: list[subprocess.Popen] = []
     log_dir = pathlib.Path(tempfile.mkdtemp(prefix="followme-ros-"))
+    link = link_params(log_dir, key_file, insecure)
     recorder = None
     bar = None
     notes: list[str] = []
@@ -360,13 +383,14 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         monitor = _Monitor(mon_node, n)
         if processes:
             monitor.attach()
-            children.extend(spawn_protocol_nodes(mission, params_file, log_dir))
+            children.extend(spawn_protocol_nodes(mission, params_file, log_dir, link))
         else:
-            mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **own_clock, **lean}
+            mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **link, **own_clock, **lean}
             master = MasterNode(context=ctx, parameter_overrides=overrides(mp), tap=node_tap, **node_kw)
             nodes.append(master)
             shared.attach(master)
-            sps = {i: {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **own_clock, **lean}
+            sps = {i: {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **link, **own_clock,
+                       **lean}
                    for i in range(1, n)}
             common = [{k: v for k, v in p.items() if k != "uav_id"} for p in sps.values()]
             same = all(c == common[0] for c in common)
@@ -455,6 +479,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         sim_time = sim.world.time
         collisions = list(sim.collisions)
         final_states, counters = monitor_outcome(monitor)
+        from followme_msgs_py.drops import write_counters
+
+        write_counters(recorder.writer, int(round(sim_time * 1e9)), counters)
     finally:
         if bar is not None:
             bar.close()

@@ -215,8 +215,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 rtf: float = 0.0, progress: bool = True, params_file: str | None = None,
                 wall_timeout_s: float | None = None, clock_period: float = 0.1, probe: Any = None) -> FlightResult:
     """Fly ``mission`` with MAVLink vehicles (see the module doc), record ``bag``, return the result."""
-    from .launch import (_Monitor, bag_topics, destroy_nodes, errors_from_bag, master_params, monitor_outcome,
-                         slave_params, spawn_protocol_nodes, spin_to_end, stop_children)
+    from .launch import (_Monitor, bag_topics, destroy_nodes, errors_from_bag, link_params, master_params,
+                         monitor_outcome, slave_params, spawn_protocol_nodes, spin_to_end, stop_children)
     from .mavlink.connection import ConnectionError_, parse_url
 
     n = mission.uavs
@@ -346,13 +346,14 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                     remote.start()
 
         mon_node.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), on_master_state, qos.FM_STATE_QOS)
+        link = link_params(log_dir)  # an ephemeral swarm key of this flight
         if processes:
-            children.extend(spawn_protocol_nodes(mission, params_file, log_dir))
+            children.extend(spawn_protocol_nodes(mission, params_file, log_dir, link))
         else:
-            mp = {**params_for(params, "master", "/uav0"), **master_params(mission)}
+            mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **link}
             nodes.append(MasterNode(context=ctx, parameter_overrides=overrides(mp)))
             for i in range(1, n):
-                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i)}
+                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **link}
                 nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sp)))
         if probe is not None:
             nodes.append(probe(ctx))

@@ -10,7 +10,9 @@ Topics (relative, so a namespace and remaps place them):
 * sub ``vehicle_status`` (String JSON) → OperatorLand when the vehicle enters LAND mode (the pilot
   lands: on a real swarm the pilot's LAND switch; in simulation the sim node switches the master
   to LAND when the pilot trace ends) — parameter ``land_on_vehicle_land``;
-* sub ``protocol_rx`` (UInt8MultiArray) → Received; undecodable frames are counted and dropped;
+* sub ``protocol_rx`` (UInt8MultiArray) → Received once its tag verifies with the swarm key
+  (``key_file``) and it is fresh (stamp within ``max_age``, sequence inside the anti-replay window,
+  current epoch); refused frames are counted by reason and dropped (``insecure:=true``: no tags);
 * sub ``~/land``, ``~/setup``, ``~/start``, ``~/proceed`` (std_msgs/Empty) → the operator's buttons;
 * pub ``protocol_tx`` (UInt8MultiArray) ← Send; ``fm_state`` (String, latched) ← StateChanged;
   ``~/counters`` (String JSON, latched) ← the machine's counters plus ``dropped_frames``.
@@ -28,7 +30,9 @@ from followme_core.protocol import (Log, MasterConfig, MasterMachine, MissingSla
                                     OperatorSetup, OperatorStart, Received, Send, StateChanged, Tick)
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
-from followme_msgs_py.codec import DecodeError, decode, encode
+from followme_core.protocol.admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
+from followme_msgs_py.auth import VERIFY_REASONS, Refused, Signer, Verifier, link_key
+from followme_msgs_py.codec import encode
 
 from .executors import carrier_payload, declare, log_text, node_main
 from .vehicle_io import VehicleStatus, odometry_events
@@ -62,6 +66,16 @@ class MasterNode(Node):
         tick = declare(self, "tick_period", 0.05, "how often time is passed to the state machine (Tick), s")
         self._land_on_vehicle = declare(self, "land_on_vehicle_land", True,
                                         "send Land when the master's vehicle enters LAND mode (pilot lands / trace end)")
+        key_file = declare(self, "key_file", "", "swarm key file (followme keys new FILE; mode 0600)")
+        insecure = declare(self, "insecure", False, "no authentication: frames neither signed nor verified")
+        max_age = declare(self, "max_age", DEFAULT_MAX_AGE_S, "refuse an uplink message stamped further than this from now, s")
+        window = declare(self, "replay_window", DEFAULT_WINDOW, "anti-replay window, sequence numbers (count)")
+        self._verifier = Verifier(link_key(str(key_file), bool(insecure)))
+        self._encode = Signer(self._verifier.key).encode if self._verifier.secure else encode
+        self.admission = Admission(float(max_age), int(window), counters={})
+        self.refused = dict.fromkeys(VERIFY_REASONS, 0)
+        if not self._verifier.secure:
+            self.get_logger().warning("INSECURE: protocol frames are neither signed nor verified")
         offsets = tuple((float(custom[i]), float(custom[i + 1])) for i in range(0, len(custom) - 1, 2))
         self.config = MasterConfig(
             uav_id=int(uav_id), formation=str(formation), distance_m=float(distance), altitude_m=float(altitude),
@@ -104,13 +118,13 @@ class MasterNode(Node):
         self.publish_counters()
 
     def publish_counters(self) -> None:
-        c = dict(self.machine.counters, dropped_frames=self.dropped_frames, state=self.machine.state.value)
+        c = dict(self.counters, state=self.machine.state.value)
         self._counters_pub.publish(String(data=json.dumps(c)))
 
     def _handle(self, event) -> None:
         for a in self.machine.handle(event):
             if isinstance(a, Send):
-                self._tx.publish(encode_uint8_multiarray(encode(a.msg)))
+                self._tx.publish(encode_uint8_multiarray(self._encode(a.msg)))
             elif isinstance(a, StateChanged):
                 self.get_logger().info(f"{a.old} → {a.new} at {a.now:.2f} s")
                 self._publish_state(a.new)
@@ -137,16 +151,28 @@ class MasterNode(Node):
         if self._land_on_vehicle and st.mode == "LAND" and (prev is None or prev.mode != "LAND"):
             self._handle(OperatorLand(now=self._now()))
 
+    @property
+    def counters(self) -> dict:
+        """The machine's counters, the refused frames by reason and their total ``dropped_frames``."""
+        return dict(self.machine.counters, **self.refused, **self.admission.counters, dropped_frames=self.dropped_frames)
+
     def _on_rx(self, data: bytes) -> None:
         try:
-            msg = decode(carrier_payload(data))
-        except DecodeError:
-            self.dropped_frames += 1
+            opened = self._verifier.open(carrier_payload(data))
+        except Refused as exc:
+            self._refuse(exc.reason)
             return
         except Exception:  # not even a valid carrier: still a counted drop, never a crash
-            self.dropped_frames += 1
+            self._refuse("malformed")
             return
-        self._handle(Received(now=self._now(), msg=msg))
+        msg, now = opened.msg, self._now()
+        if opened.epoch is not None and self.admission.check(msg.sender, msg.seq, msg.stamp, opened.epoch, now):
+            return  # counted by reason in the admission's counters
+        self._handle(Received(now=now, msg=msg, epoch=opened.epoch))
+
+    def _refuse(self, reason: str) -> None:
+        self.refused[reason] += 1
+        self.dropped_frames += 1
 
 
 def _carrier_type():

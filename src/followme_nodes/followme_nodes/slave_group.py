@@ -18,7 +18,7 @@ from typing import Callable, Sequence
 from rclpy.node import Node
 
 from .executors import declare, node_main
-from .slave_node import SharedDecoder, SlaveUnit, declare_slave_parameters
+from .slave_node import SlaveUnit, declare_slave_parameters, make_verifier
 
 
 class SlaveGroupNode(Node):
@@ -34,9 +34,9 @@ class SlaveGroupNode(Node):
         counters_topic = declare(self, "counters_topic", True,
                                  "publish /uav{id}/slave/counters for every follower (off: read in-process)")
         log_transitions = declare(self, "log_transitions", True, "log every follower's state change at info level")
-        decoder = SharedDecoder()  # a broadcast frame reaches every follower as the same bytes: decoded once
+        verifier = make_verifier(values)  # a broadcast reaches every follower as the same bytes: opened once
         self.units = [SlaveUnit(self, i, values, ns=f"/uav{i}", counters_topic=bool(counters_topic), tap=tap,
-                                log_transitions=bool(log_transitions), decoder=decoder) for i in ids]
+                                log_transitions=bool(log_transitions), verifier=verifier) for i in ids]
         self.tick_period = float(values["tick_period"])
         self.counters_period = float(values["counters_period"])
         clock = self.get_clock()

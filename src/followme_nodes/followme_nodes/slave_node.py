@@ -5,7 +5,9 @@ the vehicle interface (:mod:`followme_msgs_py.topics`).  Each setpoint is sent a
 ``protocol_rx`` callback that delivered the Coordinates (the paper's SlaveListener).
 
 * sub ``odom`` (raw CDR) → VehicleReady (first one), VehicleState; ``vehicle_status`` (JSON) gives
-  landed / armed; ``protocol_rx`` → Received (undecodable: ``dropped_frames`` += 1, never a crash);
+  landed / armed; ``protocol_rx`` → Received once its tag verifies with the swarm key (``key_file``;
+  refused frames are counted by reason: ``malformed``, ``unsigned``, ``bad_tag``, and their total in
+  ``dropped_frames``; never a crash); ``insecure:=true`` neither signs nor verifies;
 * pub ``setpoint`` ← GoTo; ``cmd/arm`` ← Arm; ``cmd/takeoff`` ← TakeOffTo; ``cmd/land`` ← LandNow;
   ``cmd/mode`` ← Hold (BRAKE) / ReturnToLaunch (RTL); ``protocol_tx`` ← Send;
   ``fm_state`` (latched) ← StateChanged; ``~/counters`` (JSON, latched) on every state change and
@@ -29,7 +31,8 @@ from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, Received, Ret
                                     SlaveMachine, StateChanged, TakeOffTo, Tick, VehicleFault)
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
-from followme_msgs_py.codec import DecodeError, decode, encode
+from followme_msgs_py.auth import VERIFY_REASONS, Refused, Signer, Verifier, link_key
+from followme_msgs_py.codec import decode, encode
 
 from .executors import carrier_payload, declare, log_text, node_main
 from .vehicle_io import VehicleStatus, odometry_events, setpoint_cdr
@@ -53,6 +56,11 @@ def declare_slave_parameters(node) -> dict[str, Any]:
                                  "re-evaluate the control law between Coordinates this often, s (0: only on Coordinates)"),
         "tick_period": declare(node, "tick_period", 0.1, "how often time is passed to the state machine (Tick), s"),
         "counters_period": declare(node, "counters_period", 1.0, "how often ~/counters is republished, s"),
+        "key_file": declare(node, "key_file", "", "swarm key file (followme keys new FILE; mode 0600)"),
+        "insecure": declare(node, "insecure", False, "no authentication: frames neither signed nor verified"),
+        "max_age": declare(node, "max_age", d.max_age_s, "refuse a master message stamped further than this from now, s"),
+        "replay_window": declare(node, "replay_window", d.replay_window,
+                                 "anti-replay window, sequence numbers (count)"),
     }
 
 
@@ -64,7 +72,8 @@ def make_slave_machine(uav_id: int, v: dict[str, Any]) -> SlaveMachine:
                          ready_period_s=float(v["ready_period"]), link_timeout_s=float(v["link_timeout"]),
                          abort_timeout_s=float(v["abort_timeout"]), abort_action=str(v["abort_action"]),
                          slot_tolerance_m=float(v["slot_tolerance"]), altitude_tolerance_m=float(v["altitude_tolerance"]),
-                         resend_period_s=float(v["resend_period"]) or None)
+                         resend_period_s=float(v["resend_period"]) or None, max_age_s=float(v["max_age"]),
+                         replay_window=int(v["replay_window"]))
     return SlaveMachine(config, law=make_control_law(controller, **law_kwargs))
 
 
@@ -74,24 +83,11 @@ def decode_carrier(data: bytes):
     return decode(carrier_payload(data))
 
 
-class SharedDecoder:
-    """:func:`decode_carrier` with a small cache of the last frames decoded, for many followers on
-    one node: the master's broadcast reaches every one of them as the same bytes, and decoding a
-    TakeOff (validating every slave id) once per follower costs N² at setup.  decode is a pure
-    function of the bytes and the messages are frozen, so sharing the result changes nothing."""
-
-    def __init__(self, size: int = 8) -> None:
-        self._cache: dict[bytes, Any] = {}
-        self._size = size
-
-    def __call__(self, data: bytes):
-        msg = self._cache.get(data)
-        if msg is None:
-            msg = decode_carrier(data)  # failures are not cached: rare, and re-raised each time
-            if len(self._cache) >= self._size:
-                self._cache.pop(next(iter(self._cache)))
-            self._cache[bytes(data)] = msg
-        return msg
+def make_verifier(values: dict[str, Any]) -> Verifier:
+    """The frame verifier of the parameter values (the key loaded once; shared by the followers of
+    one node, whose cache then opens each broadcast once: decoding a TakeOff, which validates every
+    slave id, once per follower would cost N² at setup)."""
+    return Verifier(link_key(str(values["key_file"]), bool(values["insecure"])))
 
 
 class SlaveUnit:
@@ -101,13 +97,13 @@ class SlaveUnit:
     vehicle's namespace ``/uav{id}`` (a node hosting many followers).  ``counters_topic=False``:
     no ``counters`` publisher (whoever runs the unit reads :attr:`counters`).  ``tap(topic, cdr)``:
     called with every ``fm_state`` published (an in-process recorder).  ``log_transitions``: state
-    changes logged (else not: the ``fm_state`` topic has them).  ``decoder``: the carrier
-    decoder (a :class:`SharedDecoder` shared by the followers of one node).
+    changes logged (else not: the ``fm_state`` topic has them).  ``verifier``: the frame
+    verifier (:func:`make_verifier`, shared by the followers of one node).
     """
 
     def __init__(self, node, uav_id: int, values: dict[str, Any], *, ns: str = "", counters_topic: bool = True,
                  tap: Callable[[str, bytes], None] | None = None, log_transitions: bool = True,
-                 decoder: Callable[[bytes], Any] = decode_carrier) -> None:
+                 verifier: Verifier | None = None) -> None:
         from nav_msgs.msg import Odometry
         from std_msgs.msg import UInt8MultiArray
         from trajectory_msgs.msg import MultiDOFJointTrajectory
@@ -119,6 +115,7 @@ class SlaveUnit:
         self.tick_period = float(values["tick_period"])
         self.counters_period = float(values["counters_period"])
         self.dropped_frames = 0
+        self.refused = dict.fromkeys(VERIFY_REASONS, 0)
         self.setpoints_sent = 0
         self._status: VehicleStatus | None = None
         self._ready_sent = False
@@ -126,7 +123,8 @@ class SlaveUnit:
         self._logger = node.get_logger() if not ns else node.get_logger().get_child(ns.strip("/"))
         self._log_transitions = log_transitions
         self.tap = tap
-        self._decode = decoder
+        self._verifier = verifier or make_verifier(values)
+        self._encode = Signer(self._verifier.key).encode if self._verifier.secure else encode
         p = f"{ns}/" if ns else ""
         self.fm_state_topic = node.resolve_topic_name(p + topics.FM_STATE)
         self._tx = node.create_publisher(UInt8MultiArray, p + topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
@@ -148,7 +146,8 @@ class SlaveUnit:
 
     @property
     def counters(self) -> dict:
-        return dict(self.machine.counters, dropped_frames=self.dropped_frames, setpoints_sent=self.setpoints_sent)
+        return dict(self.machine.counters, **self.refused, dropped_frames=self.dropped_frames,
+                    setpoints_sent=self.setpoints_sent)
 
     def tick(self, now: float | None = None) -> None:
         """Pass the time to the machine (a Tick), skipped while no deadline of the machine is due:
@@ -176,7 +175,7 @@ class SlaveUnit:
                 self._sp.publish(setpoint_cdr(event.now, a.setpoint))
                 self.setpoints_sent += 1
             elif isinstance(a, Send):
-                self._tx.publish(encode_uint8_multiarray(encode(a.msg)))
+                self._tx.publish(encode_uint8_multiarray(self._encode(a.msg)))
             elif isinstance(a, StateChanged):
                 if self._log_transitions:
                     self._logger.info(f"{a.old} → {a.new} at {a.now:.2f} s")
@@ -215,14 +214,18 @@ class SlaveUnit:
 
     def _on_rx(self, data: bytes) -> None:
         try:
-            msg = self._decode(data)
-        except DecodeError:
-            self.dropped_frames += 1
+            opened = self._verifier.open(carrier_payload(data))
+        except Refused as exc:
+            self._refuse(exc.reason)
             return
         except Exception:  # not even a valid carrier: still a counted drop, never a crash
-            self.dropped_frames += 1
+            self._refuse("malformed")
             return
-        self._handle(Received(now=self._now(), msg=msg))
+        self._handle(Received(now=self._now(), msg=opened.msg, epoch=opened.epoch))
+
+    def _refuse(self, reason: str) -> None:
+        self.refused[reason] += 1
+        self.dropped_frames += 1
 
 
 class SlaveNode(Node):

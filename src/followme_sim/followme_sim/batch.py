@@ -22,7 +22,10 @@ from followme_core.metrics import flight_errors
 from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, MasterConfig, MasterMachine, MissingSlaves,
                                     OperatorLand, Received, ReturnToLaunch, Send, SlaveConfig, SlaveMachine,
                                     StateChanged, TakeOffTo, Tick, VehicleReady, VehicleState, receive_coordinates)
-from followme_msgs_py.codec import decode, encode
+from followme_core.protocol.admission import Admission
+from followme_msgs_py.auth import Refused, Signer, SwarmKey, Verifier, ephemeral_key
+from followme_msgs_py.codec import encode
+from followme_msgs_py.drops import write_counters
 from followme_msgs_py.messages import Coordinates
 
 from . import __version__
@@ -56,7 +59,10 @@ def mission_record(mission: Mission, engine: str) -> dict:
 class BatchEngine:
     """One flight.  ``run()`` returns a :class:`FlightResult` and leaves the bag closed."""
 
-    def __init__(self, mission: Mission, bag: str | pathlib.Path | None) -> None:
+    def __init__(self, mission: Mission, bag: str | pathlib.Path | None, *, key: SwarmKey | None = None,
+                 insecure: bool = False) -> None:
+        """``key``: the swarm key (default: an ephemeral one for this flight); ``insecure``: frames
+        carry no tag and are not verified (the paper's protocol, bit for bit)."""
         self.mission = m = mission
         self.world = World(m)
         offsets = custom_offsets(m)
@@ -69,6 +75,11 @@ class BatchEngine:
                                                 abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action),
                                     law=law) for i in range(1, m.uavs)]
         self.machines = [self.master, *self.slaves]
+        self.key = None if insecure else (key or ephemeral_key())
+        self._encoders = ([encode] * m.uavs if self.key is None
+                          else [Signer(self.key).encode for _ in range(m.uavs)])  # one boot id per UAV
+        self.verifier = Verifier(self.key, cache=0)  # each frame is opened once for all its receivers
+        self.master_admission = Admission(counters={})
         self.deadline = np.full(m.uavs, np.inf)
         self.recorder = FlightRecorder(pathlib.Path(bag), m.uavs, m.record_rate_hz, self.world.frame) if bag else None
         self.states: dict[int, list[tuple[float, str]]] = {i: [(0.0, "start")] for i in range(m.uavs)}
@@ -81,7 +92,7 @@ class BatchEngine:
         w, rec = self.world, self.recorder
         for a in actions:
             if isinstance(a, Send):
-                frame = encode(a.msg)
+                frame = self._encoders[uav](a.msg)
                 receivers = None if uav == 0 else np.array([0])  # uplink is addressed to the master
                 w.transmit(uav, frame, receivers)
                 if rec:
@@ -134,18 +145,24 @@ class BatchEngine:
 
     def _deliver_frame(self, now: float, frame: bytes, receivers: list[int]) -> None:
         rec = self.recorder
-        msg = decode(frame)
         if rec:
             rec.protocol_many(now, receivers, "rx", rec.carrier(frame))
+        try:
+            opened = self.verifier.open(frame)
+        except Refused:
+            return  # counted by the verifier
+        msg, epoch = opened.msg, opened.epoch
+        if 0 in receivers and not self._master_admits(msg, epoch, now):
+            receivers = [rx for rx in receivers if rx]
         if not isinstance(msg, Coordinates):
             for rx in receivers:
-                self._do(rx, self.machines[rx].handle(Received(now, msg)), now)
+                self._do(rx, self.machines[rx].handle(Received(now, msg, epoch)), now)
             return
         slaves = [rx for rx in receivers if rx]
         for rx in receivers:
             if not rx:
-                self._do(rx, self.master.handle(Received(now, msg)), now)
-        res = receive_coordinates([self.machines[rx] for rx in slaves], msg, now)
+                self._do(rx, self.master.handle(Received(now, msg, epoch)), now)
+        res = receive_coordinates([self.machines[rx] for rx in slaves], msg, now, epoch)
         if res.following:
             ids = [slaves[k] for k in res.following]
             idx = np.asarray(ids)
@@ -156,6 +173,17 @@ class BatchEngine:
             self.deadline[idx] = [machines[uav].next_deadline() for uav in ids]
         for k, actions in res.others.items():
             self._do(slaves[k], actions, now)
+
+    def _master_admits(self, msg, epoch: int | None, now: float) -> bool:
+        """The master's freshness check of an authenticated uplink frame (the slaves' is in their machine)."""
+        return epoch is None or self.master_admission.check(msg.sender, msg.seq, msg.stamp, epoch, now) is None
+
+    def counters(self) -> dict[int, dict[str, int]]:
+        """Each UAV's counters: the slaves' machines, and for the master (0) its machine's, its
+        freshness refusals and the tag refusals of the shared medium (every frame is opened once)."""
+        out = {0: dict(self.master.counters, **self.verifier.counters, **self.master_admission.counters)}
+        out.update((i, dict(s.counters)) for i, s in enumerate(self.slaves, start=1))
+        return out
 
     # --- main loop -------------------------------------------------------------------------
     def run(self, progress: bool = False) -> FlightResult:
@@ -255,12 +283,13 @@ class BatchEngine:
         result = FlightResult(mission=m, bag=self.recorder.path if self.recorder else None, engine="batch",
                               sim_time_s=w.time, wall_time_s=wall,
                               final_states={i: mch.state.value for i, mch in enumerate(self.machines)},
-                              counters={i: dict(s.counters) for i, s in enumerate(self.slaves, start=1)},
+                              counters={i: c for i, c in self.counters().items() if i},
                               collisions=list(w.collisions.events), errors=errors, follow_window_s=window,
                               notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line])
         if self.recorder:
             import json
 
+            write_counters(self.recorder.writer, int(round(w.time * 1e9)), self.counters())
             self.recorder.close({"summary": json.dumps(result.summary())})
         return result
 
@@ -287,6 +316,8 @@ def _progress(enabled: bool, total: float):
     return tqdm(total=round(total, 1), unit="s", desc="flight (sim time)", bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]")
 
 
-def run_batch(mission: Mission, bag: str | pathlib.Path | None, progress: bool = False) -> FlightResult:
-    """Fly ``mission`` with the batch engine, writing ``bag`` (None: no bag, no σ/ε)."""
-    return BatchEngine(mission, bag).run(progress=progress)
+def run_batch(mission: Mission, bag: str | pathlib.Path | None, progress: bool = False, *,
+              key: SwarmKey | None = None, insecure: bool = False) -> FlightResult:
+    """Fly ``mission`` with the batch engine, writing ``bag`` (None: no bag, no σ/ε).  ``key``:
+    the swarm key (default: an ephemeral one); ``insecure``: no authentication."""
+    return BatchEngine(mission, bag, key=key, insecure=insecure).run(progress=progress)

@@ -30,9 +30,11 @@ class VehicleReady(Event):
 
 @dataclass(frozen=True)
 class Received(Event):
-    """A protocol message arrived (already decoded)."""
+    """A protocol message arrived (already decoded).  ``epoch``: the sender's boot id from a
+    verified tag (:mod:`followme_msgs_py.auth`); None when the link is not authenticated."""
 
     msg: Message
+    epoch: int | None = None
 
 
 @dataclass(frozen=True)

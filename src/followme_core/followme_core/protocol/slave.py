@@ -7,6 +7,11 @@ Lost link: in Following, no Coordinates for ``link_timeout_s`` → Link lost (ho
 altitude); Coordinates back before ``abort_timeout_s`` → Following again; otherwise the abort
 action runs: ``land`` in place (default), ``rtl`` or ``hold`` (keep holding, still resumable).
 A slave follows only the master whose TakeOff named it.
+
+Authenticated links (a :class:`Received` with an ``epoch``): a message is also refused unless
+its stamp is fresh, its sequence number inside the sender's anti-replay window and its epoch the
+current or a newer boot of the sender (:class:`~followme_core.protocol.admission.Admission`); a
+restart of the master (new epoch) is followed without a lock-out.
 """
 from __future__ import annotations
 
@@ -19,6 +24,7 @@ from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, 
 
 from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch
 from ..formations import FormationKind, make_formation
+from .admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
 from .events import (MachineBase, Action, Arm, Event, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send,
                      TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState, seq_newer)
 
@@ -54,6 +60,8 @@ class SlaveConfig:
     slot_tolerance_m: float = 3.0
     altitude_tolerance_m: float = 1.5
     resend_period_s: float | None = None
+    max_age_s: float = DEFAULT_MAX_AGE_S
+    replay_window: int = DEFAULT_WINDOW
 
     def __post_init__(self) -> None:
         if self.abort_action not in ABORT_ACTIONS:
@@ -79,7 +87,7 @@ class SlaveMachine(MachineBase):
     leader: LeaderState | None = None
     counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
         ("received", "unknown_sender", "not_in_swarm", "duplicate", "foreign_master", "coordinates_received",
-         "coordinates_missed", "unexpected"), 0))
+         "coordinates_missed", "unexpected", "stale", "replayed", "old_epoch", "restarts"), 0))
     _seq: int = 0
     _last_coord_seq: int | None = None
     _last_rx_seq: dict[int, int] = field(default_factory=dict)
@@ -89,6 +97,23 @@ class SlaveMachine(MachineBase):
     _next_resend: float = np.inf
     _vehicle: VehicleState | None = None
     _aborted: bool = False
+    _admission: Admission | None = None
+
+    def __post_init__(self) -> None:
+        self._admission = Admission(self.config.max_age_s, self.config.replay_window, counters=self.counters)
+
+    def _admit(self, msg: Message, epoch: int, now: float) -> bool:
+        """Freshness of an authenticated message (counted by reason when refused); a new epoch of
+        the sender resets the per-sender ordering, so a restarted master's seq 1 is not a duplicate."""
+        adm = self._admission
+        restart = adm.is_new_epoch(msg.sender, epoch)
+        if adm.check(msg.sender, msg.seq, msg.stamp, epoch, now) is not None:
+            return False
+        if restart:
+            self._last_rx_seq.pop(msg.sender, None)
+            if msg.sender == self.master_id:
+                self._last_coord_seq = None
+        return True
 
     def _position(self) -> tuple[float, float, float]:
         v = self._vehicle
@@ -140,7 +165,7 @@ class SlaveMachine(MachineBase):
             self._vehicle = event
             self._on_vehicle(event, out)
         elif isinstance(event, Received):
-            self._receive(event.msg, now, out)
+            self._receive(event.msg, now, out, event.epoch)
         elif isinstance(event, VehicleFault):
             if self.state not in (SlaveState.FAULT,):
                 out.append(Log(f"vehicle fault: {event.reason}; no further commands", "error"))
@@ -165,7 +190,7 @@ class SlaveMachine(MachineBase):
         elif self.state in (SlaveState.LANDING, SlaveState.RETURNING) and v.landed and not v.armed:
             self._goto(SlaveState.LANDED, now, out)
 
-    def _receive(self, msg: Message, now: float, out: list[Action]) -> None:
+    def _receive(self, msg: Message, now: float, out: list[Action], epoch: int | None = None) -> None:
         self.counters["received"] += 1
         if msg.sender == self.config.uav_id:
             return
@@ -175,6 +200,8 @@ class SlaveMachine(MachineBase):
             return  # other slaves' uplink, heard on a shared medium
         if self.master_id is not None and msg.sender != self.master_id:
             self.counters["foreign_master"] += 1
+            return
+        if epoch is not None and not self._admit(msg, epoch, now):
             return
         if not self._fresh(msg):
             return
@@ -236,12 +263,15 @@ class SlaveMachine(MachineBase):
         if self.config.resend_period_s:
             self._next_resend = now + self.config.resend_period_s
 
-    def _plain_follow(self, msg: Coordinates) -> bool:
-        """Whether ``msg`` only moves this slave's slot on: following its master, and newer than
-        the last message from it.  Exactly the case :func:`receive_coordinates` batches."""
+    def _plain_follow(self, msg: Coordinates, epoch: int | None = None) -> bool:
+        """Whether ``msg`` only moves this slave's slot on: following its master, newer than the
+        last message from it, and (authenticated) in its current epoch.  Exactly the case
+        :func:`receive_coordinates` batches."""
         if self.state is not SlaveState.FOLLOWING or self.offset is None or msg.sender != self.master_id:
             return False
         if msg.sender == self.config.uav_id:
+            return False
+        if epoch is not None and self._admission.is_new_epoch(msg.sender, epoch):
             return False
         last = self._last_rx_seq.get(msg.sender)
         return last is None or seq_newer(msg.seq, last)
@@ -299,8 +329,9 @@ class FollowBatch:
     others: dict[int, list[Action]]
 
 
-def receive_coordinates(slaves: list[SlaveMachine], msg: Coordinates, now: float) -> FollowBatch:
-    """Each slave's ``handle(Received(now, msg))``, for one broadcast heard by many slaves.
+def receive_coordinates(slaves: list[SlaveMachine], msg: Coordinates, now: float,
+                        epoch: int | None = None) -> FollowBatch:
+    """Each slave's ``handle(Received(now, msg, epoch))``, for one broadcast heard by many slaves.
 
     The common case (following its master, in order) is booked slave by slave and its setpoints
     come from one vectorised control-law call; every other slave takes the ordinary
@@ -311,16 +342,19 @@ def receive_coordinates(slaves: list[SlaveMachine], msg: Coordinates, now: float
     law = None
     leader = None
     for k, s in enumerate(slaves):
-        if s._plain_follow(msg) and (law is None or s.law is law):
+        if s._plain_follow(msg, epoch) and (law is None or s.law is law):
+            s.counters["received"] += 1
+            if epoch is not None and not s._admit(msg, epoch, now):
+                others[k] = []
+                continue
             law = s.law
             if leader is None:
                 leader = leader_of(msg)
-            s.counters["received"] += 1
             s._fresh(msg)
             s._accept_coordinates(msg, leader, now)
             following.append(k)
         else:
-            others[k] = s.handle(Received(now, msg))
+            others[k] = s.handle(Received(now, msg, epoch))
     batch = None
     if following:
         offsets = np.stack([slaves[k].offset for k in following])

@@ -16,6 +16,7 @@ import numpy as np
 
 from followme_core.headings import body_to_map
 from followme_core.metrics import FormationErrors, Stats, collision_events, flight_errors, nearest_neighbour, resample
+from followme_msgs_py.drops import drop_summary, read_counters
 
 from .loader import AnalysisError, FlightTracks
 from .schema import SCHEMA_VERSION
@@ -260,5 +261,6 @@ def analyze_bag(path: str, dt: float = 0.1, max_lag_s: float = MAX_LAG_S) -> Ana
 
     t0 = time.perf_counter()
     a = analyze_tracks(load_flight(path), dt=dt, max_lag_s=max_lag_s)
+    a.summary["drops"] = drop_summary(read_counters(path))
     a.summary["analysis_time_s"] = round(time.perf_counter() - t0, 4)
     return a

@@ -68,6 +68,12 @@ def table(doc: dict[str, Any], per_uav: bool = True) -> str:
     ft, dist = doc["flight_time_s"], doc["distance_flown_m"]
     lines.append(f"flight time: master {_n(ft['master'], '{:.1f}')} s, longest {_n(ft['max'], '{:.1f}')} s; "
                  f"distance flown: master {_n(dist['master'], '{:.0f}')} m, all UAVs {_n(dist['total'], '{:.0f}')} m")
+    drops = doc.get("drops")
+    if drops and drops["recorded"]:
+        why = ", ".join(f"{r} {n}" for r, n in drops["by_reason"].items() if n) or "none"
+        lines.append(f"protocol frames refused: {drops['total']} ({why})")
+    elif drops is not None:
+        lines.append("protocol frames refused: not recorded (no counters topics)")
     lines.append(f"analysed in {doc['analysis_time_s']:.2f} s")
     return "\n".join(lines)
 

@@ -77,6 +77,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="ROS engine, in-process: put each K followers (their vehicle interfaces and one "
                         "slave_group node) in their own Context on DDS domain ROS_DOMAIN_ID+1+block; "
                         "0 = everything on one domain (default: 50 above 200 UAVs, else 0)")
+    g.add_argument("--key", metavar="FILE", help="swarm key file (followme keys new FILE; default: an ephemeral "
+                                                 "key of this flight)")
+    g.add_argument("--insecure", action="store_true",
+                   help="no authentication: frames neither signed nor verified (the paper's protocol)")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -96,16 +100,25 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"the bag's folder {bag.parent} does not exist")
     if args.vehicle_blocks is not None and args.vehicle_blocks < 0:
         raise UserError(f"--vehicle-blocks must be 0 or more followers, got {args.vehicle_blocks}")
+    if args.insecure and args.key:
+        raise UserError("--insecure and --key exclude each other")
+    if args.insecure:
+        print("followme fly: INSECURE: protocol frames are neither signed nor verified", file=sys.stderr)
+    key = None
+    if args.key:
+        from followme_msgs_py.auth import load_key
+
+        key = load_key(args.key)  # KeyFileError: one line, exit 2
     if args.engine == "batch":
         from followme_sim.batch import run_batch
 
-        result = run_batch(mission, bag, progress=not args.no_progress)
+        result = run_batch(mission, bag, progress=not args.no_progress, key=key, insecure=args.insecure)
     else:
         from ..launch import run_ros
 
         result = run_ros(mission, bag, processes=args.processes, rtf=args.rtf, progress=not args.no_progress,
                          params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
-                         block_size=args.vehicle_blocks)
+                         block_size=args.vehicle_blocks, key_file=args.key, insecure=args.insecure)
     print(json.dumps(result.summary(), indent=2) if args.json else result.table(), file=sys.stdout)
     print(f"bag: {bag.resolve()}")
     return 0 if result.ok else 1
