@@ -137,7 +137,7 @@ def new_epoch() -> int:
 
 
 def _mac(secret: bytes, body: bytes) -> bytes:
-    return hmac.new(secret, body, hashlib.sha256).digest()[:MAC_BYTES]
+    return hmac.digest(secret, body, "sha256")[:MAC_BYTES]  # one-shot C path (hmac.new costs 2 µs more)
 
 
 class Signer:

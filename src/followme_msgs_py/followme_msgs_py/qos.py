@@ -42,6 +42,12 @@ CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 
 
+# A follower's receive queue: the setup profile, deep enough that a burst of junk or hostile frames
+# (each refused in tens of µs) cannot push a genuine one out of the history before its callback runs.
+DOWNLINK_RX_QOS = QoSProfile(history=SETUP_QOS.history, depth=256, reliability=SETUP_QOS.reliability,
+                             durability=SETUP_QOS.durability)
+
+
 def uplink_rx_qos(n_slaves: int) -> QoSProfile:
     """The master's receive queue on the shared uplink: the setup profile, deep enough for one
     burst of every slave's Hello and Ready (2 per slave), or keep-last would drop all but the

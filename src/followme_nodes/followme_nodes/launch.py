@@ -481,7 +481,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         final_states, counters = monitor_outcome(monitor)
         from followme_msgs_py.drops import write_counters
 
-        write_counters(recorder.writer, int(round(sim_time * 1e9)), counters)
+        write_counters(recorder.writer, int(round(sim_time * 1e9)), monitor.counters)  # the master's too
     finally:
         if bar is not None:
             bar.close()

@@ -138,7 +138,7 @@ class SlaveUnit:
                                                     qos.ORIGIN_QOS) if counters_topic else None)
         node.create_subscription(Odometry, p + topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
         node.create_subscription(String, p + topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
-        node.create_subscription(UInt8MultiArray, p + topics.PROTOCOL_RX, self._on_rx, qos.PROTOCOL_QOS, raw=True)
+        node.create_subscription(UInt8MultiArray, p + topics.PROTOCOL_RX, self._on_rx, qos.DOWNLINK_RX_QOS, raw=True)
         self._publish_state(self.machine.state.value)
 
     def _now(self) -> float:
