@@ -63,7 +63,7 @@ def make_probe(n: int, store: dict):
         from followme_msgs_py import qos
         from followme_msgs_py.codec import decode
         from followme_msgs_py.messages import Coordinates
-        from followme_nodes.executors import carrier_payload
+        from followme_msgs_py.carrier import carrier_payload
 
         from rclpy.parameter import Parameter
 
@@ -111,7 +111,7 @@ def make_probe(n: int, store: dict):
 
 
 def one(n: int, duration: float | None, block_size: int | None = None, record_rate: float | None = None) -> dict:
-    from followme_nodes.env import ensure_localhost_discovery
+    from followme_msgs_py.env import ensure_localhost_discovery
 
     ensure_localhost_discovery()
     import numpy as np

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from followme_nodes.env import ensure_localhost_discovery
+from followme_msgs_py.env import ensure_localhost_discovery
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 

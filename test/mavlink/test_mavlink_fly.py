@@ -107,7 +107,7 @@ def test_fly_against_followme_sim_sim_mavlink(tmp_path, monkeypatch):
     """``followme_sim sim --mavlink`` in its own process is the autopilots, the radio and the clock
     (its pilot flies the master and lands it); run_ros drives its vehicles through bridges."""
     from followme_nodes import launch_mavlink
-    from followme_nodes.env import ensure_localhost_discovery
+    from followme_msgs_py.env import ensure_localhost_discovery
     from followme_nodes.launch import run_ros
 
     monkeypatch.setattr(launch_mavlink, "DISCOVERY_WAIT_S", 20.0)  # a loaded machine discovers slowly
@@ -177,7 +177,7 @@ def test_fly_sitl_like_swarm_radio_from_the_launcher(tmp_path):
     """Autopilots elsewhere (a SITL-like process: MAVLink endpoints, no ROS, no pilot, running
     ``speedup`` times real time): the launcher's sim is only the radio medium (positions from the
     bridges' odometry) and the clock at ``rtf``; --trace flies the master over RC override."""
-    from followme_nodes.env import ensure_localhost_discovery
+    from followme_msgs_py.env import ensure_localhost_discovery
     from followme_nodes.launch import run_ros
     from followme_sim.pilot.trace import default_trace_path
 

@@ -47,7 +47,7 @@ def test_raw_setpoint_matches_message_path():
     from rclpy.serialization import serialize_message
 
     from followme_core.control import Setpoint
-    from followme_nodes.vehicle_io import parse_setpoint_cdr, setpoint_cdr, setpoint_from_msg
+    from followme_msgs_py.vehicle_io import parse_setpoint_cdr, setpoint_cdr, setpoint_from_msg
 
     for sp in (Setpoint(position=np.array([1.0, -2.0, 3.5]), yaw=0.7, velocity=np.array([0.1, 0.2, -0.3])),
                Setpoint(position=np.array([4.0, 5.0, 6.0]), yaw=None, velocity=None)):
@@ -70,14 +70,14 @@ def test_raw_setpoint_matches_message_path():
 
 
 def test_shared_sim_time_drives_every_attached_clock():
-    from followme_nodes.env import ensure_localhost_discovery
+    from followme_msgs_py.env import ensure_localhost_discovery
 
     ensure_localhost_discovery()
     import rclpy
     from rclpy.parameter import Parameter
 
     from followme_msgs_py.bag.cdr import encode_clock
-    from followme_nodes.executors import SharedSimTime
+    from followme_msgs_py.ros_runtime import SharedSimTime
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)

@@ -103,7 +103,7 @@ def test_malformed_frames_are_counted_and_ignored():
     from followme_msgs_py.bag.cdr import encode_uint8_multiarray
     from followme_msgs_py.codec import encode
     from followme_msgs_py.messages import Land
-    from followme_nodes.executors import make_executor
+    from followme_msgs_py.ros_runtime import make_executor
     from followme_nodes.slave_node import SlaveNode
 
     ctx = rclpy.Context()
@@ -164,7 +164,7 @@ def test_vehicle_io_round_trips():
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     from followme_core.control import Setpoint
-    from followme_nodes import vehicle_io as vio
+    from followme_msgs_py import vehicle_io as vio
 
     ids = [0, 7, 42, 999]
     rng = np.random.default_rng(1)
@@ -190,7 +190,7 @@ def test_vehicle_io_round_trips():
 
 def test_odometry_events_ready_once_and_bad_messages_logged():
     from followme_core.protocol import VehicleReady, VehicleState
-    from followme_nodes import vehicle_io as vio
+    from followme_msgs_py import vehicle_io as vio
 
     class Log:
         def __init__(self):
@@ -212,7 +212,7 @@ def test_odometry_events_ready_once_and_bad_messages_logged():
 
 def test_params_file_and_mavlink_refusal(tmp_path):
     from followme_nodes.cli import UserError
-    from followme_nodes.executors import load_params_file, params_for
+    from followme_msgs_py.ros_runtime import load_params_file, params_for
     from followme_nodes.launch import run_ros
 
     f = tmp_path / "p.yaml"

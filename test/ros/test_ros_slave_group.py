@@ -36,7 +36,7 @@ def test_slave_group_flight_records_every_follower(tmp_path):
 def test_slave_group_endpoints_are_per_vehicle():
     import rclpy
 
-    from followme_nodes.executors import overrides
+    from followme_msgs_py.ros_runtime import overrides
     from followme_nodes.slave_group import SlaveGroupNode
 
     ctx = rclpy.Context()

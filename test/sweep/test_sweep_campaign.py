@@ -11,7 +11,8 @@ import time
 import pytest
 
 from followme_nodes.cli import main
-from followme_sim.sweep import AXES, Campaign, Grid, ResultsTable, SweepError, expand, markdown_summary
+from followme_nodes.sweep_runner import Campaign
+from followme_sim.sweep import AXES, Grid, ResultsTable, SweepError, expand, markdown_summary
 
 FOLLOWME = [sys.executable, "-c", "import sys; from followme_nodes.cli import main; sys.exit(main())"]
 SHORT = ["--uavs", "3", "--duration", "20", "--dt", "0.05"]

@@ -29,8 +29,8 @@ import numpy as np
 from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
 
-from .env import ensure_localhost_discovery
-from .executors import SharedSimTime, load_params_file, overrides, params_for
+from followme_msgs_py.env import ensure_localhost_discovery
+from followme_msgs_py.ros_runtime import SharedSimTime, load_params_file, overrides, params_for
 
 # Above BLOCK_ABOVE vehicles an in-process flight puts the vehicle interfaces and followers of each
 # BLOCK_SIZE followers in their own rclpy Context on their own DDS domain (see run_ros): Fast DDS
@@ -263,7 +263,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
 
     from followme_sim.sim_node import SimNode
 
-    from .executors import make_executor
+    from followme_msgs_py.ros_runtime import make_executor
     from .master_node import MasterNode
     from .recorder_node import RecorderNode
     from .slave_node import SlaveNode
@@ -483,7 +483,7 @@ def errors_from_bag(bag: str | os.PathLike):
     from followme_msgs_py.codec import DecodeError, decode
     from followme_msgs_py.messages import Coordinates, Land, TakeOff
 
-    from .executors import carrier_payload
+    from followme_msgs_py.carrier import carrier_payload
 
     takeoff, t0, t1 = None, None, None
     with BagReader(bag) as r:

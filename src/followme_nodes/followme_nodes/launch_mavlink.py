@@ -40,8 +40,8 @@ from typing import Any, Callable, Optional, Sequence
 from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
 
-from .env import ensure_localhost_discovery
-from .executors import load_params_file, overrides, params_for
+from followme_msgs_py.env import ensure_localhost_discovery
+from followme_msgs_py.ros_runtime import load_params_file, overrides, params_for
 
 LAND_TIMEOUT_S = 240.0     # sim s after the pilot's time is up for every slave to land
 SETUP_ALLOWANCE_S = 300.0  # sim s for hello / take-off / slots before the pilot starts
@@ -246,7 +246,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
     from followme_sim.sim_node import SimNode
 
-    from .executors import make_executor
+    from followme_msgs_py.ros_runtime import make_executor
     from .master_node import MasterNode
     from .mavlink.bridge_node import MavlinkBridge, config_from_parameters
     from .recorder_node import RecorderNode
@@ -314,7 +314,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
             pilot = make_pilot(mission, MissionFrame(*mission.origin))
             duration = float(mission.duration_s if mission.duration_s is not None else pilot.duration_s)
-            from .executors import log_text
+            from followme_msgs_py.ros_runtime import log_text
 
             lg = bnode.get_logger()
             remote = MasterRemote(bridges[0], pilot, duration, sim_clock, lambda level, text: log_text(lg, level, text))

@@ -30,8 +30,9 @@ from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
 from followme_msgs_py.codec import DecodeError, decode, encode
 
-from .executors import carrier_payload, declare, log_text, node_main
-from .vehicle_io import VehicleStatus, odometry_events
+from followme_msgs_py.carrier import carrier_payload
+from followme_msgs_py.ros_runtime import declare, log_text, node_main
+from followme_msgs_py.vehicle_io import VehicleStatus, odometry_events
 
 
 class MasterNode(Node):

@@ -19,7 +19,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag import BagWriter
 
-from .executors import declare, node_main
+from followme_msgs_py.ros_runtime import declare, node_main
 
 DEFAULT_REGEX = [r"/followme/.*", r"/uav[0-9]+/.*", r"/clock"]
 

@@ -17,7 +17,7 @@ from typing import Callable, Sequence
 
 from rclpy.node import Node
 
-from .executors import declare, node_main
+from followme_msgs_py.ros_runtime import declare, node_main
 from .slave_node import SharedDecoder, SlaveUnit, declare_slave_parameters
 
 

@@ -38,27 +38,33 @@ only the radio medium and ``/clock``, with the radio's positions taken from ``/u
 """
 from __future__ import annotations
 
+import argparse
 import json
+import sys
 import time
 
 import numpy as np
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock as RclpyClock
+from rclpy.clock import ClockType
 from rclpy.node import Node
-from std_msgs.msg import Bool, Empty, Float64, String
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import NavSatFix
+from std_msgs.msg import Bool, Empty, Float64, String, UInt8MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_string, encode_uint8_multiarray
+from followme_msgs_py.carrier import carrier_payload
+from followme_msgs_py.ros_runtime import declare, node_main, overrides
+from followme_msgs_py.vehicle_io import odometry_cdr_batch, parse_odometry_cdr, parse_setpoint_cdr
 
+from .mavlink_endpoint import MavlinkEndpoints
 from .mission import Mission
 from .vehicle import Mode
 from .world import World
 
 MODE_NAMES = {int(m): m.name for m in Mode}
-
-
-def _declare(node, name, default, description):
-    from followme_nodes.executors import declare
-
-    return declare(node, name, default, description)
 
 
 class SimNode(Node):
@@ -68,31 +74,31 @@ class SimNode(Node):
         one); a launcher can spread a large swarm's vehicle interfaces over several nodes and contexts."""
         super().__init__(node_name, **kwargs)
         self._iface = lambda i: (interface_node(i) if interface_node is not None else None) or self
-        mjson = _declare(self, "mission", (mission or Mission()).to_json(),
+        mjson = declare(self, "mission", (mission or Mission()).to_json(),
                          "the flight as Mission JSON (followme_sim.mission.Mission.to_json)")
         self.mission = Mission.from_dict(json.loads(mjson))
         m = self.mission
-        self.rtf = float(_declare(self, "rtf", 0.0, "real-time factor of /clock; 0 = as fast as possible"))
-        clock_period = _declare(self, "clock_period", 0.1,
+        self.rtf = float(declare(self, "rtf", 0.0, "real-time factor of /clock; 0 = as fast as possible"))
+        clock_period = declare(self, "clock_period", 0.1,
                                 "sim time between /clock messages (a tick, rounded to whole steps), s")
-        odom_rate = _declare(self, "odom_rate", 0.0, "odometry rate, Hz of sim time (0: the mission's record rate)")
-        fix_rate = _declare(self, "fix_rate", 1.0, "NavSatFix rate, Hz of sim time")
-        status_period = _declare(self, "status_period", 1.0, "vehicle_status is republished this often, s")
-        self._wait_subs = int(_declare(self, "wait_subscribers", 0, "start once /clock has this many subscribers"))
-        self._wait_timeout = float(_declare(self, "wait_timeout", 60.0, "start anyway after waiting this many wall seconds (from the first spin)"))
-        self.max_time = float(_declare(self, "max_time", 0.0, "stop stepping at this sim time, s (0: never)"))
-        self.mavlink = bool(_declare(self, "mavlink", False, "serve every vehicle as a MAVLink 2 endpoint "
+        odom_rate = declare(self, "odom_rate", 0.0, "odometry rate, Hz of sim time (0: the mission's record rate)")
+        fix_rate = declare(self, "fix_rate", 1.0, "NavSatFix rate, Hz of sim time")
+        status_period = declare(self, "status_period", 1.0, "vehicle_status is republished this often, s")
+        self._wait_subs = int(declare(self, "wait_subscribers", 0, "start once /clock has this many subscribers"))
+        self._wait_timeout = float(declare(self, "wait_timeout", 60.0, "start anyway after waiting this many wall seconds (from the first spin)"))
+        self.max_time = float(declare(self, "max_time", 0.0, "stop stepping at this sim time, s (0: never)"))
+        self.mavlink = bool(declare(self, "mavlink", False, "serve every vehicle as a MAVLink 2 endpoint "
                                      "(ArduCopter-like) instead of the ROS vehicle interface; bridges publish that"))
-        mav_port = int(_declare(self, "mavlink_base_port", 5760,
+        mav_port = int(declare(self, "mavlink_base_port", 5760,
                                 "MAVLink: vehicle i listens on base + step * i (0: free ports)"))
-        mav_step = int(_declare(self, "mavlink_port_step", 10, "MAVLink: port step between vehicles"))
-        mav_transport = str(_declare(self, "mavlink_transport", "tcp", "MAVLink: tcp (a server per vehicle) or udp"))
-        mav_host = str(_declare(self, "mavlink_host", "127.0.0.1", "MAVLink: address the endpoints bind to"))
-        mav_sysid = int(_declare(self, "mavlink_sysid_base", 1, "MAVLink: vehicle i is system sysid_base + i"))
-        self.vehicle_interface = bool(_declare(
+        mav_step = int(declare(self, "mavlink_port_step", 10, "MAVLink: port step between vehicles"))
+        mav_transport = str(declare(self, "mavlink_transport", "tcp", "MAVLink: tcp (a server per vehicle) or udp"))
+        mav_host = str(declare(self, "mavlink_host", "127.0.0.1", "MAVLink: address the endpoints bind to"))
+        mav_sysid = int(declare(self, "mavlink_sysid_base", 1, "MAVLink: vehicle i is system sysid_base + i"))
+        self.vehicle_interface = bool(declare(
             self, "vehicle_interface", True, "publish the ROS vehicle interface of every vehicle (off with mavlink; "
             "off alone: only the radio medium and /clock, radio positions from /uav{i}/odom)")) and not self.mavlink
-        self.pilot_enabled = bool(_declare(self, "pilot", True, "fly the master from the mission's pilot once its "
+        self.pilot_enabled = bool(declare(self, "pilot", True, "fly the master from the mission's pilot once its "
                                            "fm_state is taking_off (off: it is flown from outside, e.g. RC override)"))
         self.world = World(m)
         w = self.world
@@ -117,12 +123,6 @@ class SimNode(Node):
         self._to_master = np.array([0])
         self.pilot_length_s = float(m.duration_s if m.duration_s is not None else self.world.pilot.duration_s)
 
-        from nav_msgs.msg import Odometry
-        from rosgraph_msgs.msg import Clock
-        from sensor_msgs.msg import NavSatFix
-        from std_msgs.msg import UInt8MultiArray
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
-
         self._clock = self.create_publisher(Clock, topics.CLOCK, qos.CLOCK_QOS)
         self._origin = self.create_publisher(NavSatFix, topics.ORIGIN, qos.ORIGIN_QOS)
         lat, lon, alt = m.origin
@@ -139,8 +139,6 @@ class SimNode(Node):
         self._sp_topics = [topics.uav_topic(i, topics.SETPOINT) for i in range(n)]
         self.endpoints = None
         if self.mavlink:
-            from .mavlink_endpoint import MavlinkEndpoints
-
             self.endpoints = MavlinkEndpoints(w, transport=mav_transport, host=mav_host, base_port=mav_port,
                                               port_step=mav_step, sysid_base=mav_sysid)
             self.get_logger().info("MAVLink vehicles on " + ", ".join(self.endpoints.url(k) for k in range(n)))
@@ -270,8 +268,6 @@ class SimNode(Node):
         self._clock.publish(encode_clock(int(round(self.world.time * 1e9))))
 
     def _publish_odom(self) -> None:
-        from followme_nodes.vehicle_io import odometry_cdr_batch
-
         mdl = self.world.model
         rows = odometry_cdr_batch(self.world.time, np.arange(self.n), mdl.measured_pos(), mdl.vel,
                                   self.world.heading(), mdl.yaw_rate)
@@ -311,8 +307,6 @@ class SimNode(Node):
 
     # --- commands ---------------------------------------------------------------------------
     def _on_tx(self, sender: int, data: bytes) -> None:
-        from followme_nodes.executors import carrier_payload
-
         if self.tap is not None:
             self.tap(self._tx_topics[sender], int(round(self.world.time * 1e9)), data)
         try:
@@ -323,8 +317,6 @@ class SimNode(Node):
         self.world.transmit(sender, frame, None if sender == 0 else self._to_master)
 
     def _on_setpoint(self, i: int, data: bytes) -> None:
-        from followme_nodes.vehicle_io import parse_setpoint_cdr
-
         if self.tap is not None:
             self.tap(self._sp_topics[i], int(round(self.world.time * 1e9)), data)
         try:
@@ -364,8 +356,6 @@ class SimNode(Node):
             self.get_logger().warning(f"uav{i}: unknown mode {msg.data!r}")
 
     def _on_odom(self, i: int, data: bytes) -> None:
-        from followme_nodes.vehicle_io import parse_odometry_cdr
-
         try:
             odom = parse_odometry_cdr(data)
         except (ValueError, IndexError):  # malformed (e.g. truncated) CDR: ignored
@@ -381,10 +371,8 @@ class SimNode(Node):
             self.get_logger().info(f"pilot starts at {self.world.time:.1f} s")
 
 
-def _wall_clock():
-    from rclpy.clock import Clock, ClockType
-
-    return Clock(clock_type=ClockType.STEADY_TIME)
+def _wall_clock() -> RclpyClock:
+    return RclpyClock(clock_type=ClockType.STEADY_TIME)
 
 
 def cli_overrides(argv: list[str]) -> tuple[dict, list[str]]:
@@ -394,8 +382,6 @@ def cli_overrides(argv: list[str]) -> tuple[dict, list[str]]:
     ``--mavlink-transport`` and ``--no-pilot`` set ``mavlink_base_port``, ``mavlink_transport`` and
     ``pilot:=false``.
     """
-    import argparse
-
     cut = argv.index("--ros-args") if "--ros-args" in argv else len(argv)
     p = argparse.ArgumentParser(prog="followme_sim sim", add_help=True)
     p.add_argument("--mavlink", action="store_true", help="serve every vehicle as a MAVLink 2 endpoint")
@@ -416,10 +402,6 @@ def cli_overrides(argv: list[str]) -> tuple[dict, list[str]]:
 
 
 def main(argv=None) -> int:
-    import sys
-
-    from followme_nodes.executors import node_main, overrides
-
     values, args = cli_overrides(list(sys.argv if argv is None else argv))
     extra = overrides(values)
     return node_main(lambda **kw: SimNode(**kw, parameter_overrides=extra), args)

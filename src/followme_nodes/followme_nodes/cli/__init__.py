@@ -10,7 +10,7 @@ import importlib
 import os
 import sys
 
-from ..env import ensure_localhost_discovery
+from followme_msgs_py.env import ensure_localhost_discovery
 
 # sub-command name -> module (imported lazily so `followme --help` stays fast)
 COMMANDS = {

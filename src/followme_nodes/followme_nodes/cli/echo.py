@@ -62,7 +62,7 @@ def _fmt(v) -> str:
 def run(args: argparse.Namespace) -> int:
     if not args.topic.startswith("/"):
         raise UserError(f"topic must be absolute, got {args.topic!r}")
-    from ..env import ensure_localhost_discovery
+    from followme_msgs_py.env import ensure_localhost_discovery
 
     ensure_localhost_discovery()
     import rclpy
@@ -70,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
 
     from followme_msgs_py import qos
 
-    from ..executors import carrier_payload, make_executor
+    from followme_msgs_py.carrier import carrier_payload
+    from followme_msgs_py.ros_runtime import make_executor
 
     wanted = {t.lower() for t in args.types}
     ctx = rclpy.Context()

@@ -117,7 +117,7 @@ def build(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from followme_sim.sweep import Campaign, command_line
+    from ..sweep_runner import Campaign, command_line
 
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")

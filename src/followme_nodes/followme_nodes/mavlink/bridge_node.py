@@ -24,7 +24,7 @@ from typing import Any, Callable, Optional, Union
 from followme_msgs_py import topics
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
 
-from ..executors import log_text
+from followme_msgs_py.ros_runtime import log_text
 from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status, make_core
 from .connection import MavlinkLink
 
@@ -270,7 +270,7 @@ def __getattr__(name: str) -> Any:
 
 
 def main(argv: Optional[list[str]] = None) -> int:
-    from followme_nodes.env import ensure_localhost_discovery
+    from followme_msgs_py.env import ensure_localhost_discovery
     ensure_localhost_discovery()
     import rclpy
     from rclpy.executors import ExternalShutdownException

@@ -1,5 +1,6 @@
-"""Shared node plumbing: parameter declaration with descriptors, ros2 param YAML files, executors,
-raw protocol carriers and the ``main()`` of every node entry point."""
+"""The ROS runtime every followme node shares: parameter declaration with descriptors, ros2 param
+YAML files, executors, one ``/clock`` subscription per process and the ``main()`` of every node
+entry point."""
 from __future__ import annotations
 
 import fnmatch
@@ -9,13 +10,25 @@ import struct
 import sys
 from typing import Any, Callable, Iterable
 
+import rclpy
+import yaml
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock_type import ClockType
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rclpy.time import Time
+from rclpy.time_source import TimeSource
+from rosgraph_msgs.msg import Clock
+
 from .env import ensure_localhost_discovery
 
 
 def declare(node, name: str, default: Any, description: str, *, read_only: bool = False,
             type_: Any = None) -> Any:
     """Declare one parameter with a ParameterDescriptor (description, type) and return its value."""
-    from rcl_interfaces.msg import ParameterDescriptor
     desc = ParameterDescriptor(description=description, read_only=read_only)
     if type_ is not None:
         node.declare_parameter(name, type_, desc)
@@ -44,8 +57,6 @@ def load_params_file(path: str | pathlib.Path | None) -> dict[str, dict[str, Any
     """
     if not path:
         return {}
-    import yaml
-
     p = pathlib.Path(path)
     try:
         data = yaml.safe_load(p.read_text()) or {}
@@ -94,44 +105,20 @@ def params_for(params: dict[str, dict[str, Any]], node_name: str, namespace: str
 
 def overrides(values: dict[str, Any]) -> list:
     """{name: value} → rclpy Parameter list for ``parameter_overrides``."""
-    from rclpy.parameter import Parameter
-
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
 def make_executor(context=None, kind: str = "events"):
     """rclpy.experimental.EventsExecutor (default) or the SingleThreadedExecutor."""
     if kind == "events":
-        from rclpy.experimental import EventsExecutor
-
         return EventsExecutor(context=context)
-    from rclpy.executors import SingleThreadedExecutor
-
     return SingleThreadedExecutor(context=context)
-
-
-# --- the protocol carrier, raw -----------------------------------------------------------------
-_CDR_LE = b"\x00\x01\x00\x00"
-
-
-def carrier_payload(cdr: bytes) -> bytes:
-    """Frame bytes inside a serialized std_msgs/msg/UInt8MultiArray (fast path for an empty layout)."""
-    if len(cdr) >= 16 and cdr[:4] == _CDR_LE:
-        ndims, _offset, n = struct.unpack_from("<III", cdr, 4)
-        if ndims == 0 and 16 + n <= len(cdr):
-            return bytes(cdr[16:16 + n])
-    from rclpy.serialization import deserialize_message
-    from std_msgs.msg import UInt8MultiArray
-
-    return bytes(deserialize_message(cdr, UInt8MultiArray).data)
 
 
 def node_main(factory: Callable[..., Any], argv: Iterable[str] | None = None) -> int:
     """Run one node: LOCALHOST discovery, rclpy.init with the ROS args, an EventsExecutor, clean
     shutdown on SIGINT/SIGTERM (the node's ``close()`` runs if it has one)."""
     ensure_localhost_discovery()
-    import rclpy
-
     args = list(sys.argv if argv is None else argv)
     ctx = rclpy.Context()
     rclpy.init(args=args, context=ctx)
@@ -183,9 +170,6 @@ class SharedSimTime:
     """
 
     def __init__(self) -> None:
-        from rclpy.clock_type import ClockType
-        from rclpy.time_source import TimeSource
-
         self._ts = TimeSource()  # no node: no subscription of its own
         self._ts.ros_time_is_active = True
         self._clock_type = ClockType.ROS_TIME
@@ -200,20 +184,12 @@ class SharedSimTime:
 
     def subscribe(self, node) -> None:
         """Create the one ``/clock`` subscription, on ``node`` (same QoS as rclpy's TimeSource)."""
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
-        from rosgraph_msgs.msg import Clock
-
         self._sub = node.create_subscription(Clock, "/clock", self._on_clock,
                                              QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT),
                                              raw=True)
 
     def _on_clock(self, data: bytes) -> None:
-        from rclpy.time import Time
-
         if len(data) < 12 or data[1] != 1:  # not little-endian CDR: the slow, general path
-            from rclpy.serialization import deserialize_message
-            from rosgraph_msgs.msg import Clock
-
             self._ts.clock_callback(deserialize_message(data, Clock))
             return
         sec, nsec = struct.unpack_from("<iI", data, 4)
