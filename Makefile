@@ -15,7 +15,7 @@ endif
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all venv demo test bench lock clean
+.PHONY: all venv demo lint test bench lock clean
 
 all: test
 
@@ -35,7 +35,12 @@ venv: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/followme demo
 
-test: $(STAMP)
+# ruff (ruff.toml) and the import-linter layer contracts (.importlinter)
+lint: $(STAMP)
+	$(VENV)/bin/ruff check --quiet .
+	$(VENV)/bin/lint-imports --no-cache --config .importlinter
+
+test: lint
 	$(PY) -m pytest -n $(PYTEST_WORKERS) test
 
 bench: $(STAMP)

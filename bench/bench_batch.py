@@ -27,17 +27,17 @@ import sys
 import tempfile
 import time
 
+from followme_sim.mission import Mission
+
 GOALS = {9: 1000.0, 1000: 50.0}
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results", "batch.json")
 
 
-def bench_mission(n: int, duration: float | None, record_rate: float | None = None) -> "Mission":
+def bench_mission(n: int, duration: float | None, record_rate: float | None = None) -> Mission:
     """The mission defaults, except that swarms over 200 UAVs fly a 20 m matrix: at 75 m a
     1000-UAV matrix spans 2.4 km and its far corners are beyond wifi_5ghz range (loss 100 %).
     ``record_rate`` None is the default record rate (10 Hz up to 100 UAVs, 1 Hz at 1000)."""
-    from followme_sim.mission import Mission
-
     return Mission(uavs=n, duration_s=duration, distance_m=75.0 if n <= 200 else 20.0, record_rate_hz=record_rate)
 
 
@@ -121,7 +121,6 @@ def _measure_once(n: int, with_bag: bool, duration: float | None, record_rate: f
 
 def profile(n: int, duration: float, top: int = 20) -> dict:
     from followme_sim.batch import run_batch
-    from followme_sim.mission import Mission
 
     with tempfile.TemporaryDirectory() as tmp:
         pr = cProfile.Profile()
@@ -132,7 +131,7 @@ def profile(n: int, duration: float, top: int = 20) -> dict:
     st = pstats.Stats(pr, stream=s)
     total = sum(v[2] for v in st.stats.values())  # type: ignore[attr-defined]
     rows = []
-    for (file, line, func), (cc, nc, tt, ct, _callers) in sorted(st.stats.items(),  # type: ignore[attr-defined]
+    for (file, line, func), (_cc, nc, tt, ct, _callers) in sorted(st.stats.items(),  # type: ignore[attr-defined]
                                                                  key=lambda kv: -kv[1][2])[:top]:
         rows.append({"function": f"{os.path.relpath(file, os.path.dirname(HERE)) if file.startswith('/') else file}"
                                  f":{line}({func})", "calls": nc, "tottime_s": round(tt, 3),
@@ -183,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
             with_bag = measure(n, True, a.duration, rate, a.repeat)
             without = measure(n, False, a.duration, rate, a.repeat)
             extra = with_bag["engine_wall_s"] - without["engine_wall_s"]
-            entry = {"n": n, "record_rate_hz": with_bag.get("record_rate_hz"), "with_bag": with_bag, "without_bag": without,
+            entry = {"n": n, "record_rate_hz": with_bag.get("record_rate_hz"), "with_bag": with_bag,
+                     "without_bag": without,
                      "rtf": round(with_bag["rtf_engine"], 1), "rtf_no_bag": round(without["rtf_engine"], 1),
                      "peak_rss_mb": round(with_bag["peak_rss_mb"], 1),
                      "bag_mb": round(with_bag["bag_bytes"] / 1e6, 2),

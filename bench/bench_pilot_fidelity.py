@@ -46,8 +46,10 @@ def fidelity(loit_speed_cms: float, dt_s: float = 0.02, until_s: float | None = 
         "loit_speed_cms": loit_speed_cms, "dt_s": dt_s, "flight_s": round(float(end), 1),
         "path_error_m": {"mean": round(float(err.mean()), 2), "max": round(float(err.max()), 2)},
         "altitude_error_m": {"mean": round(float(alt.mean()), 2), "max": round(float(alt.max()), 2)},
-        "speed_mps": {"sim_mean": round(float(sim_speed.mean()), 2), "real_mean": round(float(trace.gps_speed[air].mean()), 2),
-                      "sim_max": round(float(speed.max()), 2), "real_max": round(float(trace.gps_speed[inside].max()), 2),
+        "speed_mps": {"sim_mean": round(float(sim_speed.mean()), 2),
+                      "real_mean": round(float(trace.gps_speed[air].mean()), 2),
+                      "sim_max": round(float(speed.max()), 2),
+                      "real_max": round(float(trace.gps_speed[inside].max()), 2),
                       "correlation": round(float(np.corrcoef(sim_speed, trace.gps_speed[air])[0, 1]), 3)},
         "distance_m": {"sim": round(float(np.sum(np.hypot(*np.diff(pos[:, :2], axis=0).T))), 0),
                        "real": round(float(np.sum(np.hypot(*np.diff(real[inside, :2], axis=0).T))), 0)},
@@ -59,7 +61,8 @@ def main() -> None:
     runs = [fidelity(500.0, until_s=120.0), fidelity(500.0), fidelity(1250.0)]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text(json.dumps({"machine": {"python": platform.python_version(), "node": platform.machine()},
-                               "command": "python bench/bench_pilot_fidelity.py", "wall_s": round(time.perf_counter() - t0, 1),
+                               "command": "python bench/bench_pilot_fidelity.py",
+                               "wall_s": round(time.perf_counter() - t0, 1),
                                "runs": runs}, indent=2))
     print(OUT.read_text())
 

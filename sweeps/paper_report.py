@@ -164,8 +164,8 @@ def figures(rows, base) -> None:
         ax.bar([i - 2 * width for i in range(3)], [(*PAPER_T2[f][0], *PAPER_T2[f][1])[metric] for f in forms], width,
                color="k", label="paper (ArduSim 3.5.7)")
         for j, (c, fw, n) in enumerate(VARIANTS):
-            ys = [stats(pick(rows, formation=f, uavs=9, distance=50, period=1, controller=c, firmware=fw, **base))[metric]
-                  for f in forms]
+            ys = [stats(pick(rows, formation=f, uavs=9, distance=50, period=1, controller=c, firmware=fw,
+                             **base))[metric] for f in forms]
             ax.bar([i + (j - 1) * width for i in range(3)], [0 if y is None else y for y in ys], width,
                    color=colours[(c, fw)], label=n)
         ax.set_xticks(range(3), forms)

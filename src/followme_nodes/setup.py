@@ -18,5 +18,12 @@ setup(
     maintainer_email="followme@example.com",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": ['followme = followme_nodes.cli:main', 'master = followme_nodes.master_node:main', 'slave = followme_nodes.slave_node:main', 'slave_group = followme_nodes.slave_group:main', 'recorder = followme_nodes.recorder_node:main', 'bridge = followme_nodes.mavlink.bridge_node:main']},
+    entry_points={"console_scripts": [
+        "followme = followme_nodes.cli:main",
+        "master = followme_nodes.master_node:main",
+        "slave = followme_nodes.slave_node:main",
+        "slave_group = followme_nodes.slave_group:main",
+        "recorder = followme_nodes.recorder_node:main",
+        "bridge = followme_nodes.mavlink.bridge_node:main",
+    ]},
 )

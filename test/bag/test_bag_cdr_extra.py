@@ -36,8 +36,7 @@ def test_batch_encoders_equal_the_scalar_ones():
     (which are checked against rclpy above), for several frame-id lengths (alignment)."""
     import numpy as np
 
-    from followme_msgs_py.bag.cdr import (encode_clock, encode_clock_batch, encode_navsatfix,
-                                          encode_navsatfix_batch)
+    from followme_msgs_py.bag.cdr import encode_clock, encode_clock_batch, encode_navsatfix, encode_navsatfix_batch
 
     stamps = np.array([0, 1, 999_999_999, 1_000_000_000, 1_765_432_109_876_543_210 // 1000], dtype=np.int64)
     rows = encode_clock_batch(stamps)
@@ -110,8 +109,13 @@ def test_group_encoders_equal_the_per_vehicle_ones():
     import numpy as np
 
     from followme_msgs_py.bag import BagError
-    from followme_msgs_py.bag.cdr import (encode_navsatfix_batch, encode_navsatfix_group, encode_odometry_batch,
-                                          encode_odometry_group, same_length_groups)
+    from followme_msgs_py.bag.cdr import (
+        encode_navsatfix_batch,
+        encode_navsatfix_group,
+        encode_odometry_batch,
+        encode_odometry_group,
+        same_length_groups,
+    )
 
     names = ["uav7/base_link", "uav42/base_link", "uav3/base_link", "uav100/base_link", "uav55/base_link"]
     groups = same_length_groups(names)

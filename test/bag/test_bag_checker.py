@@ -8,12 +8,12 @@ import pytest
 from mcap.writer import CompressionType, Writer
 
 sys.path.insert(0, os.path.dirname(__file__))
-from bag_helpers import odom, sample_bag  # noqa: E402
+from bag_helpers import sample_bag  # noqa: E402
 
 from followme_msgs_py.bag import check_rosbag2_compat, message_definition, type_hash
 from followme_msgs_py.bag.cdr import encode_float64
-from followme_msgs_py.bag.qos_yaml import default_qos_yaml
 from followme_msgs_py.bag.checker import main as checker_main
+from followme_msgs_py.bag.qos_yaml import default_qos_yaml
 
 GOOD = dict(profile="ros2", schema_encoding="ros2msg", schema_text=None, msg_encoding="cdr",
             qos=default_qos_yaml(), type_hash=type_hash("std_msgs/msg/Header"), statistics=True,

@@ -44,7 +44,8 @@ def test_real_trace_bag_layout(real_bag):
 
 def test_load_trace_mcap_equals_txt(real_bag):
     a, b = load_trace(real_bag), load_trace(DATA)
-    for k in ("rc_t", "rc_pwm", "gps_t", "gps_lat", "gps_lon", "gps_alt_abs", "gps_rel_alt", "gps_speed", "gps_heading"):
+    for k in ("rc_t", "rc_pwm", "gps_t", "gps_lat", "gps_lon", "gps_alt_abs", "gps_rel_alt", "gps_speed",
+              "gps_heading"):
         np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
     assert a.rc_pwm.shape == (3330, 4) and a.gps_t.shape == (1335,)
     assert a.duration == pytest.approx(684.4, abs=0.5)

@@ -14,8 +14,8 @@ sys.path.insert(0, os.path.dirname(__file__))
 from bag_helpers import odom, sample_bag  # noqa: E402
 
 from followme_msgs_py.bag import BagError, BagReader, BagWriter, check_rosbag2_compat, message_definition, type_hash
-from followme_msgs_py.bag._scan import scan
 from followme_msgs_py.bag import _records as R
+from followme_msgs_py.bag._scan import scan
 
 
 def test_roundtrip_topics_counts_mission(tmp_path):
@@ -168,7 +168,8 @@ def test_qos_profile_object(tmp_path):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     with BagWriter(tmp_path / "q.mcap") as w:
-        w.add_topic("/be", "std_msgs/msg/Float64", qos_yaml=QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
+        w.add_topic("/be", "std_msgs/msg/Float64",
+                    qos_yaml=QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT))
     with BagReader(tmp_path / "q.mcap") as r:
         prof = yaml.safe_load(r.topics["/be"].offered_qos_profiles)
     assert prof[0]["reliability"] == "best_effort" and prof[0]["depth"] == 5
@@ -193,7 +194,7 @@ def test_reader_errors(tmp_path):
     with BagReader(nomission) as r:
         assert not r.has_mission
         with pytest.raises(BagError, match="no 'followme_mission'"):
-            r.mission
+            _ = r.mission
         with pytest.raises(BagError, match="no topic"):
             list(r.messages(["/nope"]))
 
@@ -254,7 +255,8 @@ def test_batch_writes_refuse_mismatched_or_repeated_topics(tmp_path):
             w.add_topic(tp, "nav_msgs/msg/Odometry")
         w.add_topic("/b", "std_msgs/msg/String")
         with pytest.raises(BagError, match="2 child frame ids for 3"):
-            w.write_odometry_batch(["/u1/odom", "/u2/odom", "/u3/odom"], t, np.zeros((3, 3, 3)), child_frame_ids=["a", "b"])
+            w.write_odometry_batch(["/u1/odom", "/u2/odom", "/u3/odom"], t, np.zeros((3, 3, 3)),
+                                   child_frame_ids=["a", "b"])
         with pytest.raises(BagError, match="twice"):
             w.write_odometry_batch(["/u1/odom", "/u1/odom"], t, np.zeros((2, 3, 3)))
         with pytest.raises(BagError, match="twice"):

@@ -6,8 +6,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from followme_core.formations import (FormationError, FormationKind, circle_radius, load_custom_offsets,
-                                      make_formation, matrix_side)
+from followme_core.formations import (
+    FormationError,
+    FormationKind,
+    circle_radius,
+    load_custom_offsets,
+    make_formation,
+    matrix_side,
+)
 from followme_core.headings import body_to_map, map_to_body
 
 KINDS = ["linear", "matrix", "circle"]

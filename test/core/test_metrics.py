@@ -6,8 +6,7 @@ import pytest
 
 from followme_core.formations import make_formation
 from followme_core.headings import body_to_map
-from followme_core.metrics import (collision_events, common_grid, formation_errors, nearest_neighbour,
-                                   resample)
+from followme_core.metrics import collision_events, common_grid, formation_errors, nearest_neighbour, resample
 
 
 def _perfect(kind="matrix", n=8, d=50.0, T=200):

@@ -5,10 +5,33 @@ import numpy as np
 import pytest
 
 from followme_core.control import PaperLaw
-from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, MasterConfig, MasterMachine, MasterState,
-                                    MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup, Received,
-                                    ReturnToLaunch, Send, SlaveConfig, SlaveMachine, SlaveState, StateChanged,
-                                    TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState, seq_newer)
+from followme_core.protocol import (
+    Arm,
+    GoTo,
+    Hold,
+    LandNow,
+    Log,
+    MasterConfig,
+    MasterMachine,
+    MasterState,
+    MissingSlaves,
+    OperatorLand,
+    OperatorProceed,
+    OperatorSetup,
+    Received,
+    ReturnToLaunch,
+    Send,
+    SlaveConfig,
+    SlaveMachine,
+    SlaveState,
+    StateChanged,
+    TakeOffTo,
+    Tick,
+    VehicleFault,
+    VehicleReady,
+    VehicleState,
+    seq_newer,
+)
 from followme_msgs_py import Coordinates, Hello, Land, Ready, TakeOff
 
 
@@ -233,7 +256,6 @@ def _coords(seq, sender=0, t=20.0, heading=0.4):
 def test_receive_coordinates_batch_equals_one_by_one(law_name):
     """One broadcast heard by a mixed swarm: the batched path leaves every machine (state,
     counters, sequence numbers, leader, timers) and every action as handle() would."""
-    import copy
 
     from followme_core.control import make_control_law
     from followme_core.protocol import receive_coordinates
@@ -269,7 +291,8 @@ def test_receive_coordinates_batch_equals_one_by_one(law_name):
             (g,) = one[k]
             got = res.setpoints.row(res.following.index(k))
             assert np.allclose(got.position, g.setpoint.position, atol=1e-12)
-            assert (got.yaw is None) == (g.setpoint.yaw is None) and (got.velocity is None) == (g.setpoint.velocity is None)
+            assert (got.yaw is None) == (g.setpoint.yaw is None)
+            assert (got.velocity is None) == (g.setpoint.velocity is None)
             if got.yaw is not None:
                 assert got.yaw == pytest.approx(g.setpoint.yaw, abs=1e-12)
                 assert np.allclose(got.velocity, g.setpoint.velocity, atol=1e-12)

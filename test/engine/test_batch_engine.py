@@ -1,7 +1,6 @@
 """The batch engine flies whole FollowMe missions deterministically and records them."""
 import json
 
-import numpy as np
 import pytest
 
 from followme_msgs_py.bag import BagReader, check_rosbag2_compat
@@ -61,7 +60,10 @@ def test_same_seed_same_flight_and_another_seed_differs(tmp_path):
     c = run_batch(m.with_(seed=4), tmp_path / "c.mcap")
     assert a.errors.sigma_overall == b.errors.sigma_overall
     assert a.counters == b.counters
-    missed = lambda r: [r.counters[k]["coordinates_missed"] for k in sorted(r.counters)]
+
+    def missed(r):
+        return [r.counters[k]["coordinates_missed"] for k in sorted(r.counters)]
+
     assert missed(a) != missed(c) or a.errors.epsilon_overall != c.errors.epsilon_overall
 
 

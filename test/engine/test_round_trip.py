@@ -6,7 +6,8 @@ from followme_sim.batch import run_batch
 from followme_sim.mission import Mission
 
 
-@pytest.mark.parametrize("kw", [dict(formation="matrix", uavs=5), dict(formation="linear", uavs=4, controller="predictive")])
+@pytest.mark.parametrize("kw", [dict(formation="matrix", uavs=5),
+                                dict(formation="linear", uavs=4, controller="predictive")])
 def test_bag_analysis_matches_true_state_errors(tmp_path, kw):
     bag = tmp_path / "rt.mcap"
     result = run_batch(Mission(duration_s=60.0, **kw), bag)

@@ -15,10 +15,10 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 def test_bridge_node_odom_moves_and_setpoint_drives_the_vehicle():
     ensure_localhost_discovery()
     import rclpy
+    from geometry_msgs.msg import Transform
+    from nav_msgs.msg import Odometry
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
-    from geometry_msgs.msg import Transform, Twist
-    from nav_msgs.msg import Odometry
     from std_msgs.msg import Float64, String
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 

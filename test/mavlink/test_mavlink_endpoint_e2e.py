@@ -114,8 +114,9 @@ def test_master_rc_from_pilot_and_heartbeat_loss_when_the_sim_stops():
 
 
 def test_endpoint_ignores_garbage_and_unsupported_commands():
-    from pymavlink.dialects.v20 import ardupilotmega as mav2
     import socket
+
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
     world = World(Mission(uavs=2, pilot="straight", dt_s=0.02))
     eps = MavlinkEndpoints(world, base_port=0, indices=[1])
     s = socket.create_connection(("127.0.0.1", eps.ports[0]))

@@ -106,8 +106,8 @@ def test_fly_3_uavs_trace_replayed_as_rc_override(tmp_path):
 def test_fly_against_followme_sim_sim_mavlink(tmp_path, monkeypatch):
     """``followme_sim sim --mavlink`` in its own process is the autopilots, the radio and the clock
     (its pilot flies the master and lands it); run_ros drives its vehicles through bridges."""
-    from followme_nodes import launch_mavlink
     from followme_msgs_py.env import ensure_localhost_discovery
+    from followme_nodes import launch_mavlink
     from followme_nodes.launch import run_ros
 
     monkeypatch.setattr(launch_mavlink, "DISCOVERY_WAIT_S", 20.0)  # a loaded machine discovers slowly

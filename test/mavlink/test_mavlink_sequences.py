@@ -4,14 +4,12 @@ from __future__ import annotations
 import math
 
 import pytest
+from mavlink_fakes import GUIDED, LAND, LOITER, ORIGIN, STABILIZE, FakeAutopilot, commands, logs, sent, statuses
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from followme_core.geodesy import MissionFrame
 from followme_nodes.mavlink.common import Fix, Odom, Rc, type_mask
 from followme_nodes.mavlink.px4 import px4_custom_mode
-
-from mavlink_fakes import (GUIDED, LAND, LOITER, ORIGIN, STABILIZE, FakeAutopilot, commands, logs, sent,
-                           statuses)
 
 ARM = mav2.MAV_CMD_COMPONENT_ARM_DISARM
 SET_MODE = mav2.MAV_CMD_DO_SET_MODE
@@ -117,7 +115,8 @@ def test_setpoint_masks_frame_and_units():
     f = FakeAutopilot()
     t = flying(f)
     frame = MissionFrame(*ORIGIN)
-    m = sent(f.core.setpoint(t, (100.0, -50.0, 12.0), (1.0, 2.0, -0.5), math.pi / 2), "SET_POSITION_TARGET_GLOBAL_INT")[0]
+    m = sent(f.core.setpoint(t, (100.0, -50.0, 12.0), (1.0, 2.0, -0.5), math.pi / 2),
+             "SET_POSITION_TARGET_GLOBAL_INT")[0]
     assert m.type_mask == 3520 & ~1024 == type_mask(True, True)
     assert (m.vx, m.vy, m.vz) == pytest.approx((2.0, 1.0, 0.5))           # NED
     assert m.yaw == pytest.approx(0.0, abs=1e-9)                          # ENU pi/2 = north = compass 0
@@ -180,8 +179,9 @@ def test_telemetry_to_interface():
     f.feed(mav2.MAVLink_local_position_ned_message(1, 0, 0, 0, 1.0, 2.0, -0.5), 0.1)
     frame = MissionFrame(*ORIGIN)
     lat, lon, _ = frame.enu_to_wgs84([30.0, 40.0, 7.0])
-    acts = f.feed(mav2.MAVLink_global_position_int_message(2, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
-                                                           400000, 7000, 100, 200, -50, 9000), 0.15)
+    lat_e7, lon_e7 = int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7))
+    acts = f.feed(mav2.MAVLink_global_position_int_message(2, lat_e7, lon_e7, 400000, 7000, 100, 200, -50, 9000),
+                  0.15)
     od = [a for a in acts if isinstance(a, Odom)][0]
     assert od.pos_enu == pytest.approx((30.0, 40.0, 7.0), abs=0.02)
     assert od.vel_enu == pytest.approx((2.0, 1.0, 0.5))

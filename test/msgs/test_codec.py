@@ -1,13 +1,22 @@
 """Codec: round trips, strict decoding, and hypothesis fuzzing."""
-import math
 import struct
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from followme_msgs_py import (Coordinates, DecodeError, EncodeError, Hello, Land, Ready, TakeOff, decode,
-                              decode_frame, encode)
+from followme_msgs_py import (
+    Coordinates,
+    DecodeError,
+    EncodeError,
+    Hello,
+    Land,
+    Ready,
+    TakeOff,
+    decode,
+    decode_frame,
+    encode,
+)
 from followme_msgs_py.codec import ENVELOPE_SIZE, MAX_FRAME
 
 f32 = st.floats(-1e5, 1e5, allow_nan=False, width=32)

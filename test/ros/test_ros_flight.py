@@ -99,10 +99,10 @@ def test_malformed_frames_are_counted_and_ignored():
     import rclpy
     from std_msgs.msg import UInt8MultiArray
 
+    from followme_core.messages import Land
     from followme_msgs_py import qos
     from followme_msgs_py.bag.cdr import encode_uint8_multiarray
     from followme_msgs_py.codec import encode
-    from followme_msgs_py.messages import Land
     from followme_msgs_py.ros_runtime import make_executor
     from followme_nodes.slave_node import SlaveNode
 
@@ -159,8 +159,8 @@ def test_ros_and_batch_engines_agree(tmp_path):
 
 
 def test_vehicle_io_round_trips():
-    from rclpy.serialization import deserialize_message
     from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
     from trajectory_msgs.msg import MultiDOFJointTrajectory
 
     from followme_core.control import Setpoint
@@ -211,12 +211,13 @@ def test_odometry_events_ready_once_and_bad_messages_logged():
 
 
 def test_params_file_and_mavlink_refusal(tmp_path):
-    from followme_nodes.cli import UserError
     from followme_msgs_py.ros_runtime import load_params_file, params_for
+    from followme_nodes.cli import UserError
     from followme_nodes.launch import run_ros
 
     f = tmp_path / "p.yaml"
-    f.write_text("/**:\n  ros__parameters:\n    tick_period: 0.2\nslave:\n  ros__parameters:\n    controller: predictive\n"
+    f.write_text("/**:\n  ros__parameters:\n    tick_period: 0.2\n"
+                 "slave:\n  ros__parameters:\n    controller: predictive\n"
                  "/uav3/slave:\n  ros__parameters:\n    lead_time: 0.5\n")
     p = load_params_file(f)
     assert params_for(p, "slave", "/uav3") == {"tick_period": 0.2, "controller": "predictive", "lead_time": 0.5}
@@ -226,8 +227,8 @@ def test_params_file_and_mavlink_refusal(tmp_path):
 
 
 def test_echo_formats_frames():
+    from followme_core.messages import Coordinates
     from followme_msgs_py.codec import encode
-    from followme_msgs_py.messages import Coordinates
     from followme_nodes.cli.echo import format_frame
 
     line = format_frame(encode(Coordinates(sender=0, seq=5, stamp=2.0, position=(1.0, 2.0, 3.0), heading=1.0)))

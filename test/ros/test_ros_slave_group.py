@@ -11,10 +11,10 @@ pytestmark = [pytest.mark.ros]
 
 @pytest.mark.slow
 def test_slave_group_flight_records_every_follower(tmp_path):
+    from test_ros_flight import assert_sane_flight  # test/ros is on sys.path (rootdir-relative import mode)
+
     from followme_msgs_py.bag import BagReader
     from followme_nodes.launch import run_ros
-
-    from test_ros_flight import assert_sane_flight  # test/ros is on sys.path (rootdir-relative import mode)
 
     m = Mission(uavs=6, formation="matrix", duration_s=45.0, loss="unrestricted", seed=5)
     bag = tmp_path / "group.mcap"
@@ -60,9 +60,9 @@ def test_slave_group_endpoints_are_per_vehicle():
 
 
 def test_shared_decoder_same_result_and_failures_raise_each_time():
+    from followme_core.messages import Land
     from followme_msgs_py.bag.cdr import encode_uint8_multiarray
     from followme_msgs_py.codec import DecodeError, encode
-    from followme_msgs_py.messages import Land
     from followme_nodes.slave_node import SharedDecoder, decode_carrier
 
     dec = SharedDecoder(size=2)
@@ -80,9 +80,9 @@ def test_shared_decoder_same_result_and_failures_raise_each_time():
 def test_vehicle_blocks_on_their_own_domains(tmp_path):
     """Followers in blocks, each block's interfaces and SlaveGroupNode on its own Context and DDS
     domain, one executor: the same flight and bag; a block's topics are on its domain only."""
-    from followme_nodes.launch import run_ros
-
     from test_ros_flight import assert_sane_flight  # test/ros is on sys.path (rootdir-relative import mode)
+
+    from followme_nodes.launch import run_ros
 
     seen: dict = {}
 

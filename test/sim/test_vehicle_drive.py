@@ -95,7 +95,8 @@ def test_streams_split_and_record_period():
     s = snaps[0]
     col, rec = s.of(COLLISION), s.of(RECORD)
     assert len(col) == 100 and len(rec) == 39          # 10 s at 0.1 s, and at 0.25 s rounded up to 0.26
-    assert np.allclose(np.diff(col.t), 0.1) and np.allclose(np.diff(rec.t), 0.26)  # 0.25 s lands on the 0.02 grid at 0.26
+    assert np.allclose(np.diff(col.t), 0.1)
+    assert np.allclose(np.diff(rec.t), 0.26)  # 0.25 s lands on the 0.02 grid at 0.26
     assert set(np.flatnonzero(s.kind == 3)) and len(s) == len(col) + len(rec) - int((s.kind == 3).sum())
 
 

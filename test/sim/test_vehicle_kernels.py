@@ -144,7 +144,6 @@ def sc_guided_posvel():
 
 def sc_guided_yaw():
     n = 4
-    idx = np.arange(n)
     r = np.random.default_rng(4)
     T = r.uniform(-150, 150, (40, n, 3)) * [1, 1, 0] + [0, 0, 15]
     Y = r.uniform(0, 2 * np.pi, (40, 2))
@@ -260,7 +259,7 @@ def sc_rtl():
         if k == 900:
             m.set_mode(np.arange(n), Mode.RTL)
     checks = [("rtl", flying_in(Mode.RTL)), ("rtl climbing", lambda m: bool(
-                  (flying_in(Mode.RTL)(m) and (m.pos[:, 2] < m.rtl_alt - 0.5)[m.mode == Mode.RTL].any()))),
+                  flying_in(Mode.RTL)(m) and (m.pos[:, 2] < m.rtl_alt - 0.5)[m.mode == Mode.RTL].any())),
               ("rtl -> land", tr("rtl_land")), ("disarm", tr("disarm"))]
     return dict(initial_positions=p0), n, 4200, fn, None, checks, K.P_RTL_ALT
 
@@ -331,8 +330,9 @@ def sc_wpnav35_legs():
                     m.set_position_target(i, p, np.array([[5.0, 0.0, 0.0]]))   # velocity ignored on 3.5
                 else:
                     m.set_position_target(i, p)
-    checks = [("guided", flying_in(Mode.GUIDED, 0)), ("leg reached", lambda m: bool((m._tdes >= m._L - 1e-12).any()
-              and (m._L > 0.1).any())), ("leash clamp", lambda m: bool((np.hypot(*(m.pd - m.pos[:, :2]).T) > m.leash).any()))]
+    checks = [("guided", flying_in(Mode.GUIDED, 0)),
+              ("leg reached", lambda m: bool((m._tdes >= m._L - 1e-12).any() and (m._L > 0.1).any())),
+              ("leash clamp", lambda m: bool((np.hypot(*(m.pd - m.pos[:, :2]).T) > m.leash).any()))]
     p0 = np.c_[np.zeros(n), 30.0 * np.arange(n), np.full(n, 15.0)]
     return dict(initial_positions=p0, profile=load_profile("arducopter-3.5")), n, 3000, fn, None, checks, K.P_LEASH
 

@@ -132,7 +132,8 @@ def test_loiter_sticks():
     run(m, 12.0)
     assert np.abs(m.vel[0, :2]).max() < 0.1               # brakes and holds
     m.set_rc(0, np.array([[1510, 1490, 1550, 1510.0]]))   # all inside dead zones
-    p = m.pos.copy(); y = m.yaw.copy()
+    p = m.pos.copy()
+    y = m.yaw.copy()
     run(m, 3.0)
     assert np.abs(m.pos - p).max() < 0.05 and abs(m.yaw[0] - y[0]) < 1e-3
     m.set_rc(0, np.array([[1500, 1500, 2000, 2000.0]]))   # climb + yaw right
@@ -152,7 +153,8 @@ def test_loiter_speed_param():
 def test_gps_noise_seeded_and_wind():
     a = airborne(4, gps_noise_std_m=1.0, seed=3)
     b = airborne(4, gps_noise_std_m=1.0, seed=3)
-    run(a, 5.0); run(b, 5.0)
+    run(a, 5.0)
+    run(b, 5.0)
     assert np.array_equal(a.measured_pos(), b.measured_pos())
     assert 0.1 < np.abs(a.measured_pos() - a.pos).mean() < 3.0
     w = airborne(1, wind_enu_mps=np.array([5.0, 0, 0]))

@@ -55,7 +55,7 @@ class FormationKind(IntEnum):
     CUSTOM = 255
 
     @classmethod
-    def parse(cls, name: "str | int | FormationKind") -> "FormationKind":
+    def parse(cls, name: str | int | FormationKind) -> FormationKind:
         """Accept an enum, its wire value or its name (case-insensitive; 'circular' too)."""
         if isinstance(name, FormationKind):
             return name

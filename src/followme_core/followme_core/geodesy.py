@@ -103,7 +103,8 @@ class MissionFrame:
     # --- local ENU --------------------------------------------------------------------------
     def wgs84_to_enu(self, lat_deg: ArrayLike, lon_deg: ArrayLike, alt_m: ArrayLike = 0.0) -> NDArray[np.float64]:
         """WGS84 (deg, deg, m ellipsoidal) to local ENU metres about the origin; shape (..., 3)."""
-        lat, lon, alt = np.broadcast_arrays(np.asarray(lat_deg, float), np.asarray(lon_deg, float), np.asarray(alt_m, float))
+        lat, lon, alt = np.broadcast_arrays(np.asarray(lat_deg, float), np.asarray(lon_deg, float),
+                                            np.asarray(alt_m, float))
         x, y, z = self._to_enu.transform(lat, lon, alt)
         return np.stack([np.asarray(x), np.asarray(y), np.asarray(z)], axis=-1)
 

@@ -38,7 +38,7 @@ class Stats:
     std: float
 
     @classmethod
-    def of(cls, values: ArrayLike) -> "Stats":
+    def of(cls, values: ArrayLike) -> Stats:
         v = np.asarray(values, dtype=float)
         v = v[np.isfinite(v)]
         if v.size == 0:

@@ -2,8 +2,9 @@
 
 Importing this package does not import rclpy; ``carrier`` and ``qos`` do.
 """
+from followme_core.messages import Coordinates, Hello, Land, Message, MsgType, Ready, TakeOff
+
 from .codec import DecodeError, EncodeError, decode, decode_frame, encode
-from .messages import Coordinates, Hello, Land, Message, MsgType, Ready, TakeOff
 
 __version__ = "0.1.0"
 __all__ = ["Coordinates", "DecodeError", "EncodeError", "Hello", "Land", "Message", "MsgType", "Ready",

@@ -10,8 +10,9 @@ import struct
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import UInt8MultiArray
 
+from followme_core.messages import Message
+
 from .codec import DecodeError, decode, encode
-from .messages import Message
 
 CARRIER_TYPE = "std_msgs/msg/UInt8MultiArray"
 _CDR_LE = b"\x00\x01\x00\x00"

@@ -39,7 +39,7 @@ import numbers
 import struct
 from typing import Any
 
-from .messages import MESSAGE_CLASSES, Coordinates, Hello, Land, Message, MsgType, Ready, TakeOff
+from followme_core.messages import MESSAGE_CLASSES, Coordinates, Hello, Land, Message, MsgType, Ready, TakeOff
 
 MAGIC = b"FM"
 VERSION = 1

@@ -8,7 +8,8 @@ import pathlib
 import signal
 import struct
 import sys
-from typing import Any, Callable, Iterable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 import rclpy
 import yaml

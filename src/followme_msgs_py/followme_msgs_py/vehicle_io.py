@@ -166,7 +166,7 @@ def odom_from_msg(m) -> Odom:
                 yaw_rate=enu_rate_to_compass(m.twist.twist.angular.z))
 
 
-def vehicle_state(now: float, odom: Odom, status: "VehicleStatus | None") -> VehicleState:
+def vehicle_state(now: float, odom: Odom, status: VehicleStatus | None) -> VehicleState:
     """Core VehicleState event from the latest odometry and status."""
     landed = True if status is None else status.landed
     armed = False if status is None else status.armed
@@ -174,7 +174,7 @@ def vehicle_state(now: float, odom: Odom, status: "VehicleStatus | None") -> Veh
                         yaw_rate=odom.yaw_rate, landed=landed, armed=armed)
 
 
-def odometry_events(data: bytes, now: float, ready_sent: bool, status: "VehicleStatus | None",
+def odometry_events(data: bytes, now: float, ready_sent: bool, status: VehicleStatus | None,
                     logger: Any) -> list[Event]:
     """The protocol events of one odometry message (raw CDR): VehicleReady before the first
     VehicleState, then the VehicleState.  A malformed message is logged and gives none."""
@@ -203,7 +203,7 @@ class VehicleStatus:
                            "link_ok": bool(self.link_ok)}, separators=(",", ":"))
 
     @classmethod
-    def from_json(cls, text: str) -> "VehicleStatus":
+    def from_json(cls, text: str) -> VehicleStatus:
         d = json.loads(text)
         return cls(mode=str(d.get("mode", "")), armed=bool(d.get("armed", False)),
                    landed=bool(d.get("landed", True)), link_ok=bool(d.get("link_ok", True)))

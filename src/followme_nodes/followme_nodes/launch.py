@@ -21,16 +21,16 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
-from followme_sim.mission import Mission
-from followme_sim.result import FlightResult
-
 from followme_msgs_py.env import ensure_localhost_discovery
 from followme_msgs_py.ros_runtime import SharedSimTime, load_params_file, overrides, params_for
+from followme_sim.mission import Mission
+from followme_sim.result import FlightResult
 
 # Above BLOCK_ABOVE vehicles an in-process flight puts the vehicle interfaces and followers of each
 # BLOCK_SIZE followers in their own rclpy Context on their own DDS domain (see run_ros): Fast DDS
@@ -261,9 +261,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     ensure_localhost_discovery()
     import rclpy
 
+    from followme_msgs_py.ros_runtime import make_executor
     from followme_sim.sim_node import SimNode
 
-    from followme_msgs_py.ros_runtime import make_executor
     from .master_node import MasterNode
     from .recorder_node import RecorderNode
     from .slave_node import SlaveNode
@@ -478,12 +478,11 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
 def errors_from_bag(bag: str | os.PathLike):
     """(FormationErrors, (t_start, t_end)) of a recorded flight (either engine's bag layout)."""
     from followme_core.formations import FormationKind, make_formation
+    from followme_core.messages import Coordinates, Land, TakeOff
     from followme_core.metrics import flight_errors
     from followme_msgs_py.bag import BagReader
-    from followme_msgs_py.codec import DecodeError, decode
-    from followme_msgs_py.messages import Coordinates, Land, TakeOff
-
     from followme_msgs_py.carrier import carrier_payload
+    from followme_msgs_py.codec import DecodeError, decode
 
     takeoff, t0, t1 = None, None, None
     with BagReader(bag) as r:

@@ -35,13 +35,13 @@ import pathlib
 import subprocess
 import tempfile
 import time
-from typing import Any, Callable, Optional, Sequence
-
-from followme_sim.mission import Mission
-from followme_sim.result import FlightResult
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from followme_msgs_py.env import ensure_localhost_discovery
 from followme_msgs_py.ros_runtime import load_params_file, overrides, params_for
+from followme_sim.mission import Mission
+from followme_sim.result import FlightResult
 
 LAND_TIMEOUT_S = 240.0     # sim s after the pilot's time is up for every slave to land
 SETUP_ALLOWANCE_S = 300.0  # sim s for hello / take-off / slots before the pilot starts
@@ -83,11 +83,11 @@ class MasterRemote:
         self.bridge, self.pilot, self.duration_s, self.now, self.log = bridge, pilot, float(duration_s), now, log
         self.loiter, self.land = COPTER_MODES["LOITER"], COPTER_MODES["LAND"]
         self.phase = "waiting"
-        self.started_at: Optional[float] = None   # the pilot's t = 0 (the master armed in LOITER)
-        self.ended_at: Optional[float] = None
+        self.started_at: float | None = None   # the pilot's t = 0 (the master armed in LOITER)
+        self.ended_at: float | None = None
         self.overrides_sent = 0
         self._next_cmd = -math.inf
-        self._last_rc: Optional[tuple] = None
+        self._last_rc: tuple | None = None
         self._last_rc_t = -math.inf
         self._deadline = math.inf
 
@@ -215,8 +215,18 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 rtf: float = 0.0, progress: bool = True, params_file: str | None = None,
                 wall_timeout_s: float | None = None, clock_period: float = 0.1, probe: Any = None) -> FlightResult:
     """Fly ``mission`` with MAVLink vehicles (see the module doc), record ``bag``, return the result."""
-    from .launch import (_Monitor, bag_topics, destroy_nodes, errors_from_bag, master_params, monitor_outcome,
-                         slave_params, spawn_protocol_nodes, spin_to_end, stop_children)
+    from .launch import (
+        _Monitor,
+        bag_topics,
+        destroy_nodes,
+        errors_from_bag,
+        master_params,
+        monitor_outcome,
+        slave_params,
+        spawn_protocol_nodes,
+        spin_to_end,
+        stop_children,
+    )
     from .mavlink.connection import ConnectionError_, parse_url
 
     n = mission.uavs
@@ -244,9 +254,9 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
     from rclpy.clock import Clock, ClockType
     from rclpy.task import Future
 
+    from followme_msgs_py.ros_runtime import make_executor
     from followme_sim.sim_node import SimNode
 
-    from followme_msgs_py.ros_runtime import make_executor
     from .master_node import MasterNode
     from .mavlink.bridge_node import MavlinkBridge, config_from_parameters
     from .recorder_node import RecorderNode
@@ -299,7 +309,10 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         # the bridges: one node, every bridge on it (absolute /uav{k}/ topics), stamps on sim time
         bnode = _bridge_host(ctx)
         nodes.append(bnode)
-        sim_clock = (lambda: bnode.get_clock().now().nanoseconds * 1e-9)
+
+        def sim_clock() -> float:
+            return bnode.get_clock().now().nanoseconds * 1e-9
+
         link_clock = sim_clock if (serve or external) else time.monotonic  # simulated autopilots: sim time
         for k, url in enumerate(connect):
             vals = _bridge_values(params, k, url, mission)
@@ -371,7 +384,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         def now_sim() -> float:
             return sim.world.time if sim is not None else clock_now["t"]
 
-        def pilot_ended() -> Optional[float]:
+        def pilot_ended() -> float | None:
             if remote is not None:
                 return remote.ended_at
             return sim.pilot_ended_at if sim is not None and sim.pilot_enabled else None

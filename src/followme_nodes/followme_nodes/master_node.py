@@ -24,13 +24,24 @@ import json
 from rclpy.node import Node
 from std_msgs.msg import Empty, String
 
-from followme_core.protocol import (Log, MasterConfig, MasterMachine, MissingSlaves, OperatorLand, OperatorProceed,
-                                    OperatorSetup, OperatorStart, Received, Send, StateChanged, Tick)
+from followme_core.protocol import (
+    Log,
+    MasterConfig,
+    MasterMachine,
+    MissingSlaves,
+    OperatorLand,
+    OperatorProceed,
+    OperatorSetup,
+    OperatorStart,
+    Received,
+    Send,
+    StateChanged,
+    Tick,
+)
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
-from followme_msgs_py.codec import DecodeError, decode, encode
-
 from followme_msgs_py.carrier import carrier_payload
+from followme_msgs_py.codec import DecodeError, decode, encode
 from followme_msgs_py.ros_runtime import declare, log_text, node_main
 from followme_msgs_py.vehicle_io import VehicleStatus, odometry_events
 
@@ -62,7 +73,8 @@ class MasterNode(Node):
         custom = declare(self, "custom_offsets", [0.0], "custom formation: flat [x0, y0, x1, y1, ...] body offsets, m")
         tick = declare(self, "tick_period", 0.05, "how often time is passed to the state machine (Tick), s")
         self._land_on_vehicle = declare(self, "land_on_vehicle_land", True,
-                                        "send Land when the master's vehicle enters LAND mode (pilot lands / trace end)")
+                                        "send Land when the master's vehicle enters LAND mode "
+                                        "(pilot lands / trace end)")
         offsets = tuple((float(custom[i]), float(custom[i + 1])) for i in range(0, len(custom) - 1, 2))
         self.config = MasterConfig(
             uav_id=int(uav_id), formation=str(formation), distance_m=float(distance), altitude_m=float(altitude),

@@ -18,7 +18,6 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag import BagWriter
-
 from followme_msgs_py.ros_runtime import declare, node_main
 
 DEFAULT_REGEX = [r"/followme/.*", r"/uav[0-9]+/.*", r"/clock"]

@@ -17,8 +17,9 @@ from __future__ import annotations
 import re
 import threading
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from followme_msgs_py.bag import BagError, BagReader
 from followme_msgs_py.bag.cdr import encode_clock
@@ -164,7 +165,7 @@ def replay(path: str, node: Any, options: ReplayOptions | None = None, stop: thr
             w0 = time.monotonic()
             next_clock = t_first
 
-            def wait_until(t_ns: int) -> bool:
+            def wait_until(t_ns: int, w0: float = w0) -> bool:
                 """Sleep until bag time t_ns; publish /clock ticks on the way. False when stopped."""
                 nonlocal next_clock
                 while True:

@@ -13,11 +13,12 @@ for every hosted follower), ``counters_topic`` and ``log_transitions``.
 """
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from collections.abc import Callable, Sequence
 
 from rclpy.node import Node
 
 from followme_msgs_py.ros_runtime import declare, node_main
+
 from .slave_node import SharedDecoder, SlaveUnit, declare_slave_parameters
 
 

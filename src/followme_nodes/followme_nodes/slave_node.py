@@ -19,19 +19,33 @@ Real swarm: ``protocol_tx:=/followme/uplink protocol_rx:=/followme/downlink``.
 from __future__ import annotations
 
 import json
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from rclpy.node import Node
 from std_msgs.msg import Bool, Empty, Float64, String
 
 from followme_core.control import make_control_law
-from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send, SlaveConfig,
-                                    SlaveMachine, StateChanged, TakeOffTo, Tick, VehicleFault)
+from followme_core.protocol import (
+    Arm,
+    GoTo,
+    Hold,
+    LandNow,
+    Log,
+    Received,
+    ReturnToLaunch,
+    Send,
+    SlaveConfig,
+    SlaveMachine,
+    StateChanged,
+    TakeOffTo,
+    Tick,
+    VehicleFault,
+)
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
-from followme_msgs_py.codec import DecodeError, decode, encode
-
 from followme_msgs_py.carrier import carrier_payload
+from followme_msgs_py.codec import DecodeError, decode, encode
 from followme_msgs_py.ros_runtime import declare, log_text, node_main
 from followme_msgs_py.vehicle_io import VehicleStatus, odometry_events, setpoint_cdr
 
@@ -44,14 +58,16 @@ def declare_slave_parameters(node) -> dict[str, Any]:
         "lead_time": declare(node, "lead_time", 0.0, "predictive law: extra prediction horizon, s"),
         "hello_period": declare(node, "hello_period", d.hello_period_s, "Hello repeat period, s"),
         "ready_period": declare(node, "ready_period", d.ready_period_s, "Ready repeat period, s"),
-        "link_timeout": declare(node, "link_timeout", d.link_timeout_s, "no Coordinates this long → hold (link lost), s"),
+        "link_timeout": declare(node, "link_timeout", d.link_timeout_s,
+                                "no Coordinates this long → hold (link lost), s"),
         "abort_timeout": declare(node, "abort_timeout", d.abort_timeout_s, "link lost this long → abort action, s"),
         "abort_action": declare(node, "abort_action", d.abort_action, "after abort_timeout: land, rtl or hold"),
         "slot_tolerance": declare(node, "slot_tolerance", d.slot_tolerance_m, "horizontal slot reach tolerance, m"),
         "altitude_tolerance": declare(node, "altitude_tolerance", d.altitude_tolerance_m,
                                       "altitude reach tolerance, m"),
         "resend_period": declare(node, "resend_period", 0.0,
-                                 "re-evaluate the control law between Coordinates this often, s (0: only on Coordinates)"),
+                                 "re-evaluate the control law between Coordinates this often, s "
+                                 "(0: only on Coordinates)"),
         "tick_period": declare(node, "tick_period", 0.1, "how often time is passed to the state machine (Tick), s"),
         "counters_period": declare(node, "counters_period", 1.0, "how often ~/counters is republished, s"),
     }
@@ -64,7 +80,8 @@ def make_slave_machine(uav_id: int, v: dict[str, Any]) -> SlaveMachine:
     config = SlaveConfig(uav_id=int(uav_id), hello_period_s=float(v["hello_period"]),
                          ready_period_s=float(v["ready_period"]), link_timeout_s=float(v["link_timeout"]),
                          abort_timeout_s=float(v["abort_timeout"]), abort_action=str(v["abort_action"]),
-                         slot_tolerance_m=float(v["slot_tolerance"]), altitude_tolerance_m=float(v["altitude_tolerance"]),
+                         slot_tolerance_m=float(v["slot_tolerance"]),
+                         altitude_tolerance_m=float(v["altitude_tolerance"]),
                          resend_period_s=float(v["resend_period"]) or None)
     return SlaveMachine(config, law=make_control_law(controller, **law_kwargs))
 

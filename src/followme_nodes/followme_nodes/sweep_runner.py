@@ -18,8 +18,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 from tqdm import tqdm
 
@@ -184,7 +184,8 @@ class Campaign:
                         report.done += 1
                     else:
                         report.failed += 1
-                        report.failures.append(f"{run.id} (exit {rc}; see {bag_path(self.out, run).with_suffix('.err')})")
+                        err = bag_path(self.out, run).with_suffix(".err")
+                        report.failures.append(f"{run.id} (exit {rc}; see {err})")
                     self.write_markdown()
                     if bar is not None:
                         bar.update(1)
@@ -196,7 +197,7 @@ class Campaign:
         finally:
             for s, h in old.items():
                 signal.signal(s, h)
-            for _slot, (run, proc) in running.items():  # unfinished runs: stop them, they leave no row
+            for _slot, (_run, proc) in running.items():  # unfinished runs: stop them, they leave no row
                 if proc.poll() is None:
                     try:
                         os.killpg(proc.pid, signal.SIGTERM)

@@ -18,12 +18,31 @@ import numpy as np
 
 from followme_core.control import make_control_law
 from followme_core.formations import FormationKind, load_custom_offsets, make_formation
+from followme_core.messages import Coordinates
 from followme_core.metrics import flight_errors
-from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, MasterConfig, MasterMachine, MissingSlaves,
-                                    OperatorLand, Received, ReturnToLaunch, Send, SlaveConfig, SlaveMachine,
-                                    StateChanged, TakeOffTo, Tick, VehicleReady, VehicleState, receive_coordinates)
+from followme_core.protocol import (
+    Arm,
+    GoTo,
+    Hold,
+    LandNow,
+    Log,
+    MasterConfig,
+    MasterMachine,
+    MissingSlaves,
+    OperatorLand,
+    Received,
+    ReturnToLaunch,
+    Send,
+    SlaveConfig,
+    SlaveMachine,
+    StateChanged,
+    TakeOffTo,
+    Tick,
+    VehicleReady,
+    VehicleState,
+    receive_coordinates,
+)
 from followme_msgs_py.codec import decode, encode
-from followme_msgs_py.messages import Coordinates
 
 from . import __version__
 from .mission import Mission
@@ -62,7 +81,8 @@ class BatchEngine:
         offsets = custom_offsets(m)
         self.master = MasterMachine(MasterConfig(
             uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
-            expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True, follow_altitude_m=m.follow_altitude_m,
+            expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True,
+            follow_altitude_m=m.follow_altitude_m,
             origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else ()))
         law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller == "predictive" else {}))
         self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
@@ -284,7 +304,8 @@ def _progress(enabled: bool, total: float):
         return None
     from tqdm import tqdm
 
-    return tqdm(total=round(total, 1), unit="s", desc="flight (sim time)", bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]")
+    return tqdm(total=round(total, 1), unit="s", desc="flight (sim time)",
+                bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]")
 
 
 def run_batch(mission: Mission, bag: str | pathlib.Path | None, progress: bool = False) -> FlightResult:

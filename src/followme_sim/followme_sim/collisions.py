@@ -15,7 +15,6 @@ from numpy.typing import NDArray
 
 from followme_core.metrics import CollisionEvent
 
-
 try:  # the compiled grid search; the numpy one below is the fallback and the reference
     import numba as _nb
 except ImportError:  # pragma: no cover - numba is a pinned dependency

@@ -35,7 +35,7 @@ from __future__ import annotations
 import math
 import socket
 from dataclasses import dataclass, field
-from typing import Any, Optional, Union
+from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
@@ -71,12 +71,12 @@ class _Vehicle:
     enc: Any
     server: socket.socket
     clients: list = field(default_factory=list)
-    udp_peer: Optional[tuple] = None
+    udp_peer: tuple | None = None
     udp_parser: Any = None
     intervals: dict = field(default_factory=lambda: dict(_DEFAULT_INTERVALS))
     next_due: dict = field(default_factory=dict)
     armed_by_mavlink: bool = False
-    ground_since: Optional[float] = None
+    ground_since: float | None = None
     rc_override: np.ndarray = field(default_factory=lambda: np.full(4, np.nan))
     rc_override_t: float = -math.inf
     boot_reset_done: bool = False
@@ -98,9 +98,9 @@ class MavlinkEndpoints:
         sysid_base: vehicle ``i`` is MAVLink system ``sysid_base + i``.
     """
 
-    def __init__(self, sim: Any, frame: Optional[MissionFrame] = None, indices: Optional[list[int]] = None,
+    def __init__(self, sim: Any, frame: MissionFrame | None = None, indices: list[int] | None = None,
                  transport: str = "tcp", host: str = LOOPBACK, base_port: int = 5760, port_step: int = 10,
-                 sysid_base: int = 1, prearm_delay_s: float = 0.0, boot_mode_reset_s: Optional[float] = None,
+                 sysid_base: int = 1, prearm_delay_s: float = 0.0, boot_mode_reset_s: float | None = None,
                  disarm_delay_s: float = 10.0) -> None:
         if isinstance(sim, SwarmModel):
             self.model = sim
@@ -172,7 +172,7 @@ class MavlinkEndpoints:
             v.clients.clear()
             v.server.close()
 
-    def __enter__(self) -> "MavlinkEndpoints":
+    def __enter__(self) -> MavlinkEndpoints:
         return self
 
     def __exit__(self, *exc: Any) -> None:

@@ -148,7 +148,7 @@ class Mission:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Mission":
+    def from_dict(cls, data: dict[str, Any]) -> Mission:
         """Rebuild from a bag's mission record; unknown keys are kept in ``extra``."""
         names = {f.name for f in fields(cls)}
         known = {k: v for k, v in data.items() if k in names}
@@ -162,7 +162,7 @@ class Mission:
         except TypeError as exc:
             raise MissionError(f"malformed mission record: {exc}") from None
 
-    def with_(self, **changes: Any) -> "Mission":
+    def with_(self, **changes: Any) -> Mission:
         """A copy with ``changes``.  A record rate that was the default for the old ``uavs``
         follows a new ``uavs`` (it is the default again), unless ``record_rate_hz`` is given."""
         if "uavs" in changes and "record_rate_hz" not in changes and \

@@ -13,14 +13,21 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from followme_core.control import Setpoint, SetpointBatch
 from followme_core.headings import compass_to_enu_yaw
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag import BagWriter
+from followme_msgs_py.bag.cdr import (
+    encode_clock_batch,
+    encode_navsatfix,
+    encode_navsatfix_group,
+    encode_setpoint,
+    encode_setpoint_batch,
+    encode_string,
+    encode_uint8_multiarray,
+    same_length_groups,
+)
 from followme_msgs_py.bag.qos_yaml import dump_qos, qos_dict_from_profile
-from followme_msgs_py.bag.cdr import (encode_clock_batch, encode_navsatfix, encode_navsatfix_group, encode_setpoint, same_length_groups,
-                                      encode_setpoint_batch, encode_string, encode_uint8_multiarray)
-
-from followme_core.control import Setpoint, SetpointBatch
 
 if TYPE_CHECKING:
     from .vehicle.drive import Snapshots
@@ -63,7 +70,7 @@ class _SampleBlock:
     len: int = 0
 
     @classmethod
-    def empty(cls, rows: int, n: int) -> "_SampleBlock":
+    def empty(cls, rows: int, n: int) -> _SampleBlock:
         return cls(np.empty(rows), np.empty((rows, n, 3)), np.empty((rows, n, 3)), np.empty((rows, n)),
                    np.empty((rows, n)), np.zeros(rows, bool))
 
@@ -89,7 +96,7 @@ class FlightRecorder:
     writer: BagWriter = field(init=False)
     # the block being filled (preallocated: fresh memory per call costs page faults), and the
     # tracks of the blocks already written (positions and headings only: σ/ε need no more)
-    _blk: "_SampleBlock | None" = None
+    _blk: _SampleBlock | None = None
     _tracks: list = field(default_factory=list)
     _next_sample: float = 0.0
     _next_fix: float = 0.0
@@ -133,7 +140,7 @@ class FlightRecorder:
         """Seconds between record samples."""
         return 1.0 / self.record_rate_hz
 
-    def take(self, snaps: "Snapshots", next_time: float) -> None:
+    def take(self, snaps: Snapshots, next_time: float) -> None:
         """Keep the record samples taken during a world advance (already on this recorder's
         schedule: :attr:`period_s` from :meth:`next_sample_time`); the next is due at ``next_time``."""
         if len(snaps):

@@ -33,7 +33,8 @@ ArduCopter-like MAVLink 2 endpoint (:class:`followme_sim.mavlink_endpoint.Mavlin
 polled after every world step, and the sim publishes no vehicle interface (odom, fix,
 vehicle_status, setpoint, cmd/*): the MAVLink bridges do.  It stays the radio medium and the
 ``/clock``, and (``pilot``, default on) replays the pilot into the master's RC.  (An armed vehicle
-in LOITER on the ground lifts off when its throttle passes mid-stick: the vehicle model does it.)  ``vehicle_interface:=false`` without ``mavlink``: the vehicles are elsewhere (SITL):
+in LOITER on the ground lifts off when its throttle passes mid-stick: the vehicle model does it.)
+``vehicle_interface:=false`` without ``mavlink``: the vehicles are elsewhere (SITL):
 only the radio medium and ``/clock``, with the radio's positions taken from ``/uav{i}/odom``.
 """
 from __future__ import annotations
@@ -85,7 +86,8 @@ class SimNode(Node):
         fix_rate = declare(self, "fix_rate", 1.0, "NavSatFix rate, Hz of sim time")
         status_period = declare(self, "status_period", 1.0, "vehicle_status is republished this often, s")
         self._wait_subs = int(declare(self, "wait_subscribers", 0, "start once /clock has this many subscribers"))
-        self._wait_timeout = float(declare(self, "wait_timeout", 60.0, "start anyway after waiting this many wall seconds (from the first spin)"))
+        self._wait_timeout = float(declare(self, "wait_timeout", 60.0,
+                                           "start anyway after waiting this many wall seconds (from the first spin)"))
         self.max_time = float(declare(self, "max_time", 0.0, "stop stepping at this sim time, s (0: never)"))
         self.mavlink = bool(declare(self, "mavlink", False, "serve every vehicle as a MAVLink 2 endpoint "
                                      "(ArduCopter-like) instead of the ROS vehicle interface; bridges publish that"))

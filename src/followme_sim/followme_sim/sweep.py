@@ -21,8 +21,9 @@ import json
 import os
 import pathlib
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Any, Iterable
+from typing import Any
 
 from .mission import Mission, MissionError
 
@@ -135,7 +136,7 @@ class Grid:
     name: str = "sweep"
 
     @classmethod
-    def from_dict(cls, data: Any, name: str = "sweep") -> "Grid":
+    def from_dict(cls, data: Any, name: str = "sweep") -> Grid:
         if not isinstance(data, dict):
             raise SweepError("a grid is a mapping with 'grid:' (axes) and optional 'fixed:', 'engine:', 'name:'")
         unknown = set(data) - {"grid", "fixed", "engine", "name", "description", "out"}
@@ -150,7 +151,7 @@ class Grid:
                    engine=str(data.get("engine", "batch")), name=str(data.get("name", name)))
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "Grid":
+    def load(cls, path: str | os.PathLike) -> Grid:
         import yaml
 
         p = pathlib.Path(path)
@@ -165,7 +166,7 @@ class Grid:
             raise SweepError(f"grid {p} is not valid YAML: {first}") from None
         return cls.from_dict(data, name=p.stem)
 
-    def with_axes(self, **axes: Any) -> "Grid":
+    def with_axes(self, **axes: Any) -> Grid:
         """A copy with some axes replaced (values may be lists or comma strings); None keeps an axis."""
         merged = dict(self.axes)
         merged.update({k: v for k, v in axes.items() if v is not None})

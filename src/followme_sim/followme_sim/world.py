@@ -27,7 +27,6 @@ from .radio import RadioMedium
 from .vehicle import Mode, SwarmModel, load_profile
 from .vehicle.drive import COLLISION, RECORD, SnapshotClock, Snapshots, StickSchedule
 
-
 COLLISION_CHECK_PERIOD_S = 0.1
 
 
@@ -177,7 +176,7 @@ class World:
         airborne = ~self.model.landed
         return self.collisions.check(self.time, self.model.pos, airborne)
 
-    def advance_to(self, t_stop: float, sampler: "Sampler | None" = None) -> list[CollisionEvent]:
+    def advance_to(self, t_stop: float, sampler: Sampler | None = None) -> list[CollisionEvent]:
         """Step to the first step boundary at or after ``t_stop`` (at least one step), with the
         pilot's stick changes, the collision checks and ``sampler``'s record samples handled on
         the way, exactly when :meth:`step` called at each of those moments would.  Returns the
@@ -207,7 +206,7 @@ class World:
             self._sticks = StickSchedule(p.index, p.rc_t, p.rc_pwm, start=p.start_time)
         return self._sticks
 
-    def _advance_by_steps(self, k: int, sampler: "Sampler | None") -> list[CollisionEvent]:
+    def _advance_by_steps(self, k: int, sampler: Sampler | None) -> list[CollisionEvent]:
         """:meth:`advance_to` for pilots that act after each step: stop at every sample and check."""
         events: list[CollisionEvent] = []
         dt = self.mission.dt_s

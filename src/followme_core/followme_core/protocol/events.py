@@ -12,9 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from followme_msgs_py.messages import Message
-
 from ..control import Setpoint
+from ..messages import Message
 
 
 # --- events ------------------------------------------------------------------------------------

@@ -13,12 +13,26 @@ from enum import Enum
 
 import numpy as np
 
-from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, TakeOff
-
 from ..formations import FormationKind, make_formation
 from ..headings import wrap_2pi
-from .events import (MachineBase, Action, Event, Log, MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup,
-                     OperatorStart, Received, Send, Tick, VehicleFault, VehicleReady, VehicleState)
+from ..messages import Coordinates, Hello, Land, Message, Ready, TakeOff
+from .events import (
+    Action,
+    Event,
+    Log,
+    MachineBase,
+    MissingSlaves,
+    OperatorLand,
+    OperatorProceed,
+    OperatorSetup,
+    OperatorStart,
+    Received,
+    Send,
+    Tick,
+    VehicleFault,
+    VehicleReady,
+    VehicleState,
+)
 
 
 class MasterState(str, Enum):

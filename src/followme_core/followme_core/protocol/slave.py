@@ -15,12 +15,28 @@ from enum import Enum
 
 import numpy as np
 
-from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, TakeOff
-
 from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch
 from ..formations import FormationKind, make_formation
-from .events import (MachineBase, Action, Arm, Event, GoTo, Hold, LandNow, Log, Received, ReturnToLaunch, Send,
-                     TakeOffTo, Tick, VehicleFault, VehicleReady, VehicleState, seq_newer)
+from ..messages import Coordinates, Hello, Land, Message, Ready, TakeOff
+from .events import (
+    Action,
+    Arm,
+    Event,
+    GoTo,
+    Hold,
+    LandNow,
+    Log,
+    MachineBase,
+    Received,
+    ReturnToLaunch,
+    Send,
+    TakeOffTo,
+    Tick,
+    VehicleFault,
+    VehicleReady,
+    VehicleState,
+    seq_newer,
+)
 
 ABORT_ACTIONS = ("land", "rtl", "hold")
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import struct
 import zlib
-from typing import Mapping
+from collections.abc import Mapping
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05

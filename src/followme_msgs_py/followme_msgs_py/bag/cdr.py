@@ -11,7 +11,7 @@ Units: times in integer nanoseconds, positions m, velocities m/s, angles rad, la
 from __future__ import annotations
 
 import struct
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -20,11 +20,11 @@ from typing import Any
 
 import yaml
 
+from .errors import BagError
+
 # libyaml when present: the pure-Python emitter dominates writing a many-topic bag
 SafeDumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
 SafeLoader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-
-from .errors import BagError
 
 INFINITE = {"sec": 9223372036, "nsec": 854775807}
 _KEYS = ("history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",

@@ -5,14 +5,14 @@ interface are compass radians (0 = north, clockwise); ``yaw_enu`` is the ENU yaw
 """
 from __future__ import annotations
 
-import io
 import json
 import os
 import re
 import struct
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Any
 
 import numpy as np
 import yaml
@@ -317,7 +317,7 @@ class BagReader:
         """Close the file."""
         self._f.close()
 
-    def __enter__(self) -> "BagReader":
+    def __enter__(self) -> BagReader:
         return self
 
     def __exit__(self, *exc: object) -> None:

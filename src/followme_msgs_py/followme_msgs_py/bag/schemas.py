@@ -57,7 +57,7 @@ def _find_file(pkg: str, ns: str, name: str, ext: str) -> Path:
     raise BagError(f"no definition file {pkg}/{ns}/{name}{ext} under {[str(d) for d in share_dirs()]}")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _msg_text(pkg: str, ns: str, name: str) -> str:
     return _find_file(pkg, ns, name, ".msg").read_text(encoding="utf-8")
 
@@ -72,7 +72,7 @@ def _dependencies(text: str, package: str) -> list[str]:
     return sorted(deps)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_definition(msgtype: str) -> str:
     """Full ``ros2msg`` text of ``msgtype`` with all dependencies, exactly as rosbag2 writes it."""
     seen: set[str] = set()
@@ -92,7 +92,7 @@ def message_definition(msgtype: str) -> str:
     return recurse(msgtype, 50)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def type_hash(msgtype: str) -> str:
     """RIHS01 type hash string of ``msgtype`` (e.g. ``RIHS01_3cc97d...`` for nav_msgs/msg/Odometry)."""
     full = normalize_type(msgtype)
@@ -108,7 +108,7 @@ def type_hash(msgtype: str) -> str:
     raise BagError(f"type description {path} has no hash for {full}")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def get_message(msgtype: str) -> Any:
     """The rclpy message class of ``msgtype`` (``pkg/msg/Type``), imported by name."""
     try:

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import os
 import signal
-from typing import Any, Callable, Iterable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 from .writer import BagWriter
 

@@ -25,8 +25,9 @@ import struct
 import threading
 import time
 from array import array
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
@@ -349,7 +350,8 @@ class BagWriter:
             written += self._write_rows([chans[i] for i in g], t, None, framed=framed)
         return written
 
-    def write_batch(self, topics: Sequence[str], log_time_ns: np.ndarray, rows: Sequence[np.ndarray] | np.ndarray) -> int:
+    def write_batch(self, topics: Sequence[str], log_time_ns: np.ndarray,
+                    rows: Sequence[np.ndarray] | np.ndarray) -> int:
         """Write already-serialised messages of V registered topics sharing one time vector:
         ``rows[v]`` is a (N, S_v) uint8 array, row i the CDR of topic v's message at
         ``log_time_ns[i]`` (see the ``encode_*_batch`` functions), or ``rows`` is one (V, N, S)
@@ -634,7 +636,8 @@ class BagWriter:
                 a, rest = text.split(name_ph)
                 tpl = templates[key] = (a, rest)
             a, rest = tpl
-            lines.append(a + json.dumps(c.topic, ensure_ascii=False) + rest.replace(str(count_ph), str(int(self._count[c.cid]))))
+            count = str(int(self._count[c.cid]))
+            lines.append(a + json.dumps(c.topic, ensure_ascii=False) + rest.replace(str(count_ph), count))
         return head.replace(marker, "topics_with_message_count:\n" + "".join(lines), 1)
 
     # ---------------------------------------------------------------- close
@@ -694,7 +697,7 @@ class BagWriter:
         """Messages written so far."""
         return self._message_count
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:

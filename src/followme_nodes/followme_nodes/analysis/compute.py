@@ -150,7 +150,6 @@ def analyze_tracks(tracks: FlightTracks, dt: float = 0.1, max_lag_s: float = MAX
     lo_c = max(lo, float(t[0]))
     if not hi > lo_c:
         raise AnalysisError(f"{tracks.path}: the Follow-me window [{lo:.1f}, {hi:.1f}] s has no odometry")
-    n_sl = len(tracks.slave_ids)
     pos, head = tracks.pos, tracks.heading
     fe = flight_errors(t, pos[:, 0, :2], head[:, 0], pos[:, 1:, :2], tracks.offsets, lo, hi, dt)
 

@@ -31,7 +31,7 @@ class AnalysisError(ValueError):
 
 
 _ODOM_RE = re.compile(r"^/uav(\d+)/odom$")
-COORDINATES = 4  # followme_msgs_py.messages.MsgType.COORDINATES
+COORDINATES = 4  # followme_core.messages.MsgType.COORDINATES
 _FRAME_AT = 16   # UInt8MultiArray CDR: encapsulation 4, dims count 4, data_offset 4, data length 4
 
 

@@ -51,7 +51,8 @@ def _decompress(comp: str, data: bytes, usize: int, dctx) -> bytes:
     raise ValueError(f"unsupported chunk compression {comp!r}")
 
 
-def scan_topics(reader, topics: list[str], width: int = 64, full: set[str] | frozenset = frozenset()) -> dict[str, RawTopic]:
+def scan_topics(reader, topics: list[str], width: int = 64,
+                full: set[str] | frozenset = frozenset()) -> dict[str, RawTopic]:
     """Raw messages of ``topics`` (names present in ``reader.topics``) from an open BagReader.
 
     ``width``: bytes of each message's CDR returned in ``head``; topics in ``full`` also get every

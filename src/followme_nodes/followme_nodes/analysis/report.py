@@ -2,7 +2,8 @@
 from __future__ import annotations
 
 import os
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 
 def _n(x: Any, fmt: str = "{:.2f}", none: str = "-") -> str:
@@ -21,7 +22,8 @@ def table(doc: dict[str, Any], per_uav: bool = True) -> str:
     w = doc["window"]
     lines = [
         f"bag: {doc['bag']}",
-        f"engine: {doc['engine'] or '?'}; {doc['uavs']} UAVs; formation {doc['formation']}, d = {_n(doc['distance_m'], '{:g}')} m; "
+        f"engine: {doc['engine'] or '?'}; {doc['uavs']} UAVs; formation {doc['formation']}, "
+        f"d = {_n(doc['distance_m'], '{:g}')} m; "
         f"Coordinates period {_n(doc['period_s'], '{:g}')} s",
         f"Follow-me window {w['start_s']:.1f} - {w['end_s']:.1f} s ({doc['duration_s']:.1f} s, from {w['source']}); "
         f"time base {doc['time_base']}; sigma/epsilon on a {doc['dt_s']:g} s grid ({doc['samples']} samples)",
@@ -33,7 +35,8 @@ def table(doc: dict[str, Any], per_uav: bool = True) -> str:
         "Tables 1 and 2;",
         f"   over all {doc['samples']} x {doc['uavs'] - 1} samples: sigma {_n(doc['sigma_samples']['mean'])} / "
         f"{_n(doc['sigma_samples']['max'])} / {_n(doc['sigma_samples']['std'])}, epsilon "
-        f"{_n(doc['epsilon_samples']['mean'])} / {_n(doc['epsilon_samples']['max'])} / {_n(doc['epsilon_samples']['std'])})",
+        f"{_n(doc['epsilon_samples']['mean'])} / {_n(doc['epsilon_samples']['max'])} / "
+        f"{_n(doc['epsilon_samples']['std'])})",
     ]
     if per_uav:
         lines += ["", f"{'uav':>5}{'slot':>5}{'sig mean':>9}{'max':>7}{'std':>6}{'eps mean':>9}{'max':>7}{'std':>6}"
@@ -51,7 +54,8 @@ def table(doc: dict[str, Any], per_uav: bool = True) -> str:
     lines += ["",
               f"nearest neighbour (3-D, Follow me): min {_n(nn['min'])} m (uav {_n(nn['uav_at_min'], '{}')} at "
               f"{_n(nn['t_min_s'], '{:.1f}')} s), mean {_n(nn['mean'])} m",
-              f"collisions (horizontal < {c['horizontal_m']:g} m and vertical < {c['vertical_m']:g} m, airborne): {c['count']}"]
+              f"collisions (horizontal < {c['horizontal_m']:g} m and vertical < {c['vertical_m']:g} m, "
+              f"airborne): {c['count']}"]
     for ev in c["events"][:10]:
         lines.append(f"  t = {ev['t_s']:.1f} s: uav {ev['a']} - uav {ev['b']} "
                      f"({ev['horizontal_m']:.1f} m horizontal, {ev['vertical_m']:.1f} m vertical)")

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -74,10 +74,10 @@ def _altitude(t: np.ndarray, alt: float, up: float, down: float) -> np.ndarray:
 def write_synthetic_bag(path: str | os.PathLike[str], spec: SyntheticFlight | None = None) -> dict:
     """Write a bag for ``spec``; return the ground truth: ``offsets``, ``slave_ids``, ``lag_s``,
     ``t_start``/``t_end`` (s since the first sample) and ``coordinates_sent``."""
+    from followme_core.messages import Coordinates, Hello
     from followme_msgs_py.bag import BagWriter
     from followme_msgs_py.bag.cdr import encode_clock, encode_string, encode_uint8_multiarray
     from followme_msgs_py.codec import encode
-    from followme_msgs_py.messages import Coordinates, Hello
 
     s = spec or SyntheticFlight()
     n_sl = s.uavs - 1

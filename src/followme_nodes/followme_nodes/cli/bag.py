@@ -54,7 +54,7 @@ def _info(path: str, as_json: bool) -> int:
     if as_json:
         print(json.dumps(doc, indent=1))
         return 0
-    start = datetime.datetime.fromtimestamp(doc["start_ns"] / 1e9, datetime.timezone.utc)
+    start = datetime.datetime.fromtimestamp(doc["start_ns"] / 1e9, datetime.UTC)
     print(f"bag:       {path} ({doc['size_bytes'] / 1e6:.1f} MB, profile {doc['profile'] or '-'})")
     print(f"messages:  {doc['messages']} on {len(topics)} topics")
     print(f"duration:  {dur:.3f} s from {start.isoformat()} ({doc['start_ns']} ns)")

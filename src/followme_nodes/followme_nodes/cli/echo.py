@@ -69,7 +69,6 @@ def run(args: argparse.Namespace) -> int:
     from std_msgs.msg import UInt8MultiArray
 
     from followme_msgs_py import qos
-
     from followme_msgs_py.carrier import carrier_payload
     from followme_msgs_py.ros_runtime import make_executor
 

@@ -48,7 +48,8 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
 def mission_from_args(args: argparse.Namespace) -> Mission:
     try:
         return Mission(formation=args.formation, custom_formation=args.custom_formation, uavs=args.uavs,
-                       distance_m=args.distance, period_s=args.period, controller=args.controller, lead_time_s=args.lead_time, loss=args.loss,
+                       distance_m=args.distance, period_s=args.period, controller=args.controller,
+                       lead_time_s=args.lead_time, loss=args.loss,
                        extra_latency_s=args.extra_latency, seed=args.seed, duration_s=args.duration,
                        trace=str(pathlib.Path(args.trace).resolve()) if args.trace else None, pilot=args.pilot,
                        firmware=args.firmware, altitude_m=args.altitude, speed_mps=args.speed, dt_s=args.dt,

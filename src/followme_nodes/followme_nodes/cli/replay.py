@@ -27,6 +27,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from followme_msgs_py.env import ensure_localhost_discovery
+
     from ..replay import ReplayError, ReplayOptions, check_options, replay
 
     if not args.clock_hz > 0:

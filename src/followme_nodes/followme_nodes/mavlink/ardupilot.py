@@ -24,7 +24,7 @@ it resumes.
 from __future__ import annotations
 
 import math
-from typing import Any, Optional
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
@@ -50,12 +50,12 @@ class ArduPilotBridge(BridgeCore):
         super().__init__(cfg)
         self._guided_sent_t = -math.inf
 
-    def mode_name(self, custom_mode: Optional[int]) -> str:
+    def mode_name(self, custom_mode: int | None) -> str:
         if custom_mode is None:
             return "UNKNOWN"
         return COPTER_MODE_NAMES.get(int(custom_mode), f"MODE_{int(custom_mode)}")
 
-    def mode_number(self, name: str) -> Optional[int]:
+    def mode_number(self, name: str) -> int | None:
         return COPTER_MODES.get(str(name).strip().upper())
 
     def set_mode_msg(self, custom_mode: int) -> Any:
@@ -71,7 +71,7 @@ class ArduPilotBridge(BridgeCore):
         super()._send_arm_attempt(now)
 
     # ------------------------------------------------------------------ reactions
-    def _after_state(self, old_mode: Optional[int], was_armed: bool, now: float) -> None:
+    def _after_state(self, old_mode: int | None, was_armed: bool, now: float) -> None:
         guided = self.control_mode
         arming = self.want_armed and not self.armed
         taking_off_soon = self.armed and self.pending_takeoff is not None
@@ -126,7 +126,7 @@ class ArduPilotBridge(BridgeCore):
             return
         super()._on_command_ack(m, now)
 
-    def _send_setpoint(self, now: float, pos: tuple, vel: Optional[tuple], yaw: Optional[float]) -> Optional[str]:
+    def _send_setpoint(self, now: float, pos: tuple, vel: tuple | None, yaw: float | None) -> str | None:
         assert self.frame is not None
         lat, lon, _ = self.frame.enu_to_wgs84([pos[0], pos[1], pos[2]])
         vn, ve, vd = enu_to_ned(vel) if vel is not None else (0.0, 0.0, 0.0)

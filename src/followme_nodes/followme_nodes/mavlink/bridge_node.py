@@ -19,14 +19,16 @@ import json
 import math
 import sys
 import time
-from typing import Any, Callable, Optional, Union
+from collections.abc import Callable
+from typing import Any
 
 from followme_msgs_py import topics
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
-
 from followme_msgs_py.ros_runtime import log_text
+
 from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status, make_core
 from .connection import MavlinkLink
+
 
 def _status_qos():
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -35,7 +37,7 @@ def _status_qos():
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def yaw_of_quaternion(x: float, y: float, z: float, w: float) -> Optional[float]:
+def yaw_of_quaternion(x: float, y: float, z: float, w: float) -> float | None:
     """ENU yaw of a quaternion, or None for the all-zero "no yaw" quaternion."""
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if n < 0.5 or not math.isfinite(n):
@@ -55,7 +57,7 @@ class MavlinkBridge:
             autopilot runs in real time whatever ROS time does).
     """
 
-    def __init__(self, node: Any, cfg: BridgeConfig, link: Union[str, MavlinkLink], poll_period_s: float = 0.01,
+    def __init__(self, node: Any, cfg: BridgeConfig, link: str | MavlinkLink, poll_period_s: float = 0.01,
                  clock: Callable[[], float] = time.monotonic, source_system: int = 255) -> None:
         from geometry_msgs.msg import Quaternion  # noqa: F401  (import check early)
         from nav_msgs.msg import Odometry
@@ -69,7 +71,7 @@ class MavlinkBridge:
         self.clock = clock
         self.link = link if isinstance(link, MavlinkLink) else MavlinkLink(link, source_system=source_system)
         self._own_link = not isinstance(link, MavlinkLink)
-        self.last_status: Optional[dict] = None
+        self.last_status: dict | None = None
         uid = int(cfg.uav_id)
         t = lambda name: topics.uav_topic(uid, name)  # noqa: E731
         self._Odometry, self._NavSatFix, self._Joy, self._String = Odometry, NavSatFix, Joy, String
@@ -269,7 +271,7 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(name)
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     from followme_msgs_py.env import ensure_localhost_discovery
     ensure_localhost_discovery()
     import rclpy

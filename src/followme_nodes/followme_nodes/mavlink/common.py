@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import math
 from collections import Counter
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Callable, Optional, Sequence
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
@@ -111,7 +112,7 @@ class BridgeConfig:
     arm_retry_s: float = 2.0           # arming retried this often while pre-arm checks fail
     arm_timeout_s: float = 60.0
     stream_check_s: float = 3.0        # a requested stream not seen for this long is re-requested
-    origin: Optional[tuple[float, float, float]] = None   # WGS84 deg, deg, m; None: wait for it
+    origin: tuple[float, float, float] | None = None   # WGS84 deg, deg, m; None: wait for it
     home_alt_m: float = 0.0            # the vehicle's home height above the mission origin, m
     takeoff_reached_frac: float = 0.95
     setpoint_rate_hz: float = 10.0     # PX4 OFFBOARD stream (must stay above 2 Hz)
@@ -206,7 +207,7 @@ class _Pending:
     next_t: float
     attempts: int
     label: str
-    on_fail: Optional[Callable[[float], None]] = None
+    on_fail: Callable[[float], None] | None = None
 
 
 LOG_LEVEL_OF_SEVERITY = {0: "error", 1: "error", 2: "error", 3: "error", 4: "warn", 5: "info", 6: "info",
@@ -224,48 +225,48 @@ class BridgeCore:
 
     def __init__(self, cfg: BridgeConfig) -> None:
         self.cfg = cfg
-        self.frame: Optional[MissionFrame] = MissionFrame(*cfg.origin) if cfg.origin else None
+        self.frame: MissionFrame | None = MissionFrame(*cfg.origin) if cfg.origin else None
         self.stats: Counter = Counter()
         self.ignored_types: Counter = Counter()
         self._out: list[Action] = []
         # link
         self.link_ok = False
         self.ever_linked = False
-        self.last_hb: Optional[float] = None
+        self.last_hb: float | None = None
         self.target_component = int(cfg.target_component)
         self._hb_next = -math.inf
-        self._stream_req_t: Optional[float] = None
+        self._stream_req_t: float | None = None
         self._stream_tries = 0
         self._last_rx: dict[str, float] = {}
         # vehicle state
-        self.mode: Optional[int] = None
+        self.mode: int | None = None
         self.armed = False
         self.landed = True
-        self._landed_state: Optional[int] = None
-        self.fault: Optional[str] = None
+        self._landed_state: int | None = None
+        self.fault: str | None = None
         # our intent
         self.want_armed = False
         self._arm_deadline = 0.0
         self._arm_next = -math.inf
         self._arm_tries = 0
         self._arm_acked = False
-        self.pending_takeoff: Optional[float] = None
-        self.takeoff_alt: Optional[float] = None
+        self.pending_takeoff: float | None = None
+        self.takeoff_alt: float | None = None
         self.phase = "waiting_heartbeat"
         self.override = False
         self._in_command = False
-        self._expected_mode: Optional[int] = None
+        self._expected_mode: int | None = None
         self._expected_until = 0.0
         self._pending: dict[int, _Pending] = {}
         # telemetry
-        self.att: Optional[tuple[float, ...]] = None
-        self.lpn: Optional[tuple[float, ...]] = None      # t, x, y, z, vx, vy, vz (NED)
-        self.lpn_boot_ms: Optional[int] = None
-        self.pos_enu: Optional[tuple[float, float, float]] = None
-        self.rel_alt: Optional[float] = None
-        self.gpi_boot_ms: Optional[int] = None
+        self.att: tuple[float, ...] | None = None
+        self.lpn: tuple[float, ...] | None = None      # t, x, y, z, vx, vy, vz (NED)
+        self.lpn_boot_ms: int | None = None
+        self.pos_enu: tuple[float, float, float] | None = None
+        self.rel_alt: float | None = None
+        self.gpi_boot_ms: int | None = None
         self._status_next = -math.inf
-        self._status_key: Optional[tuple] = None
+        self._status_key: tuple | None = None
         self._drop_log_next = -math.inf
         self._handlers = {
             "HEARTBEAT": self._on_heartbeat,
@@ -279,10 +280,10 @@ class BridgeCore:
         }
 
     # ------------------------------------------------------------------ autopilot specifics
-    def mode_name(self, custom_mode: Optional[int]) -> str:
+    def mode_name(self, custom_mode: int | None) -> str:
         raise NotImplementedError
 
-    def mode_number(self, name: str) -> Optional[int]:
+    def mode_number(self, name: str) -> int | None:
         raise NotImplementedError
 
     def set_mode_msg(self, custom_mode: int) -> Any:
@@ -314,7 +315,7 @@ class BridgeCore:
                                                  *[float(x) for x in p])
 
     def _send_pending(self, now: float, key: int, msg: Any, label: str,
-                      on_fail: Optional[Callable[[float], None]] = None) -> None:
+                      on_fail: Callable[[float], None] | None = None) -> None:
         self.send(msg)
         self._pending[key] = _Pending(msg, now + self.cfg.command_retry_s, self.cfg.command_attempts - 1, label,
                                       on_fail)
@@ -455,7 +456,7 @@ class BridgeCore:
             self.landed = True
         self.log("info", "landed and disarmed" if landing else "disarmed")
 
-    def _after_state(self, old_mode: Optional[int], was_armed: bool, now: float) -> None:
+    def _after_state(self, old_mode: int | None, was_armed: bool, now: float) -> None:
         """Autopilot-specific reaction to a heartbeat."""
 
     def _on_global_position_int(self, m: Any, now: float) -> None:
@@ -724,8 +725,8 @@ class BridgeCore:
         self._send_pending(now, mav2.MAV_CMD_DO_SET_MODE, self.set_mode_msg(num), f"mode {name}")
         return self._take()
 
-    def setpoint(self, now: float, pos_enu: Sequence[float], vel_enu: Optional[Sequence[float]] = None,
-                 yaw_enu: Optional[float] = None) -> list[Action]:
+    def setpoint(self, now: float, pos_enu: Sequence[float], vel_enu: Sequence[float] | None = None,
+                 yaw_enu: float | None = None) -> list[Action]:
         """A GUIDED/OFFBOARD target: ENU position (m), optional ENU velocity feed-forward (m/s) and
         optional ENU yaw (rad)."""
         vals = list(pos_enu) + (list(vel_enu) if vel_enu is not None else []) + \
@@ -753,7 +754,7 @@ class BridgeCore:
                 self.log("warn", f"setpoint not sent: {reason}")
         return self._take()
 
-    def _send_setpoint(self, now: float, pos: tuple, vel: Optional[tuple], yaw: Optional[float]) -> Optional[str]:
+    def _send_setpoint(self, now: float, pos: tuple, vel: tuple | None, yaw: float | None) -> str | None:
         raise NotImplementedError
 
     def set_origin(self, lat_deg: float, lon_deg: float, alt_m: float) -> list[Action]:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import os
 import re
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any
 
 LOOPBACK = "127.0.0.1"
 DEFAULT_PORTS = {"udpin": 14550, "udpout": 14550, "tcp": 5760, "tcpin": 5760}

@@ -21,7 +21,7 @@ selecting OFFBOARD again is accepted and holds in place until the next setpoint.
 """
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
@@ -56,13 +56,13 @@ class Px4Bridge(BridgeCore):
 
     def __init__(self, cfg) -> None:
         super().__init__(cfg)
-        self.local_origin_enu: Optional[tuple[float, float, float]] = None
-        self._sp: Optional[tuple] = None   # (t, pos_ned, vel_ned | None, yaw | None)
-        self._stream_since: Optional[float] = None
+        self.local_origin_enu: tuple[float, float, float] | None = None
+        self._sp: tuple | None = None   # (t, pos_ned, vel_ned | None, yaw | None)
+        self._stream_since: float | None = None
         self._stream_next = 0.0
 
     # ------------------------------------------------------------------ modes
-    def mode_name(self, custom_mode: Optional[int]) -> str:
+    def mode_name(self, custom_mode: int | None) -> str:
         if custom_mode is None:
             return "UNKNOWN"
         main, sub = px4_split(custom_mode)
@@ -71,7 +71,7 @@ class Px4Bridge(BridgeCore):
             name += "." + _SUB_NAMES.get(sub, f"SUB_{sub}")
         return name
 
-    def mode_number(self, name: str) -> Optional[int]:
+    def mode_number(self, name: str) -> int | None:
         n = str(name).strip().upper()
         n = INTERFACE_TO_PX4.get(n, n)
         main, _, sub = n.partition(".")
@@ -104,12 +104,12 @@ class Px4Bridge(BridgeCore):
         else:
             self.local_origin_enu = tuple(a + 0.05 * (b - a) for a, b in zip(self.local_origin_enu, off))
 
-    def _to_local_ned(self, pos_enu: tuple) -> Optional[tuple]:
+    def _to_local_ned(self, pos_enu: tuple) -> tuple | None:
         if self.local_origin_enu is None:
             return None
         return enu_to_ned(tuple(p - o for p, o in zip(pos_enu, self.local_origin_enu)))
 
-    def _hold_here(self, now: float, z_ned: Optional[float] = None) -> bool:
+    def _hold_here(self, now: float, z_ned: float | None = None) -> bool:
         if self.lpn is None:
             return False
         x, y, z = self.lpn[1:4]
@@ -158,7 +158,7 @@ class Px4Bridge(BridgeCore):
             compass_of_enu_yaw(yaw) if yaw is not None else 0.0, 0.0))
 
     # ------------------------------------------------------------------ reactions
-    def _after_state(self, old_mode: Optional[int], was_armed: bool, now: float) -> None:
+    def _after_state(self, old_mode: int | None, was_armed: bool, now: float) -> None:
         if self.armed and self.mode == self.control_mode and self.pending_takeoff is not None:
             self._do_takeoff(now)
 
@@ -189,7 +189,7 @@ class Px4Bridge(BridgeCore):
                            on_fail=lambda t: self._send_pending(t, mav2.MAV_CMD_DO_SET_MODE,
                                                                 self.set_mode_msg(land), "mode AUTO.LAND"))
 
-    def _send_setpoint(self, now: float, pos: tuple, vel: Optional[tuple], yaw: Optional[float]) -> Optional[str]:
+    def _send_setpoint(self, now: float, pos: tuple, vel: tuple | None, yaw: float | None) -> str | None:
         ned = self._to_local_ned(pos)
         if ned is None:
             return "PX4 local origin not known yet (needs GLOBAL_POSITION_INT and LOCAL_POSITION_NED)"

@@ -1,8 +1,6 @@
 """Backend wrapping :class:`followme_sim.vehicle.SwarmModel` (ArduCopter-like dynamics)."""
 from __future__ import annotations
 
-from typing import Optional
-
 import numpy as np
 
 from ..vehicle import FirmwareProfile, SwarmModel, load_profile
@@ -16,7 +14,7 @@ class ArduCopterModelBackend:
     (ENU metres, compass-radian yaw).
     """
 
-    def __init__(self, n: int, profile: Optional[FirmwareProfile] = None, dt: float = 0.02,
+    def __init__(self, n: int, profile: FirmwareProfile | None = None, dt: float = 0.02,
                  **model_kwargs) -> None:
         self.model = SwarmModel(n, profile=profile or load_profile(), dt=dt, **model_kwargs)
         self._closed = False

@@ -3,8 +3,8 @@
 ENU metres about the mission origin (x east, y north, z up); yaw is compass
 radians (0 = north, clockwise), as MAVLink.
 """
+from .model import SwarmModel
 from .modes import Mode
 from .params import FirmwareProfile, available_profiles, load_profile
-from .model import SwarmModel
 
 __all__ = ["SwarmModel", "Mode", "FirmwareProfile", "load_profile", "available_profiles"]

@@ -21,7 +21,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from . import kernels as K
 from .kernels import ARMED, LANDED, M_LOITER, MODE, POS, RC, VEL, YAW, YAW_RATE, _jit, step_kernel
 
 COLLISION, RECORD = 0, 1
@@ -71,16 +70,16 @@ class Snapshots:
     landed: NDArray[np.bool_]
 
     @classmethod
-    def empty(cls, capacity: int, n: int) -> "Snapshots":
+    def empty(cls, capacity: int, n: int) -> Snapshots:
         return cls(np.empty(capacity), np.zeros(capacity, np.int64), np.empty((capacity, n, 3)),
                    np.empty((capacity, n, 3)), np.empty((capacity, n)), np.empty((capacity, n)),
                    np.empty((capacity, n), np.bool_))
 
-    def head(self, count: int) -> "Snapshots":
+    def head(self, count: int) -> Snapshots:
         return Snapshots(self.t[:count], self.kind[:count], self.pos[:count], self.vel[:count],
                          self.yaw[:count], self.yaw_rate[:count], self.landed[:count])
 
-    def of(self, stream: int) -> "Snapshots":
+    def of(self, stream: int) -> Snapshots:
         """The snapshots taken for ``stream``."""
         sel = (self.kind >> stream) & 1 == 1
         if sel.all():  # the usual case (streams on one period): views, no copies

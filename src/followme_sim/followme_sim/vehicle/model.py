@@ -19,11 +19,12 @@ Structure (per step, all vehicles at once, no per-vehicle Python loop):
 from __future__ import annotations
 
 import os
-from typing import Mapping, Optional, Sequence, Union
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from . import kernels as K
+from .drive import SnapshotClock, Snapshots, StickSchedule, drive_kernel, snapshot_capacity, take_snapshot
 from .modes import Mode
 from .noise import GpsNoise, Wind
 from .params import FirmwareProfile, load_profile
@@ -32,7 +33,7 @@ from .shaping import limit_norm, norm2, sqrt_controller, wrap_pi
 
 GRAVITY = 9.80665
 LIFTOFF_MARGIN_US = 50.0
-Index = Union[int, Sequence[int], np.ndarray, slice]
+Index = int | Sequence[int] | np.ndarray | slice
 
 _GUIDED = int(Mode.GUIDED)
 
@@ -98,11 +99,11 @@ class SwarmModel:
     constants are read once, at construction.
     """
 
-    def __init__(self, n: int, profile: Optional[FirmwareProfile] = None, dt: float = 0.02,
-                 seed: int = 0, initial_positions: Optional[np.ndarray] = None,
-                 initial_yaw: Optional[np.ndarray] = None, gps_noise_std_m: float = 0.0,
-                 wind_enu_mps: Optional[np.ndarray] = None,
-                 params_override: Optional[Mapping[str, float]] = None,
+    def __init__(self, n: int, profile: FirmwareProfile | None = None, dt: float = 0.02,
+                 seed: int = 0, initial_positions: np.ndarray | None = None,
+                 initial_yaw: np.ndarray | None = None, gps_noise_std_m: float = 0.0,
+                 wind_enu_mps: np.ndarray | None = None,
+                 params_override: Mapping[str, float] | None = None,
                  wind_gust_std_mps: float = 0.0, wind_gust_tau_s: float = 5.0,
                  backend: str = "auto") -> None:
         self.n = int(n)
@@ -356,7 +357,7 @@ class SwarmModel:
         self._pred_acc[i] = 0.0
         self._dirty = True
 
-    def measured_pos(self, i: Optional[int] = None) -> np.ndarray:
+    def measured_pos(self, i: int | None = None) -> np.ndarray:
         """Position as the vehicle reports it (GPS/EKF estimate): ``(n, 3)`` ENU m, or ``(3,)``
         for vehicle ``i``."""
         if i is None:
@@ -376,7 +377,7 @@ class SwarmModel:
         self.armed[i] = False
         self._dirty = True
 
-    def set_mode(self, idx: Index, mode: Union[int, Mode]) -> None:
+    def set_mode(self, idx: Index, mode: int | Mode) -> None:
         """Change flight mode (ArduCopter numbers); planners restart from the current state."""
         i = self._idx(idx)
         m = int(mode)
@@ -393,7 +394,7 @@ class SwarmModel:
         if m == Mode.GUIDED and self.wpnav35:
             self._new_leg(i, est[:, :2])
 
-    def takeoff(self, idx: Index, alt_m: Union[float, np.ndarray]) -> None:
+    def takeoff(self, idx: Index, alt_m: float | np.ndarray) -> None:
         """GUIDED takeoff to ``alt_m`` metres above the current ground, climbing at WPNAV_SPEED_UP.
 
         Switches to GUIDED if needed; vehicles must be armed (disarmed ones are ignored).
@@ -430,8 +431,8 @@ class SwarmModel:
         i = self._idx(idx)
         self.rc[i] = np.asarray(pwm, float).reshape(len(i), 4)
 
-    def set_position_target(self, idx: Index, pos_enu: np.ndarray, vel_enu: Optional[np.ndarray] = None,
-                            yaw: Optional[np.ndarray] = None) -> None:
+    def set_position_target(self, idx: Index, pos_enu: np.ndarray, vel_enu: np.ndarray | None = None,
+                            yaw: np.ndarray | None = None) -> None:
         """GUIDED position target (MAVLink type_mask 3576), or position+velocity (3520).
 
         Args:
@@ -518,7 +519,8 @@ class SwarmModel:
         ls = np.where(reached, self._lspd[g], self._lspd[g] + 2.0 * self.a_max * dt)
         ls = np.clip(ls, 0.0, self.v_max)
         dist = self._L[g] - tdes
-        ls = np.where(dist <= self.slow_dist, np.minimum(ls, np.maximum(np.sqrt(4 * self.a_max * np.maximum(dist, 0)), 0.5)), ls)
+        slow = np.maximum(np.sqrt(4 * self.a_max * np.maximum(dist, 0)), 0.5)
+        ls = np.where(dist <= self.slow_dist, np.minimum(ls, slow), ls)
         ls = np.where(np.abs(sa) < lin_v, np.clip(ls, sa - lin_v, sa + lin_v), ls)
         ls = np.where(sa < -lin_v, 0.0, ls)
         tdes = np.where(reached, tdes, np.minimum(tdes + ls * dt, self._L[g]))
@@ -658,14 +660,12 @@ class SwarmModel:
                 self.time = kern(kk, self.time, self._F, self._B, self._I, self._P, self._S, self._draw(kk))
                 k -= kk
 
-    def advance(self, k: int, sticks: "StickSchedule | None" = None,
-                clock: "SnapshotClock | None" = None) -> "Snapshots":
+    def advance(self, k: int, sticks: StickSchedule | None = None,
+                clock: SnapshotClock | None = None) -> Snapshots:
         """Advance ``k`` steps like :meth:`step`, applying ``sticks`` as their samples fall due and
         copying the state out whenever a ``clock`` stream fires (see :mod:`.drive`).  Both
         schedules are updated in place (cursor, next times); returns the snapshots taken, as
         views of a buffer that the next call overwrites (copy what you keep)."""
-        from .drive import SnapshotClock, Snapshots, drive_kernel, snapshot_capacity, take_snapshot
-
         k = int(k)
         clock = clock if clock is not None else SnapshotClock()
         # one buffer for the model's life: fresh memory costs page faults on every call
@@ -717,8 +717,6 @@ class SwarmModel:
     def warm_up(self) -> None:
         """Load the compiled kernels now (from numba's cache, ~0.3 s), not in the first step."""
         if self._kern is not None:
-            from .drive import SnapshotClock, StickSchedule
-
             self.advance(0, StickSchedule(0, np.zeros(1), np.full((1, 4), 1500.0), start=np.inf),
                          SnapshotClock())
             self.step(0)
@@ -754,8 +752,6 @@ class SwarmModel:
             self._w[:] = self._wind.step(dt)
         G = self._groups
         est_xy = self.pos[:, :2] + self._noise[:, :2] if self._gps_on else self.pos[:, :2]
-        vz_cmd = None
-        zt = self.tgt[:, 2]
         # ---- horizontal planners
         g = G[_G_GUIDED]
         if g is not None:

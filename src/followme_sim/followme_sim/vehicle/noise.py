@@ -1,8 +1,6 @@
 """Seeded GPS-position noise and wind (constant plus Gauss-Markov gusts), ENU m, m/s."""
 from __future__ import annotations
 
-from typing import Optional
-
 import numpy as np
 
 
@@ -45,7 +43,7 @@ class GpsNoise:
 class Wind:
     """Wind velocity ENU m/s: constant ``mean`` ((3,) or (n, 3)) plus horizontal gusts of std ``gust_std``."""
 
-    def __init__(self, n: int, mean: Optional[np.ndarray], gust_std: float, gust_tau_s: float,
+    def __init__(self, n: int, mean: np.ndarray | None, gust_std: float, gust_tau_s: float,
                  rng: np.random.Generator) -> None:
         m = np.zeros(3) if mean is None else np.asarray(mean, dtype=float)
         self.mean = np.broadcast_to(m, (n, 3)).copy()

@@ -7,9 +7,10 @@ centidegrees); :class:`FirmwareProfile` exposes SI accessors.  Profiles live in
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from importlib import resources
-from typing import Any, Dict, Mapping, Optional
+from typing import Any
 
 DEFAULT_PROFILE = "arducopter-4.7"
 PLANNERS = ("pva47", "wpnav35")
@@ -37,7 +38,7 @@ class FirmwareProfile:
     airframe: Mapping[str, float]
     firmware: str = ""
 
-    def p(self, key: str, default: Optional[float] = None) -> float:
+    def p(self, key: str, default: float | None = None) -> float:
         """Raw parameter value in firmware units (KeyError if absent and no default)."""
         if key in self.params:
             return float(self.params[key])
@@ -45,16 +46,16 @@ class FirmwareProfile:
             raise KeyError(key)
         return float(default)
 
-    def with_params(self, override: Optional[Mapping[str, float]]) -> "FirmwareProfile":
+    def with_params(self, override: Mapping[str, float] | None) -> FirmwareProfile:
         """Copy of this profile with some ArduCopter parameters replaced."""
         if not override:
             return self
-        merged: Dict[str, float] = dict(self.params)
+        merged: dict[str, float] = dict(self.params)
         merged.update({k: float(v) for k, v in override.items()})
         return replace(self, params=merged)
 
 
-def _raw_profiles() -> Dict[str, Any]:
+def _raw_profiles() -> dict[str, Any]:
     text = resources.files("followme_sim").joinpath("data/vehicle_profiles.json").read_text()
     return json.loads(text)
 
@@ -65,7 +66,7 @@ def available_profiles() -> list[str]:
 
 
 def load_profile(name: str = DEFAULT_PROFILE,
-                 params_override: Optional[Mapping[str, float]] = None) -> FirmwareProfile:
+                 params_override: Mapping[str, float] | None = None) -> FirmwareProfile:
     """Load a firmware profile by name (``"arducopter-4.7"`` default, ``"arducopter-3.5"``).
 
     A profile with ``"base"`` inherits the base's parameters and airframe, then
@@ -76,8 +77,8 @@ def load_profile(name: str = DEFAULT_PROFILE,
     if name not in raw or name.startswith("_"):
         raise KeyError(f"unknown vehicle profile {name!r}; have {available_profiles()}")
     entry = raw[name]
-    params: Dict[str, float] = {}
-    airframe: Dict[str, float] = {}
+    params: dict[str, float] = {}
+    airframe: dict[str, float] = {}
     if "base" in entry:
         base = load_profile(entry["base"])
         params.update(base.params)

@@ -8,22 +8,21 @@ from __future__ import annotations
 import csv
 import gzip
 import io
-from typing import Dict, Optional
 
 import numpy as np
 
-from .modes import Mode
 from .model import SwarmModel
+from .modes import Mode
 from .params import FirmwareProfile, load_profile
 
 
-def load_recording(path: str) -> Dict[str, np.ndarray]:
+def load_recording(path: str) -> dict[str, np.ndarray]:
     """Read a recording CSV (optionally gzipped) into column arrays (NaN for blanks)."""
     opener = gzip.open if str(path).endswith(".gz") else open
     with opener(path, "rt") as f:
         rows = list(csv.reader(io.StringIO(f.read())))
     head, body = rows[0], rows[1:]
-    out: Dict[str, np.ndarray] = {}
+    out: dict[str, np.ndarray] = {}
     for j, k in enumerate(head):
         col = [r[j] if j < len(r) else "" for r in body]
         try:
@@ -33,7 +32,7 @@ def load_recording(path: str) -> Dict[str, np.ndarray]:
     return out
 
 
-def enu(rec: Dict[str, np.ndarray], prefix: str) -> np.ndarray:
+def enu(rec: dict[str, np.ndarray], prefix: str) -> np.ndarray:
     """``(N, 3)`` ENU from ``{prefix}_n_m, _e_m, _u_m`` (or ``_mps``) columns."""
     suf = "mps" if prefix.startswith("vel") or prefix.startswith("tgt_v") else "m"
     if prefix in ("vel", "tgt_v"):
@@ -44,9 +43,9 @@ def enu(rec: Dict[str, np.ndarray], prefix: str) -> np.ndarray:
     return np.stack([rec[k] for k in keys], axis=1)
 
 
-def replay(path: str, profile: Optional[FirmwareProfile] = None, dt: float = 0.02,
-           params_override: Optional[dict] = None, rec: Optional[Dict[str, np.ndarray]] = None
-           ) -> Dict[str, np.ndarray]:
+def replay(path: str, profile: FirmwareProfile | None = None, dt: float = 0.02,
+           params_override: dict | None = None, rec: dict[str, np.ndarray] | None = None
+           ) -> dict[str, np.ndarray]:
     """Drive a one-vehicle model with a recording's commands.
 
     GUIDED recordings (A, B, C): each time ``n_cmd`` increases the row's
