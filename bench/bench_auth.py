@@ -20,10 +20,10 @@ import statistics
 import tempfile
 import time
 
+from followme_core.messages import Coordinates, TakeOff
 from followme_core.protocol.admission import Admission
 from followme_msgs_py.auth import Signer, Verifier, ephemeral_key
 from followme_msgs_py.codec import decode, encode
-from followme_msgs_py.messages import Coordinates, TakeOff
 
 from .run_all import machine
 

@@ -11,10 +11,10 @@ pytestmark = [pytest.mark.ros]
 
 @pytest.mark.slow
 def test_slave_group_flight_records_every_follower(tmp_path):
+    from test_ros_flight import assert_sane_flight  # test/ros is on sys.path (rootdir-relative import mode)
+
     from followme_msgs_py.bag import BagReader
     from followme_nodes.launch import run_ros
-
-    from test_ros_flight import assert_sane_flight  # test/ros is on sys.path (rootdir-relative import mode)
 
     m = Mission(uavs=6, formation="matrix", duration_s=45.0, loss="unrestricted", seed=5)
     bag = tmp_path / "group.mcap"
@@ -36,7 +36,7 @@ def test_slave_group_flight_records_every_follower(tmp_path):
 def test_slave_group_endpoints_are_per_vehicle():
     import rclpy
 
-    from followme_nodes.executors import overrides
+    from followme_msgs_py.ros_runtime import overrides
     from followme_nodes.slave_group import SlaveGroupNode
 
     ctx = rclpy.Context()
@@ -64,9 +64,9 @@ def test_slave_group_endpoints_are_per_vehicle():
 def test_vehicle_blocks_on_their_own_domains(tmp_path):
     """Followers in blocks, each block's interfaces and SlaveGroupNode on its own Context and DDS
     domain, one executor: the same flight and bag; a block's topics are on its domain only."""
-    from followme_nodes.launch import run_ros
-
     from test_ros_flight import assert_sane_flight  # test/ros is on sys.path (rootdir-relative import mode)
+
+    from followme_nodes.launch import run_ros
 
     seen: dict = {}
 
@@ -98,7 +98,7 @@ def test_follower_faults_only_when_a_link_that_was_up_is_lost():
     import rclpy
     from std_msgs.msg import String
 
-    from followme_nodes.executors import overrides
+    from followme_msgs_py.ros_runtime import overrides
     from followme_nodes.slave_node import SlaveNode
 
     def status(ok: bool) -> String:

@@ -18,9 +18,9 @@ import struct
 import time
 from collections import deque
 
+from followme_core.messages import Coordinates, Hello, Land, TakeOff
 from followme_msgs_py.auth import Signer, ephemeral_key
 from followme_msgs_py.codec import encode
-from followme_msgs_py.messages import Coordinates, Hello, Land, TakeOff
 
 
 def forged_frames(n_uavs: int, seq: int, stamp: float) -> list[bytes]:
@@ -44,7 +44,7 @@ def make_rogue(ctx, n_uavs: int, mode: str, *, period_s: float = 0.2, delays_s=(
 
     from followme_msgs_py import qos, topics
     from followme_msgs_py.bag.cdr import encode_uint8_multiarray
-    from followme_nodes.executors import carrier_payload
+    from followme_msgs_py.carrier import carrier_payload
 
     node = rclpy.create_node("rogue", context=ctx)
     stats = {} if stats is None else stats

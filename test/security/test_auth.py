@@ -7,12 +7,32 @@ import sys
 import numpy as np
 import pytest
 
-from followme_core.protocol import (Admission, GoTo, LandNow, Received, SlaveConfig, SlaveMachine, SlaveState,
-                                    VehicleReady, VehicleState, receive_coordinates)
-from followme_msgs_py.auth import (TAG_BYTES, KeyFileError, Refused, Signer, SwarmKey, Verifier, ephemeral_key,
-                                   link_key, load_key, write_key)
+from followme_core.messages import Coordinates, Land, TakeOff
+from followme_core.protocol import (
+    Admission,
+    GoTo,
+    LandNow,
+    Received,
+    SlaveConfig,
+    SlaveMachine,
+    SlaveState,
+    VehicleReady,
+    VehicleState,
+    receive_coordinates,
+)
+from followme_msgs_py.auth import (
+    TAG_BYTES,
+    KeyFileError,
+    Refused,
+    Signer,
+    SwarmKey,
+    Verifier,
+    ephemeral_key,
+    link_key,
+    load_key,
+    write_key,
+)
 from followme_msgs_py.codec import decode_frame, encode
-from followme_msgs_py.messages import Coordinates, Land, TakeOff
 
 
 def coords(seq, stamp, sender=0, x=0.0):

@@ -24,8 +24,9 @@ import stat
 import struct
 from dataclasses import dataclass
 
+from followme_core.messages import Message
+
 from .codec import DecodeError, decode_frame, encode
-from .messages import Message
 
 KEY_BYTES = 32
 MAC_BYTES = 16

@@ -7,7 +7,8 @@ each, so ``followme analyze`` can report what was dropped and why.
 from __future__ import annotations
 
 import json
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 # why a frame was refused, in the order a receiver checks
 DROP_REASONS = (

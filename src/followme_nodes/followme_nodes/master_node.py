@@ -26,16 +26,28 @@ import json
 from rclpy.node import Node
 from std_msgs.msg import Empty, String
 
-from followme_core.protocol import (Log, MasterConfig, MasterMachine, MissingSlaves, OperatorLand, OperatorProceed,
-                                    OperatorSetup, OperatorStart, Received, Send, StateChanged, Tick)
-from followme_msgs_py import qos, topics
-from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
+from followme_core.protocol import (
+    Log,
+    MasterConfig,
+    MasterMachine,
+    MissingSlaves,
+    OperatorLand,
+    OperatorProceed,
+    OperatorSetup,
+    OperatorStart,
+    Received,
+    Send,
+    StateChanged,
+    Tick,
+)
 from followme_core.protocol.admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
+from followme_msgs_py import qos, topics
 from followme_msgs_py.auth import VERIFY_REASONS, Refused, Signer, Verifier, link_key
+from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
+from followme_msgs_py.carrier import carrier_payload
 from followme_msgs_py.codec import encode
-
-from .executors import carrier_payload, declare, log_text, node_main
-from .vehicle_io import VehicleStatus, odometry_events
+from followme_msgs_py.ros_runtime import declare, log_text, node_main
+from followme_msgs_py.vehicle_io import VehicleStatus, odometry_events
 
 
 class MasterNode(Node):
@@ -65,10 +77,12 @@ class MasterNode(Node):
         custom = declare(self, "custom_offsets", [0.0], "custom formation: flat [x0, y0, x1, y1, ...] body offsets, m")
         tick = declare(self, "tick_period", 0.05, "how often time is passed to the state machine (Tick), s")
         self._land_on_vehicle = declare(self, "land_on_vehicle_land", True,
-                                        "send Land when the master's vehicle enters LAND mode (pilot lands / trace end)")
+                                        "send Land when the master's vehicle enters LAND mode "
+                                        "(pilot lands / trace end)")
         key_file = declare(self, "key_file", "", "swarm key file (followme keys new FILE; mode 0600)")
         insecure = declare(self, "insecure", False, "no authentication: frames neither signed nor verified")
-        max_age = declare(self, "max_age", DEFAULT_MAX_AGE_S, "refuse an uplink message stamped further than this from now, s")
+        max_age = declare(self, "max_age", DEFAULT_MAX_AGE_S,
+                          "refuse an uplink message stamped further than this from now, s")
         window = declare(self, "replay_window", DEFAULT_WINDOW, "anti-replay window, sequence numbers (count)")
         self._verifier = Verifier(link_key(str(key_file), bool(insecure)))
         self._encode = Signer(self._verifier.key).encode if self._verifier.secure else encode
@@ -154,7 +168,8 @@ class MasterNode(Node):
     @property
     def counters(self) -> dict:
         """The machine's counters, the refused frames by reason and their total ``dropped_frames``."""
-        return dict(self.machine.counters, **self.refused, **self.admission.counters, dropped_frames=self.dropped_frames)
+        return dict(self.machine.counters, **self.refused, **self.admission.counters,
+                    dropped_frames=self.dropped_frames)
 
     def _on_rx(self, data: bytes) -> None:
         try:
