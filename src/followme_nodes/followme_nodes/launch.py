@@ -138,8 +138,8 @@ def _ros_arg_value(v: Any) -> str:
 
 
 def _spawn(module: str, ns: str, name: str, params: dict[str, Any], params_file: str | None,
-           env: dict, log_dir: pathlib.Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", module, "--ros-args", "-r", f"__ns:={ns}", "-r", f"__node:={name}",
+           env: dict, log_dir: pathlib.Path, prefix: Sequence[str] = ()) -> subprocess.Popen:
+    cmd = [*prefix, sys.executable, "-m", module, "--ros-args", "-r", f"__ns:={ns}", "-r", f"__node:={name}",
            "--disable-rosout-logs"]
     if params_file:
         cmd += ["--params-file", str(params_file)]
@@ -187,17 +187,25 @@ def link_params(log_dir: Any, key_file: str | os.PathLike | None = None, insecur
     return {"key_file": str(path)}
 
 
-def spawn_protocol_nodes(mission: Mission, params_file: Any, log_dir: Any, link: dict[str, Any] | None = None) -> list:
+def spawn_protocol_nodes(mission: Mission, params_file: Any, log_dir: Any, link: dict[str, Any] | None = None,
+                         host: Any = None) -> list:
     """Start the master and every slave node as processes of their own (DDS on loopback).
-    ``link``: :func:`link_params` (default: an ephemeral key)."""
+    ``link``: :func:`link_params` (default: an ephemeral key).  ``host(uav_id)`` → (command prefix,
+    environment overrides): run each node on a host of its own (e.g. a network namespace)."""
     env = dict(os.environ)
     ensure_localhost_discovery(env)
     link = link_params(log_dir) if link is None else link
-    children = [_spawn("followme_nodes.master_node", "/uav0", "master", {**master_params(mission), **link},
-                       params_file, env, log_dir)]
-    for i in range(1, mission.uavs):
-        children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", {**slave_params(mission, i), **link},
-                               params_file, env, log_dir))
+    children = []
+    for i in range(mission.uavs):
+        prefix, extra = host(i) if host is not None else ((), {})
+        node_env = {**env, **extra}
+        ensure_localhost_discovery(node_env)
+        if i == 0:
+            children.append(_spawn("followme_nodes.master_node", "/uav0", "master", {**master_params(mission), **link},
+                                   params_file, node_env, log_dir, prefix))
+        else:
+            children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave",
+                                   {**slave_params(mission, i), **link}, params_file, node_env, log_dir, prefix))
     return children
 
 
@@ -247,7 +255,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
             probe: Any = None, slave_group: bool | None = None, block_size: int | None = None,
             block_domain: int | None = None, key_file: str | os.PathLike | None = None,
-            insecure: bool = False) -> FlightResult:
+            insecure: bool = False, node_host: Any = None) -> FlightResult:
     """Fly ``mission`` through the ROS graph, record ``bag``, return the FlightResult.
 
     ``probe``: optional callable(context) → node added to the executor (benchmarks, tests).
@@ -268,7 +276,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     that vehicle's interface; it may return one node or a list of nodes.
 
     ``key_file``: the swarm key (default: an ephemeral key of this flight); ``insecure``: the
-    protocol frames are neither signed nor verified.
+    protocol frames are neither signed nor verified.  ``node_host`` (with ``processes``): see
+    :func:`spawn_protocol_nodes`.
     """
     if vehicles == "mavlink":
         from .launch_mavlink import run_mavlink
@@ -309,6 +318,13 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     children: list[subprocess.Popen] = []
     log_dir = pathlib.Path(tempfile.mkdtemp(prefix="followme-ros-"))
     link = link_params(log_dir, key_file, insecure)
+    if processes and not insecure:
+        # stamps are sim time: at rtf k a frame d wall seconds late is k·d sim seconds old, so the
+        # age limit scales with rtf (node processes run free of the sim's steps; as fast as
+        # possible, k is unbounded: a minute of sim time)
+        from followme_core.protocol.admission import DEFAULT_MAX_AGE_S
+
+        link["max_age"] = DEFAULT_MAX_AGE_S * max(1.0, rtf) if rtf > 0 else 60.0
     recorder = None
     bar = None
     notes: list[str] = []
@@ -383,7 +399,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         monitor = _Monitor(mon_node, n)
         if processes:
             monitor.attach()
-            children.extend(spawn_protocol_nodes(mission, params_file, log_dir, link))
+            children.extend(spawn_protocol_nodes(mission, params_file, log_dir, link, node_host))
         else:
             mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **link, **own_clock, **lean}
             master = MasterNode(context=ctx, parameter_overrides=overrides(mp), tap=node_tap, **node_kw)
