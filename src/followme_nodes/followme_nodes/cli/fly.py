@@ -89,6 +89,43 @@ def load_mission_from_bag(path: str) -> Mission:
     return Mission.from_dict(data.get("mission", data))
 
 
+# Run flags the batch engine has no use for (it flies the simulator in this process, with no DDS):
+# (flag, attribute, value when not given).
+BATCH_IGNORES = (("--vehicles mavlink", "vehicles", "sim"), ("--connect", "connect", []),
+                 ("--processes", "processes", False), ("--rtf", "rtf", 0.0), ("--params-file", "params_file", None),
+                 ("--vehicle-blocks", "vehicle_blocks", None))
+
+
+def given_mission_flags(args: argparse.Namespace) -> list[str]:
+    """The mission flags whose value differs from their default (``--from-bag`` cannot use them)."""
+    probe = argparse.ArgumentParser(add_help=False)
+    add_mission_arguments(probe)
+    return ["--" + a.dest.replace("_", "-") for a in probe._actions
+            if hasattr(args, a.dest) and getattr(args, a.dest) != a.default]
+
+
+def refuse_flags_that_would_do_nothing(args: argparse.Namespace, mission: Mission) -> None:
+    """Every flag given is honoured by the chosen engine, or the run is refused (UserError: one line, exit 2)."""
+    if args.from_bag:
+        given = given_mission_flags(args)
+        if given:
+            raise UserError(f"--from-bag repeats the recorded mission: {', '.join(given)} would be ignored")
+    if args.engine == "batch":
+        given = [flag for flag, attr, unset in BATCH_IGNORES if getattr(args, attr) != unset]
+        if given:
+            raise UserError(f"the batch engine flies the simulator in one process: {', '.join(given)} "
+                            "needs --engine ros")
+        return
+    if mission.telemetry_hz is not None:
+        raise UserError("the ROS engine reads vehicle state at every odometry message: --telemetry-hz "
+                        "needs --engine batch")
+    if args.connect and args.vehicles != "mavlink":
+        raise UserError("--connect needs --vehicles mavlink")
+    if args.vehicle_blocks is not None and (args.processes or args.vehicles == "mavlink"):
+        raise UserError("--vehicle-blocks needs simulated vehicles in one process (no --processes, "
+                        "no --vehicles mavlink)")
+
+
 def run(args: argparse.Namespace) -> int:
     mission = load_mission_from_bag(args.from_bag) if args.from_bag else mission_from_args(args)
     bag = pathlib.Path(args.bag)
@@ -96,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"the bag's folder {bag.parent} does not exist")
     if args.vehicle_blocks is not None and args.vehicle_blocks < 0:
         raise UserError(f"--vehicle-blocks must be 0 or more followers, got {args.vehicle_blocks}")
+    refuse_flags_that_would_do_nothing(args, mission)
     if args.engine == "batch":
         from followme_sim.batch import run_batch
 
