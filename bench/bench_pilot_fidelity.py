@@ -4,22 +4,21 @@ Flies vehicle 0 in LOITER from the shipped trace's RC rows (open loop, as ArduSi
 compares it with the trace's own GPS telemetry: horizontal path error at the GPS sample times,
 altitude error, speed profile and distance flown.  Writes bench/results/pilot_fidelity.json.
 
-    .venv/bin/python bench/bench_pilot_fidelity.py
+    .venv/bin/python -m bench.bench_pilot_fidelity
 """
 from __future__ import annotations
 
 import json
-import pathlib
-import platform
+import os
 import time
 
 import numpy as np
 
+from bench._common import Figure, commit, machine, write_results
 from followme_sim.mission import Mission
 from followme_sim.pilot import load_trace
 from followme_sim.world import World
 
-OUT = pathlib.Path(__file__).resolve().parent / "results" / "pilot_fidelity.json"
 
 
 def fidelity(loit_speed_cms: float, dt_s: float = 0.02, until_s: float | None = None) -> dict:
@@ -55,13 +54,20 @@ def fidelity(loit_speed_cms: float, dt_s: float = 0.02, until_s: float | None = 
 
 
 def main() -> None:
+    """Figures: the path error over the first 120 s and the whole trace at LOIT_SPEED 500 cm/s
+    (the default), deterministic, so one run each and no goal; 1250 cm/s is kept as a detail."""
+    load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     runs = [fidelity(500.0, until_s=120.0), fidelity(500.0), fidelity(1250.0)]
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    OUT.write_text(json.dumps({"machine": {"python": platform.python_version(), "node": platform.machine()},
-                               "command": "python bench/bench_pilot_fidelity.py", "wall_s": round(time.perf_counter() - t0, 1),
-                               "runs": runs}, indent=2))
-    print(OUT.read_text())
+    load = [round(load0, 2), round(os.getloadavg()[0], 2)]
+    figures = [Figure(name=f"master path error, mean over {r['flight_s']:g} s", unit="m",
+                      median=r["path_error_m"]["mean"], runs=[r["path_error_m"]["mean"]], loads=[load],
+                      command="python -m bench.bench_pilot_fidelity").as_dict() for r in runs[:2]]
+    doc = {"benchmark": "pilot fidelity", "commit": commit(), "started": time.strftime("%Y-%m-%dT%H:%M:%S"),
+           "machine_before": machine(), "wall_s": round(time.perf_counter() - t0, 1), "figures": figures,
+           "runs": runs}
+    print(json.dumps(doc, indent=2))
+    print(f"wrote {write_results('pilot_fidelity', doc)}")
 
 
 if __name__ == "__main__":

@@ -1,28 +1,20 @@
-"""Benchmark of the ROS engine (not a test): real-time factor, peak RSS and the
-master-publish → slave-setpoint latency of the whole graph in one process.
+"""ROS-engine benchmark: real-time factor of `followme fly` (the ROS graph in one process) over
+the whole pilot trace at N = 9, 100 and 1000, as a whole process timed from outside.
 
-    .venv/bin/python -m bench.bench_ros            # N = 9 (whole trace), 100 (120 s), 1000 (60 s)
-    .venv/bin/python -m bench.bench_ros --sizes 9 --duration 0
+Each figure is the median of ``--repeat`` runs (at least 3 to be judged) of the command a user
+types, timed from its start to its exit (nodes down, bag closed, σ/ε computed), with every run and
+the machine's load beside it.  RTF = simulated seconds (the flight's ``sim_time_s``) / that wall
+time.  Mission: a matrix (75 m; 20 m above 200 UAVs, so the whole swarm stays in wifi_5ghz range),
+wifi_5ghz, seed 1, the default record rate (10 Hz up to 100 UAVs, 1 Hz at 1000).  Each run has its
+own ROS_DOMAIN_ID (BENCH_DOMAIN unless ROS_DOMAIN_ID is set), so other ROS processes on the machine
+add no endpoints to discover.
 
-Each size runs in its own subprocess (clean peak RSS).  Writes bench/results/ros.json.
-RTF "stepping" = sim time advanced / wall time while the sim steps (bring-up excluded);
-RTF "total" = FlightResult.rtf (bring-up, discovery and bag writing included).  bringup_s = wall time
-outside the stepping window = startup_s (run_ros called → first tick) + teardown_s (last tick →
-run_ros returned: node teardown, bag close, σ/ε from the bag).  startup_split_s: run_ros called →
-sim and recorder created (the probe is made next) → master, followers, executor up (the probe's
-first /clock) → first tick (the sim's start-up wait, the world's first steps).
-Latency: wall time from the probe's receipt of the master's Coordinates on /uav0/protocol_tx to its
-receipt of each slave's setpoint (one probe node on the same executor; radio delay + one sim step
-of queueing included, since the medium releases frames after a world step); above 50 slaves only an
-even spread of 50 slaves' setpoints is subscribed.
-Above 200 UAVs run_ros puts every block of BLOCK_SIZE followers (their vehicle interfaces and one
-SlaveGroupNode) in its own Context on DDS domain ROS_DOMAIN_ID + 1 + k, on the one executor
-(block_size in each entry; --block-sizes compares block sizes, 0 = one participant for everything).
-odom_hz: the sim's odometry rate = Mission.record_rate_hz (by default 10 Hz up to 100 UAVs, then
-1000 messages a second for the swarm: 1 Hz at N = 1000); --record-rate overrides it.
-Each size runs with its own ROS_DOMAIN_ID (BENCH_DOMAIN unless ROS_DOMAIN_ID is set), so other ROS
-processes on the machine (tests, other benchmarks) add no endpoints to discover and match; load
-average before and after each size is recorded.
+``--diagnostics`` also flies each size once in this process with a probe node: the master-publish →
+slave-setpoint latency (p50/p99, radio delay and one sim step of queueing included) and where the
+start-up time goes.  These are diagnostics, not figures.
+
+Run: ``.venv/bin/python -m bench.bench_ros [--sizes 9,100] [--repeat 3]``; writes
+``bench/results/ros.json``.  Goals: RTF >= 50 at N = 9, >= 10 at N = 100, >= 1 at N = 1000.
 """
 from __future__ import annotations
 
@@ -36,10 +28,14 @@ import sys
 import tempfile
 import time
 
-RESULTS = pathlib.Path(__file__).resolve().parent / "results" / "ros.json"
-DEFAULT = {9: None, 100: 120.0, 1000: 60.0}
-DISTANCE = {1000: 20.0, 2000: 20.0}
-BENCH_DOMAIN = 87  # formation distance (m) where the mission default does not fit the radio
+from bench._common import bench_env, commit, flight_figure, machine, write_results
+
+GOALS = {9: 50.0, 100: 10.0, 1000: 1.0}
+BENCH_DOMAIN = 87
+
+
+def distance_m(n: int) -> float:
+    return 75.0 if n <= 200 else 20.0
 
 
 PROBED_MAX = 50  # slaves whose setpoints the probe subscribes (evenly spread): its endpoints cost bring-up too
@@ -119,9 +115,7 @@ def one(n: int, duration: float | None, block_size: int | None = None, record_ra
     from followme_nodes.launch import run_ros
     from followme_sim.mission import Mission
 
-    # N = 1000: 20 m spacing (with the default 75 m the far corners of the matrix are out of wifi_5ghz range)
-    m = Mission(uavs=n, formation="matrix", duration_s=duration, loss="wifi_5ghz", seed=1,
-                **({"distance_m": DISTANCE[n]} if n in DISTANCE else {}),
+    m = Mission(uavs=n, formation="matrix", duration_s=duration, loss="wifi_5ghz", seed=1, distance_m=distance_m(n),
                 **({"record_rate_hz": record_rate} if record_rate else {}))
     store: dict = {}
     t0 = time.perf_counter()
@@ -135,7 +129,7 @@ def one(n: int, duration: float | None, block_size: int | None = None, record_ra
 
     blocks = (BLOCK_SIZE if n > BLOCK_ABOVE else 0) if block_size is None else block_size
     return {"uavs": n, "duration_s": duration, "block_size": blocks, "odom_hz": m.record_rate_hz, "ok": r.ok, "sim_time_s": round(r.sim_time_s, 1),
-            "wall_time_s": round(wall, 2), "rtf_total": round(r.sim_time_s / wall, 1),
+            "wall_time_s": round(wall, 2),
             "rtf_stepping": round((s1 - s0) / (w1 - w0), 1), "bringup_s": round(wall - (w1 - w0), 2),
             "startup_s": round(w0 - t0, 2), "teardown_s": round(t0 + wall - w1, 2),
             "startup_split_s": {"to_sim_and_recorder_created": round(store["probe_at"] - t0, 2),
@@ -150,89 +144,69 @@ def one(n: int, duration: float | None, block_size: int | None = None, record_ra
 
 
 NOTES = [
-    "Blocks: above 200 UAVs run_ros puts each block of 50 followers (the sim's vehicle-interface endpoints for "
-    "them and one SlaveGroupNode) in its own rclpy Context on DDS domain ROS_DOMAIN_ID + 1 + k, all on one "
-    "EventsExecutor. Cause: Fast DDS 2.14 pairs every new endpoint with every endpoint of the other kind in its "
-    "participant (EDP::pairing_*_with_any_local_*, copying each one's proxy data), and a deletion visits them "
-    "again, so one participant with the whole swarm costs writers x readers (~1e8 pairs at N = 1000) at bring-up "
-    "and teardown: block_size 0 below.",
-    "odom_hz is Mission.record_rate_hz, the sim's odometry rate: 10 Hz up to 100 UAVs, then 1000 messages a "
-    "second for the swarm (1 Hz at N = 1000); the N = 1000 entry with odom_hz 10 is the old rate.",
-    "Latency above 50 slaves: an even spread of 50 slaves' setpoints is probed.",
-    "Collisions at N = 1000 are the mission's (20 m matrix; the pilot flies the master within 10 m of its nearest "
-    "followers): the batch engine on the same missions counts 2 in the 60 s flight (here 2 to 3) and 20 in the "
-    "whole trace (here 20).",
+    "Above 200 UAVs run_ros puts each block of 50 followers (the sim's vehicle-interface endpoints for them and "
+    "one SlaveGroupNode) in its own rclpy Context on DDS domain ROS_DOMAIN_ID + 1 + k, all on one executor: "
+    "Fast DDS pairs every new endpoint with every endpoint of the other kind in its participant, so one "
+    "participant holding the whole swarm costs writers x readers at bring-up and teardown.",
+    "The sim's odometry rate is Mission.record_rate_hz: 10 Hz up to 100 UAVs, then 1000 messages a second for "
+    "the swarm (1 Hz at N = 1000).",
 ]
 
 
-def summary(results: list[dict]) -> dict[str, str]:
-    """One line per run: the figures that matter, for the report."""
-    out = {}
-    for r in results:
-        if "error" in r:
-            out[f"N={r.get('uavs')}"] = "error (see the entry)"
-            continue
-        lat = r.get("latency_ms") or {}
-        pilot = f"{r['duration_s']:g} s pilot" if r.get("duration_s") else "whole pilot trace"
-        key = (f"N={r['uavs']}, {pilot}, blocks {r.get('block_size')}, "
-               f"odom {r.get('odom_hz', 0):.3g} Hz")
-        out[key] = (f"stepping {r['rtf_stepping']}x, total {r['rtf_total']}x, bring-up {r['bringup_s']} s "
-                    f"(start {r['startup_s']} + teardown {r['teardown_s']}), latency p50/p99 "
-                    f"{lat.get('p50')}/{lat.get('p99')} ms, peak RSS {r['peak_rss_mb']} MB, ok {r['ok']}, "
-                    f"collisions {r['collisions']}, load {(r.get('loadavg_before_after') or [[None]])[0][0]}")
-    return out
+def fly_args(n: int, duration: float | None) -> list[str]:
+    return (["fly", "--engine", "ros", "--no-progress", "--uavs", str(n), "--formation", "matrix",
+             "--distance", f"{distance_m(n):g}", "--loss", "wifi_5ghz", "--seed", "1"]
+            + (["--duration", f"{duration:g}"] if duration else []))
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--sizes", type=int, nargs="*", default=list(DEFAULT))
-    ap.add_argument("--duration", type=float, default=None, help="pilot seconds for every size (0: whole trace)")
-    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
-    ap.add_argument("--one-duration", type=float, default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--block-size", type=int, default=None,
-                    help="followers per Context/DDS domain (run_ros block_size; default: run_ros's choice)")
-    ap.add_argument("--block-sizes", type=int, nargs="*", default=None,
-                    help="run every size once per block size (a comparison; entries keep their block_size)")
-    ap.add_argument("--record-rate", type=float, default=None,
-                    help="Mission.record_rate_hz = the sim's odometry rate (default: the mission's, by swarm size)")
-    ap.add_argument("--no-write", action="store_true")
-    ap.add_argument("--merge", action="store_true", help="replace only the sizes run in the existing results file")
-    a = ap.parse_args()
-    if a.one:
-        print(json.dumps(one(a.one, a.one_duration or None, a.block_size, a.record_rate)))
-        return 0
-    results = []
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+def ros_env() -> dict[str, str]:
+    env = bench_env()
     env.setdefault("ROS_DOMAIN_ID", str(BENCH_DOMAIN))
-    runs = [(n, b) for n in a.sizes for b in (a.block_sizes if a.block_sizes else [a.block_size])]
-    for n, block in runs:
-        dur = DEFAULT.get(n) if a.duration is None else (a.duration or None)
-        cmd = [sys.executable, "-m", "bench.bench_ros", "--one", str(n)] + (["--one-duration", str(dur)] if dur else [])
-        cmd += ["--block-size", str(block)] if block is not None else []
-        cmd += ["--record-rate", str(a.record_rate)] if a.record_rate else []
-        load0 = [round(x, 2) for x in os.getloadavg()]
-        p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=RESULTS.parent.parent.parent)
-        line = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
-        res = json.loads(line[-1]) if line else {"uavs": n, "error": p.stderr[-2000:]}
-        res["loadavg_before_after"] = [load0, [round(x, 2) for x in os.getloadavg()]]
-        print(json.dumps(res), flush=True)
-        results.append(res)
-    if not a.no_write:
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        if a.merge and RESULTS.exists():  # keep the other (size, duration, block size) entries of the previous file
-            def key(r):
-                return r.get("uavs"), r.get("duration_s"), r.get("block_size"), r.get("odom_hz")
+    return env
 
-            ran = {key(r) for r in results}
-            old = [r for r in json.loads(RESULTS.read_text()).get("results", []) if key(r) not in ran]
-            results = sorted(old + results, key=lambda r: (r.get("uavs", 0), r.get("duration_s") or 1e9,
-                                                           r.get("block_size") or 0, r.get("odom_hz") or 0))
-        import platform
 
-        machine = {"cpus": os.cpu_count(), "python": platform.python_version(), "platform": platform.platform(),
-                   "written": time.strftime("%Y-%m-%d %H:%M")}
-        RESULTS.write_text(json.dumps({"machine": machine, "summary": summary(results), "notes": NOTES,
-                                       "results": results}, indent=2) + "\n")
+def diagnostics(n: int, duration: float | None) -> dict:
+    """One in-process flight with the probe (its own process, for a clean peak RSS)."""
+    env = ros_env()
+    cmd = [sys.executable, "-m", "bench.bench_ros", "--one", str(n)] + (["--duration", str(duration)] if duration else [])
+    load0 = [round(x, 2) for x in os.getloadavg()]
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=pathlib.Path(__file__).resolve().parent.parent)
+    line = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]
+    res = json.loads(line[-1]) if line else {"uavs": n, "error": p.stderr[-2000:]}
+    res["loadavg_before_after"] = [load0, [round(x, 2) for x in os.getloadavg()]]
+    return res
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", default="9,100", help="comma list of swarm sizes N (N = 1000 takes many minutes a run)")
+    ap.add_argument("--duration", type=float, default=None, help="pilot seconds (default: the whole trace)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per figure; fewer than 3 are not judged")
+    ap.add_argument("--diagnostics", action="store_true", help="also one in-process flight per size with the probe")
+    ap.add_argument("--merge", action="store_true", help="keep the other sizes' figures of the existing results")
+    ap.add_argument("--out", default=None, help="results file (default bench/results/ros.json)")
+    ap.add_argument("--one", type=int, help=argparse.SUPPRESS)
+    a = ap.parse_args(argv)
+    if a.one:
+        print(json.dumps(one(a.one, a.duration)))
+        return 0
+    sizes = [int(x) for x in a.sizes.split(",") if x]
+    doc = {"benchmark": "ros engine", "commit": commit(), "machine_before": machine(),
+           "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "figures": [], "diagnostics": [], "notes": NOTES}
+    path = pathlib.Path(a.out) if a.out else pathlib.Path(__file__).resolve().parent / "results" / "ros.json"
+    if a.merge and path.exists():
+        old = json.loads(path.read_text())
+        doc["figures"] = [f for f in old.get("figures", []) if f["detail"]["n"] not in sizes]
+        doc["diagnostics"] = [d for d in old.get("diagnostics", []) if d.get("uavs") not in sizes]
+    for n in sizes:
+        fig = flight_figure(n, fly_args(n, a.duration), None if a.duration else GOALS.get(n), a.repeat, ros_env())
+        doc["figures"].append(fig)
+        print(f"N = {n}: median {fig['median']:.2f}x, runs {fig['runs']}, load {fig['loads']}", flush=True)
+        if a.diagnostics:
+            doc["diagnostics"].append(diagnostics(n, a.duration))
+    doc["figures"].sort(key=lambda f: f["detail"]["n"])
+    doc["machine_after"] = machine()
+    print(f"wrote {write_results('ros', doc, str(path))}")
     return 0
 
 

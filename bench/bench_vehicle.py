@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -24,24 +23,28 @@ import time
 
 import numpy as np
 
+from bench import _common
 from followme_sim.vehicle import SwarmModel
 from followme_sim.vehicle import kernels
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-RESULTS = os.path.join(HERE, "results", "vehicle.json")
 BACKENDS = ("numpy", "numba")
+GOALS_US = {9: 10.0, 1000: 150.0}  # one model step, µs
 
 
 def machine() -> dict:
-    cpu = "unknown"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return {"nproc": os.cpu_count(), "cpu": cpu, "python": platform.python_version(),
-            "numpy": np.__version__, "numba": kernels.NUMBA_VERSION,
-            "loadavg": [round(x, 2) for x in os.getloadavg()]}
+    return {**_common.machine(), "numpy": np.__version__, "numba": kernels.NUMBA_VERSION}
+
+
+def step_figures(steps: list[dict], load: list[float]) -> list[dict]:
+    """The model-step goals, judged on the median over rounds (each round's load: the run's range)."""
+    figs = []
+    for n, goal in GOALS_US.items():
+        r = next(x for x in steps if x["n"] == n)["numba"]
+        figs.append(_common.Figure(name=f"model step, n = {n} (numba)", unit="µs", median=r["us_per_step"],
+                                   runs=r["rounds_us"], loads=[load] * len(r["rounds_us"]), goal=goal,
+                                   higher_is_better=False, command="python -m bench.bench_vehicle").as_dict())
+    return figs
 
 
 def _model(n: int, dt: float, backend: str):
@@ -90,6 +93,7 @@ def compare(n: int, dt: float, rounds: int, targets: bool) -> dict:
     for b in BACKENDS:
         med = float(np.median(per[b]))
         out[b] = {"us_per_step": round(med * 1e6, 2), "us_per_step_min": round(min(per[b]) * 1e6, 2),
+                  "rounds_us": [round(x * 1e6, 2) for x in per[b]],
                   "steps_per_s": round(1.0 / med), "realtime_factor": round(dt / med, 1)}
     out["speedup_numba_vs_numpy"] = round(float(np.median(ratios)), 1)
     out["speedup_range"] = [round(min(ratios), 1), round(max(ratios), 1)]
@@ -142,7 +146,7 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="fewer rounds, no 684 s flights")
     args = ap.parse_args()
     rounds = 3 if args.quick else args.rounds
-    out = {"machine_before": machine(), "goals_us_per_step": {"9": 10.0, "1000": 150.0}}
+    out = {"commit": _common.commit(), "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "machine_before": machine()}
     out["compile"] = compile_time()
     out["step"] = [compare(n, 0.02, rounds, False) for n in (9, 100, 1000)]
     out["target_step"] = [compare(n, 0.02, rounds, True) for n in (9, 100, 1000)]
@@ -154,10 +158,10 @@ def main() -> None:
             out[f"flight_684s_n{n}_dt0.02"] = f
         out["flight_684s_n1000_dt0.05"] = flight(1000, 0.05)
     out["machine_after"] = machine()
-    os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
-    with open(RESULTS, "w") as f:
-        json.dump(out, f, indent=1)
+    out["figures"] = step_figures(out["step"], [out["machine_before"]["loadavg"][0],
+                                                out["machine_after"]["loadavg"][0]])
     print(json.dumps(out, indent=1))
+    print(f"wrote {_common.write_results('vehicle', out)}")
 
 
 if __name__ == "__main__":

@@ -13,11 +13,9 @@ from __future__ import annotations
 
 import argparse
 import ast
-import datetime as _dt
 import glob
 import json
 import os
-import platform
 import subprocess
 import sys
 import time
@@ -26,17 +24,6 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 RESULTS = os.path.join(HERE, "results")
 REPORT = os.path.join(ROOT, "docs", "benchmarks.md")
-
-
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
-    except OSError:
-        pass
-    return {"nproc": os.cpu_count(), "cpu": cpu, "python": platform.python_version(), "platform": platform.platform(),
-            "loadavg": [round(x, 2) for x in os.getloadavg()]}
 
 
 def discover() -> list[str]:
@@ -56,132 +43,72 @@ def run_benchmarks(names: list[str]) -> dict[str, dict]:
     status = {}
     for name in names:
         print(f"== {name}", flush=True)
-        m0 = machine()
+        load0 = [round(x, 2) for x in os.getloadavg()]
         t0 = time.perf_counter()
         p = subprocess.run([sys.executable, "-m", f"bench.{name}"], cwd=ROOT, env=env)
         status[name] = {"returncode": p.returncode, "wall_s": round(time.perf_counter() - t0, 1),
-                        "loadavg_before": m0["loadavg"], "loadavg_after": machine()["loadavg"]}
+                        "loadavg_before": load0, "loadavg_after": [round(x, 2) for x in os.getloadavg()]}
         print(f"== {name}: exit {p.returncode} in {status[name]['wall_s']} s", flush=True)
     return status
 
 
 # --- report ------------------------------------------------------------------------------------
 
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}" if abs(v) < 1e5 else f"{v:.0f}"
-    if isinstance(v, (list, tuple)) and all(not isinstance(x, (dict, list)) for x in v):
-        return ", ".join(_fmt(x) for x in v[:8]) + (" …" if len(v) > 8 else "")
-    return str(v).replace("|", "\\|")
+def _num(v: float) -> str:
+    return f"{v:.3g}" if abs(v) < 100 else f"{v:.0f}"
 
 
-def _flatten(obj, prefix="") -> list[tuple[str, object]]:
-    rows: list[tuple[str, object]] = []
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            rows += _flatten(v, f"{prefix}.{k}" if prefix else str(k))
-    elif isinstance(obj, list) and obj and all(isinstance(x, dict) for x in obj):
-        for i, x in enumerate(obj):
-            label = next((f"{k}={x[k]}" for k in ("n", "name", "uavs", "size") if k in x), str(i))
-            rows += _flatten(x, f"{prefix}[{label}]")
-    else:
-        rows.append((prefix, obj))
-    return rows
+def _value(v: float, unit: str) -> str:
+    return f"{_num(v)}{unit}" if unit in ("", "x") else f"{_num(v)} {unit}"
 
 
-def _machine_of(doc: dict) -> str:
-    for key in ("machine_before", "machine"):
-        m = doc.get(key)
-        if isinstance(m, dict):
-            return ", ".join(f"{k} {_fmt(v)}" for k, v in m.items())
-    bits = [f"{k} {doc[k]}" for k in ("cpus", "nproc", "cpu", "machine", "python") if k in doc and
-            not isinstance(doc[k], (dict, list))]
-    return ", ".join(bits) + " (as recorded by the benchmark)" if bits else ""
+def _load(loads: list[list[float]]) -> str:
+    flat = [x for pair in loads for x in pair]
+    return f"{min(flat):.1f}–{max(flat):.1f}" if flat else "-"
 
 
-def _batch_section(doc: dict) -> list[str]:
-    prev = {(p.get("n"), p.get("record_rate_hz")): p for p in (doc.get("previous") or {}).get("runs", [])}
-    out = ["| N | record rate (Hz) | RTF (bag) | RTF (no bag) | goal | met | previous RTF (bag / no bag) | "
-           "peak RSS (MB) | bag (MB) | bag write cost (s) | bag write (MB/s) | wall (s) | load before/after |",
-           "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for r in doc.get("runs", []):
-        wb = r.get("with_bag", {})
-        p = prev.get((r["n"], r.get("record_rate_hz")))
-        before = f"{_fmt(p.get('rtf'))} / {_fmt(p.get('rtf_no_bag'))}" if p else "-"
-        runs_b = wb.get("rtf_engine_all")
-        rtf_b = _fmt(r['rtf']) + (f" (runs {', '.join(map(str, runs_b))})" if runs_b else "")
-        out.append(f"| {r['n']} | {_fmt(r.get('record_rate_hz') or 10.0)} | {rtf_b} | {_fmt(r['rtf_no_bag'])} | "
-                   f"{_fmt(r.get('goal_rtf') or '-')} | "
-                   f"{'-' if r.get('goal_met') is None else ('yes' if r['goal_met'] else '**no**')} | {before} | "
-                   f"{_fmt(r['peak_rss_mb'])} | {_fmt(r['bag_mb'])} | {_fmt(r['bag_write_cost_s'])} | "
-                   f"{_fmt(r.get('bag_write_mb_per_s'))} | {_fmt(wb.get('engine_wall_s'))} | "
-                   f"{_fmt(wb.get('loadavg_1min_before_after'))} |")
-    if doc.get("previous"):
-        pv = doc["previous"]
-        out += ["", f"Previous: the run of {pv.get('started')} (commit {pv.get('commit') or 'not recorded'}), kept by "
-                    "`bench_batch` as the baseline for this one."]
-    cmds = sorted({r.get("with_bag", {}).get("command", "") for r in doc.get("runs", [])} - {""})
-    if cmds:
-        out += ["", "Per-figure commands (each in a fresh process): " + "; ".join(f"`{c}`" for c in cmds)]
-    for p in doc.get("profiles", []):
-        out += ["", f"cProfile, N = {p['n']}, {p['duration_s']:g} s of pilot trace ({p['sim_s']:.0f} s simulated, "
-                    f"{p['profiled_wall_s']:.1f} s wall under the profiler; `{p['command']}`), top by own time:", "",
-                "| function | calls | own time (s) | share |", "|---|---|---|---|"]
-        for row in p["top_by_tottime"][:12]:
-            out.append(f"| `{row['function']}` | {row['calls']} | {row['tottime_s']} | {row['share_of_total']:.1%} |")
-    return out
+def _met(fig: dict) -> str:
+    if fig.get("goal") is None:
+        return "-"
+    if fig.get("met") is None:
+        return f"not judged ({len(fig['runs'])} run{'s' if len(fig['runs']) != 1 else ''})"
+    return "yes" if fig["met"] else "**no**"
 
 
-def build_report(status: dict[str, dict] | None = None) -> str:
-    now = machine()
+def _machine(doc: dict) -> str:
+    m = doc.get("machine_before") or doc.get("machine") or {}
+    return f"{m.get('nproc', '?')} cores, {m.get('cpu', '?')}, Python {m.get('python', '?')}"
+
+
+def section(name: str, doc: dict) -> list[str]:
+    """One short table for a benchmark's figures: goal, median, met, runs, load (1-min average)."""
+    lines = [f"## {name}", "", docstring(f"bench_{name}").split("\n\n")[0].replace("\n", " "), "",
+             f"Machine: {_machine(doc)}; measured {doc.get('started', '?')} at commit {doc.get('commit') or '?'}. "
+             f"Reproduce: `.venv/bin/python -m bench.bench_{name}`; every run in `bench/results/{name}.json`.", "",
+             "| figure | goal | median | met | runs | load |", "|---|---|---|---|---|---|"]
+    for f in doc["figures"]:
+        goal = "-" if f.get("goal") is None else \
+            ("≥ " if f.get("higher_is_better", True) else "≤ ") + _value(f["goal"], f["unit"])
+        lines.append(f"| {f['name']} | {goal} | {_value(f['median'], f['unit'])} | {_met(f)} | "
+                     f"{', '.join(_num(r) for r in f['runs'])} | {_load(f['loads'])} |")
+    return lines + [""]
+
+
+def build_report() -> str:
     lines = ["# Benchmarks", "",
-             "Generated by `make bench` (`python -m bench.run_all`): it runs every `bench/bench_*.py`, each writing "
-             "`bench/results/<name>.json`, then rebuilds this page from all of them.  Rebuild the page only: "
-             "`.venv/bin/python -m bench.run_all --report-only`.", "",
-             f"Report machine: {now['nproc']} cores, {now['cpu']}, Python {now['python']}, {now['platform']}; "
-             f"load average {_fmt(now['loadavg'])} at report time.  The machine is shared with other jobs, so "
-             "every figure carries the load it was measured under where the benchmark records it.", ""]
+             "Each timing figure is a whole process timed from outside, from its start to its exit (for a "
+             "flight: bag closed and σ/ε computed), as the median of its runs (the vehicle model's step, a "
+             "kernel timing, is the median over rounds in one process); a goal is judged on the median of at "
+             "least 3 runs.  Load is the machine's 1-minute load average before and after each run (the range over the "
+             "runs): on a 2-core machine, a load above 2 means other jobs competed for the cores and the figure "
+             "is lower than on an idle machine.  `make bench` reruns everything and rebuilds this page; "
+             "`.venv/bin/python -m bench.run_all --report-only` rebuilds the page only.", ""]
     for path in sorted(glob.glob(os.path.join(RESULTS, "*.json"))):
         name = os.path.splitext(os.path.basename(path))[0]
-        try:
-            with open(path) as f:
-                doc = json.load(f)
-        except (OSError, ValueError) as exc:
-            lines += [f"## {name}", "", f"(unreadable: {exc})", ""]
-            continue
-        module = f"bench_{name}"
-        mtime = _dt.datetime.fromtimestamp(os.path.getmtime(path)).strftime("%Y-%m-%d %H:%M")
-        desc = docstring(module).split("\n\n")[0].replace("\n", " ")
-        lines += [f"## {name}", ""]
-        if desc:
-            lines += [desc, ""]
-        lines += [f"- results: `bench/results/{name}.json` (written {mtime})",
-                  f"- reproduce: `.venv/bin/python -m bench.{module}`" + ("" if os.path.exists(
-                      os.path.join(HERE, f"{module}.py")) else " (module not found: results kept from an earlier run)")]
-        mach = _machine_of(doc)
-        lines.append(f"- machine: {mach or 'not recorded by the benchmark; see the report machine above'}")
-        if status and module in status:
-            s = status[module]
-            lines.append(f"- this `make bench`: exit {s['returncode']}, {s['wall_s']} s, load "
-                         f"{_fmt(s['loadavg_before'])} → {_fmt(s['loadavg_after'])}")
-        lines.append("")
-        if name == "batch":
-            lines += _batch_section(doc)
-        else:
-            flat = [(k, v) for k, v in _flatten(doc) if not isinstance(v, dict)]
-            lines += ["| figure | value |", "|---|---|"]
-            lines += [f"| `{k}` | {_fmt(v)} |" for k, v in flat[:80]]
-            if len(flat) > 80:
-                lines.append(f"| … | {len(flat) - 80} more in the JSON |")
-        notes = doc.get("notes")
-        if isinstance(notes, list) and notes:
-            lines += ["", "Notes:", ""] + [f"- {n}" for n in notes]
-        lines.append("")
-    if status:
-        missing = [m for m in status if not os.path.exists(os.path.join(RESULTS, m.removeprefix("bench_") + ".json"))]
-        if missing:
-            lines += ["## Benchmarks without results", ""] + [f"- `{m}` (exit {status[m]['returncode']})"
-                                                               for m in missing] + [""]
+        with open(path) as f:
+            doc = json.load(f)
+        if doc.get("figures"):
+            lines += section(name, doc)
     return "\n".join(lines)
 
 
@@ -206,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
     status = None if a.report_only else run_benchmarks(names)
     os.makedirs(os.path.dirname(REPORT), exist_ok=True)
     with open(REPORT, "w") as f:
-        f.write(build_report(status))
+        f.write(build_report())
     print(f"wrote {os.path.relpath(REPORT, ROOT)}")
     return 1 if status and any(s["returncode"] for s in status.values()) else 0
 
