@@ -20,7 +20,6 @@ import tempfile
 import time
 
 from bench._common import commit, figure, followme_command, machine, repeat, run_process, write_results
-
 from followme_nodes.analysis import analyze_bag
 from followme_nodes.analysis.synthetic import SyntheticFlight, write_synthetic_bag
 

@@ -23,6 +23,7 @@ import tempfile
 import time
 
 from bench._common import commit, flight_figure, machine, write_results
+from followme_sim.mission import Mission
 
 GOALS = {9: 1000.0, 1000: 50.0}
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -33,9 +34,7 @@ def distance_m(n: int) -> float:
     return 75.0 if n <= 200 else 20.0
 
 
-def bench_mission(n: int, duration: float | None) -> "Mission":
-    from followme_sim.mission import Mission
-
+def bench_mission(n: int, duration: float | None) -> Mission:
     return Mission(uavs=n, duration_s=duration, distance_m=distance_m(n))
 
 
@@ -46,7 +45,6 @@ def fly_args(n: int, duration: float | None) -> list[str]:
 
 def profile(n: int, duration: float, top: int = 20) -> dict:
     from followme_sim.batch import run_batch
-    from followme_sim.mission import Mission
 
     with tempfile.TemporaryDirectory() as tmp:
         pr = cProfile.Profile()
@@ -57,7 +55,7 @@ def profile(n: int, duration: float, top: int = 20) -> dict:
     st = pstats.Stats(pr, stream=s)
     total = sum(v[2] for v in st.stats.values())  # type: ignore[attr-defined]
     rows = []
-    for (file, line, func), (cc, nc, tt, ct, _callers) in sorted(st.stats.items(),  # type: ignore[attr-defined]
+    for (file, line, func), (_cc, nc, tt, ct, _callers) in sorted(st.stats.items(),  # type: ignore[attr-defined]
                                                                  key=lambda kv: -kv[1][2])[:top]:
         rows.append({"function": f"{os.path.relpath(file, os.path.dirname(HERE)) if file.startswith('/') else file}"
                                  f":{line}({func})", "calls": nc, "tottime_s": round(tt, 3),

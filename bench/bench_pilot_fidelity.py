@@ -20,7 +20,6 @@ from followme_sim.pilot import load_trace
 from followme_sim.world import World
 
 
-
 def fidelity(loit_speed_cms: float, dt_s: float = 0.02, until_s: float | None = None) -> dict:
     """Fly the trace's sticks and compare with its GPS track (ENU m, s)."""
     world = World(Mission(uavs=2, pilot="sticks", loit_speed_cms=loit_speed_cms, dt_s=dt_s))
@@ -45,8 +44,10 @@ def fidelity(loit_speed_cms: float, dt_s: float = 0.02, until_s: float | None = 
         "loit_speed_cms": loit_speed_cms, "dt_s": dt_s, "flight_s": round(float(end), 1),
         "path_error_m": {"mean": round(float(err.mean()), 2), "max": round(float(err.max()), 2)},
         "altitude_error_m": {"mean": round(float(alt.mean()), 2), "max": round(float(alt.max()), 2)},
-        "speed_mps": {"sim_mean": round(float(sim_speed.mean()), 2), "real_mean": round(float(trace.gps_speed[air].mean()), 2),
-                      "sim_max": round(float(speed.max()), 2), "real_max": round(float(trace.gps_speed[inside].max()), 2),
+        "speed_mps": {"sim_mean": round(float(sim_speed.mean()), 2),
+                      "real_mean": round(float(trace.gps_speed[air].mean()), 2),
+                      "sim_max": round(float(speed.max()), 2),
+                      "real_max": round(float(trace.gps_speed[inside].max()), 2),
                       "correlation": round(float(np.corrcoef(sim_speed, trace.gps_speed[air])[0, 1]), 3)},
         "distance_m": {"sim": round(float(np.sum(np.hypot(*np.diff(pos[:, :2], axis=0).T))), 0),
                        "real": round(float(np.sum(np.hypot(*np.diff(real[inside, :2], axis=0).T))), 0)},

@@ -52,16 +52,15 @@ def make_probe(n: int, store: dict):
     def probe(ctx, context_of=None):
         import rclpy
         from nav_msgs.msg import Odometry  # noqa: F401
+        from rclpy.parameter import Parameter
         from rosgraph_msgs.msg import Clock
         from std_msgs.msg import UInt8MultiArray
         from trajectory_msgs.msg import MultiDOFJointTrajectory
 
-        from followme_msgs_py import qos
-        from followme_msgs_py.codec import decode
         from followme_core.messages import Coordinates
+        from followme_msgs_py import qos
         from followme_msgs_py.carrier import carrier_payload
-
-        from rclpy.parameter import Parameter
+        from followme_msgs_py.codec import decode
 
         kw = dict(start_parameter_services=False, enable_rosout=False,
                   parameter_overrides=[Parameter("start_type_description_service", value=False)])
@@ -128,7 +127,8 @@ def one(n: int, duration: float | None, block_size: int | None = None, record_ra
     from followme_nodes.launch import BLOCK_ABOVE, BLOCK_SIZE
 
     blocks = (BLOCK_SIZE if n > BLOCK_ABOVE else 0) if block_size is None else block_size
-    return {"uavs": n, "duration_s": duration, "block_size": blocks, "odom_hz": m.record_rate_hz, "ok": r.ok, "sim_time_s": round(r.sim_time_s, 1),
+    return {"uavs": n, "duration_s": duration, "block_size": blocks, "odom_hz": m.record_rate_hz, "ok": r.ok,
+            "sim_time_s": round(r.sim_time_s, 1),
             "wall_time_s": round(wall, 2),
             "rtf_stepping": round((s1 - s0) / (w1 - w0), 1), "bringup_s": round(wall - (w1 - w0), 2),
             "startup_s": round(w0 - t0, 2), "teardown_s": round(t0 + wall - w1, 2),
@@ -136,7 +136,8 @@ def one(n: int, duration: float | None, block_size: int | None = None, record_ra
                                 "to_spinning": round(store["spin0"] - store["probe_at"], 2),
                                 "to_first_tick": round(w0 - store["spin0"], 2)},
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
-            "latency_ms": {"p50": round(float(np.percentile(lat, 50)), 3), "p99": round(float(np.percentile(lat, 99)), 3),
+            "latency_ms": {"p50": round(float(np.percentile(lat, 50)), 3),
+                           "p99": round(float(np.percentile(lat, 99)), 3),
                            "samples": int(lat.size)} if lat.size else None,
             "sigma_mean": r.errors.sigma_overall.mean if r.errors else None,
             "epsilon_mean": r.errors.epsilon_overall.mean if r.errors else None,
@@ -168,7 +169,8 @@ def ros_env() -> dict[str, str]:
 def diagnostics(n: int, duration: float | None) -> dict:
     """One in-process flight with the probe (its own process, for a clean peak RSS)."""
     env = ros_env()
-    cmd = [sys.executable, "-m", "bench.bench_ros", "--one", str(n)] + (["--duration", str(duration)] if duration else [])
+    cmd = [sys.executable, "-m", "bench.bench_ros", "--one", str(n)]
+    cmd += ["--duration", str(duration)] if duration else []
     load0 = [round(x, 2) for x in os.getloadavg()]
     p = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=pathlib.Path(__file__).resolve().parent.parent)
     line = [ln for ln in p.stdout.splitlines() if ln.startswith("{")]

@@ -24,8 +24,7 @@ import time
 import numpy as np
 
 from bench import _common
-from followme_sim.vehicle import SwarmModel
-from followme_sim.vehicle import kernels
+from followme_sim.vehicle import SwarmModel, kernels
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 BACKENDS = ("numpy", "numba")
@@ -136,7 +135,8 @@ def compile_time() -> dict:
             out = subprocess.run([sys.executable, "-c", _COMPILE_SNIPPET], env=env, capture_output=True,
                                  text=True, check=True).stdout.split()
             imp, first, second = (float(x) for x in out)
-            res[label] = {"import_s": round(imp, 3), "first_step_s": round(first, 3), "second_step_us": round(second * 1e6, 1)}
+            res[label] = {"import_s": round(imp, 3), "first_step_s": round(first, 3),
+                          "second_step_us": round(second * 1e6, 1)}
     return res
 
 

@@ -46,7 +46,8 @@ def errors_from_equations(pos: np.ndarray, heading: np.ndarray, offsets: np.ndar
     return float(sigma.mean(axis=0).mean()), float(eps.mean(axis=0).mean())
 
 
-@pytest.mark.parametrize("kw", [dict(formation="matrix", uavs=5, gps_noise_m=1.0), dict(formation="linear", uavs=4, controller="predictive")])
+@pytest.mark.parametrize("kw", [dict(formation="matrix", uavs=5, gps_noise_m=1.0),
+                                dict(formation="linear", uavs=4, controller="predictive")])
 def test_bag_analysis_matches_errors_computed_from_raw_odometry(tmp_path, kw):
     m = Mission(duration_s=60.0, **kw)
     bag = tmp_path / "rt.mcap"
