@@ -202,14 +202,13 @@ def test_a_slave_without_odometry_is_an_error(tmp_path):
 
 def test_batch_engine_round_trip(tmp_path):
     """A real (short) batch flight: the analysis of its bag gives the engine's own σ/ε."""
-    batch = pytest.importorskip("followme_sim.batch")
+    from followme_sim import batch
     from followme_sim.mission import Mission
 
     bag = tmp_path / "batch.mcap"
     result = batch.run_batch(Mission(uavs=4, formation="linear", distance_m=40.0, duration_s=60.0), bag,
                              progress=False)
-    if result.errors is None:
-        pytest.skip("the batch engine produced no σ/ε for this flight")
+    assert result.errors is not None, result.notes  # a flight with a bag always has σ/ε
     doc = analyze_bag(str(bag)).summary
     for key, stats in (("sigma", result.errors.sigma_overall), ("epsilon", result.errors.epsilon_overall)):
         for k in ("mean", "max", "std"):

@@ -83,6 +83,9 @@ def test_transmit_one_equals_transmit(kind):
         ok, delay = ch.transmit_one(0, [0.0, 0.0, 0.0], k + 1, pos[k], t, 40)
         assert ok == bool(many.delivered[0]) and delay == pytest.approx(float(many.delay_s[0]), abs=0)
         mixed += ok
-    assert kind == "unrestricted" or 0 < mixed < 400
+    if kind == "unrestricted":
+        assert mixed == 400
+    else:  # positions up to 1.3 km from a 500 m range: some frames delivered, some not
+        assert 0 < mixed < 400
     assert airtime_s(40) == pytest.approx(float(airtime_s(np.array([40]))[0]), abs=0)
     assert wifi_5ghz_loss(321.5) == pytest.approx(float(wifi_5ghz_loss(np.array([321.5]))[0]), abs=0)

@@ -68,8 +68,12 @@ def test_circle_radius_and_spacing(n):
     if n >= 3:
         chord = 2 * r[0] * math.sin(math.pi / n)
         assert chord >= d - 1e-9
-        # smallest such radius: one of the two constraints is tight
-        assert math.isclose(r[0], d) or math.isclose(chord, d)
+        # the smallest such radius: up to 6 slaves the distance to the master is the tight
+        # constraint, from 6 on the chord between neighbours (both at 6)
+        if n <= 6:
+            assert math.isclose(r[0], d)
+        if n >= 6:
+            assert math.isclose(chord, d)
     assert f.offsets[0] == pytest.approx([0.0, r[0]])  # slave 0 straight ahead
 
 

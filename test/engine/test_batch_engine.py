@@ -8,6 +8,7 @@ from followme_sim.batch import BatchEngine, run_batch
 from followme_sim.mission import Mission, MissionError
 
 SHORT = dict(uavs=9, duration_s=60.0)
+MASTER_PATH = ["start", "wait_slaves", "wait_takeoff", "ready", "taking_off", "follow_me", "landing", "finished"]
 SLAVE_PATH = ["start", "hello", "taking_off", "moving_to_slot", "wait_master", "following", "landing", "landed"]
 
 
@@ -23,8 +24,7 @@ def test_every_slave_passes_every_state_and_lands(flight):
     assert result.ok
     for uid in range(1, 9):
         assert [s for _, s in engine.states[uid]] == SLAVE_PATH
-    assert [s for _, s in engine.states[0]][-3:] == ["taking_off", "follow_me", "landing"] or \
-        engine.states[0][-1][1] == "finished"
+    assert [s for _, s in engine.states[0]] == MASTER_PATH
     assert not result.collisions
 
 
@@ -64,7 +64,8 @@ def test_same_seed_same_flight_and_another_seed_differs(tmp_path):
     def missed(r):
         return [r.counters[k]["coordinates_missed"] for k in sorted(r.counters)]
 
-    assert missed(a) != missed(c) or a.errors.epsilon_overall != c.errors.epsilon_overall
+    assert missed(a) == missed(b) and missed(a) != missed(c)  # another seed, other radio losses
+    assert a.errors.epsilon_overall != c.errors.epsilon_overall
 
 
 def test_predictive_controller_beats_the_paper_law(tmp_path):

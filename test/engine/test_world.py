@@ -88,16 +88,18 @@ def test_scripted_pilots_fly(kind):
     w.start_pilot()
     yaw0 = None
     moved = 0.0
+    turned = 0.0  # the master's largest heading change from its heading at 10 s, rad
     for k in range(int(60 / w.mission.dt_s)):
         w.step()
         moved = max(moved, float(np.hypot(*w.model.pos[0, :2])))
         if k == int(10 / w.mission.dt_s):
             yaw0 = float(w.model.yaw[0])
+        if yaw0 is not None:
+            turned = max(turned, abs((float(w.model.yaw[0]) - yaw0 + np.pi) % (2 * np.pi) - np.pi))
     assert w.model.pos[0, 2] > 5.0
     assert moved > 20.0
-    turned = abs((float(w.model.yaw[0]) - yaw0 + np.pi) % (2 * np.pi) - np.pi)
     if kind in ("yaw_turns", "figure_eight"):
-        assert turned > 0.3 or np.ptp(w.model.yaw) > 0.3
+        assert turned > 0.3
     with pytest.raises(ValueError):
         scripted_sticks("loop_the_loop")
 

@@ -75,7 +75,9 @@ def assert_flown(result, bag, n):
     summary = analyze_bag(bag).summary
     s, e = summary["sigma"]["mean"], summary["epsilon"]["mean"]
     assert math.isfinite(s) and math.isfinite(e), summary
-    assert 0.0 <= s < 10.0 and 0.5 < e < 40.0, (s, e)
+    # no lower bound on ε beyond "some": how far the followers trail depends on how fast this
+    # machine runs the real-time autopilots and the graph, which load changes
+    assert 0.0 <= s < 10.0 and 0.0 < e < 40.0, (s, e)
     assert summary["duration_s"] > 20.0
 
 

@@ -138,8 +138,8 @@ def test_malformed_frames_are_counted_and_ignored():
 
 @pytest.mark.slow
 def test_ros_and_batch_engines_agree(tmp_path):
-    batch = pytest.importorskip("followme_sim.batch")
     from followme_nodes.launch import run_ros
+    from followme_sim import batch
 
     m = Mission(uavs=5, formation="matrix", duration_s=60.0, loss="unrestricted", seed=11)
     rb = batch.run_batch(m, tmp_path / "batch.mcap", progress=False)

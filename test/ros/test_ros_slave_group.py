@@ -84,28 +84,44 @@ def test_vehicle_blocks_on_their_own_domains(tmp_path):
 
     from followme_nodes.launch import run_ros
 
-    seen: dict = {}
+    seen: dict = {"topics": {}}
 
     def probe(ctx, context_of):
         import rclpy
 
-        nodes = [rclpy.create_node("probe_main", context=ctx)]
+        nodes = {"main": rclpy.create_node("probe_main", context=ctx)}
         for uid in (1, 4):
-            nodes.append(rclpy.create_node(f"probe_uav{uid}", context=context_of(uid)))
+            nodes[f"block_of_{uid}"] = rclpy.create_node(f"probe_uav{uid}", context=context_of(uid))
         seen["domains"] = [ctx.get_domain_id(), context_of(1).get_domain_id(), context_of(2).get_domain_id(),
                            context_of(4).get_domain_id()]
-        seen["nodes"] = nodes
-        return nodes
+
+        def snapshot():  # what each domain's graph shows, accumulated over the flight
+            for label, node in nodes.items():
+                seen["topics"].setdefault(label, set()).update(n for n, _ in node.get_topic_names_and_types())
+
+        nodes["main"].create_timer(0.5, snapshot)
+        return list(nodes.values())
 
     m = Mission(uavs=6, formation="matrix", duration_s=40.0, loss="unrestricted", seed=6)
     bag = tmp_path / "blocks.mcap"
     # domains 200+: clear of the test workers' 40..119
     r = run_ros(m, bag, progress=False, wall_timeout_s=150, block_size=2, block_domain=200 + (m.seed % 4) * 8,
-                probe=lambda ctx, context_of: probe(ctx, context_of))
+                probe=probe)
     assert_sane_flight(r, bag, 6)
     main, d1, d2, d4 = seen["domains"]
     assert d1 == d2 == 200 + (m.seed % 4) * 8 and d4 == d1 + 1 and main not in (d1, d4)
     assert all(r.counters[uid]["setpoints_sent"] >= 25 for uid in range(1, 6)), r.counters
+
+    def vehicles(label: str, topic: str) -> set[int]:
+        """The UAV ids whose /uav{id}/<topic> the probe on that domain saw."""
+        return {int(t.split("/")[1][3:]) for t in seen["topics"][label] if t.startswith("/uav") and
+                t.endswith(f"/{topic}")}
+
+    for topic in ("setpoint", "protocol_rx", "protocol_tx", "cmd/arm"):
+        assert vehicles("block_of_1", topic) == {1, 2}, (topic, seen["topics"]["block_of_1"])
+        assert vehicles("block_of_4", topic) == {3, 4}, (topic, seen["topics"]["block_of_4"])
+        assert vehicles("main", topic) <= {0}, (topic, seen["topics"]["main"])
+    assert "/uav0/protocol_tx" in seen["topics"]["main"] and "/clock" in seen["topics"]["main"]
 
 
 def test_follower_faults_only_when_a_link_that_was_up_is_lost():

@@ -23,7 +23,11 @@ from followme_sim.vehicle import Mode, SwarmModel, load_profile
 from followme_sim.vehicle import kernels as K
 from followme_sim.vehicle.replay import replay
 
-pytestmark = pytest.mark.skipif(not K.AVAILABLE, reason="numba not installed")
+
+def test_numba_kernel_is_available():
+    """numba is a pinned dependency: without it every comparison below would be meaningless."""
+    assert K.AVAILABLE
+    assert SwarmModel(2).backend == "numba"
 
 TOL = 1e-9
 FLYING = "flying"
@@ -457,8 +461,7 @@ def test_gps_only_batched_draws():
     a.step(500)
     b.step(500)
     compare(a, b, "gps batch")
-    assert np.array_equal(a.measured_pos(), b.measured_pos()) or \
-        np.abs(a.measured_pos() - b.measured_pos()).max() <= TOL
+    assert np.abs(a.measured_pos() - b.measured_pos()).max() <= TOL
 
 
 REPLAYS = [("arducopter-sitl", "C_posvel_T1", "arducopter-4.7", None),

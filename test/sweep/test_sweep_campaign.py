@@ -114,9 +114,13 @@ def test_campaign_runs_then_resume_skips(tmp_path):
     assert (rep.done, rep.failed, rep.skipped) == (2, 0, 0)
     rows = _rows(out)
     assert [r["status"] for r in rows] == ["done", "done"] and {r["id"] for r in rows} == {r.id for r in runs}
-    assert all(float(r["epsilon_mean"]) >= 0 and r["ok"] == "true" for r in rows)
-    for r in runs:
-        assert (out / "runs" / f"{r.id}.mcap").stat().st_size > 0
+    assert all(r["ok"] == "true" for r in rows)
+    from followme_nodes.analysis import analyze_bag
+
+    for row in rows:  # each row's figures are those of the flight in its bag
+        doc = analyze_bag(str(out / "runs" / f"{row['id']}.mcap")).summary
+        assert float(row["epsilon_mean"]) == pytest.approx(doc["epsilon"]["mean"], abs=1e-3)
+        assert float(row["sigma_mean"]) == pytest.approx(doc["sigma"]["mean"], abs=1e-3)
     md = (out / "results.md").read_text()
     assert "| formation |" in md and "linear" in md and "matrix" in md
     mtimes = {p: p.stat().st_mtime_ns for p in (out / "runs").glob("*.mcap")}
@@ -188,4 +192,6 @@ def test_results_table_tolerates_torn_line(tmp_path):
     t.append(row_from_summary(run2, None, 2, tmp_path / "b.mcap"))
     rows = t.rows()
     assert rows[run.id]["sigma_mean"] == "1.0000" and rows[run2.id]["status"] == "failed"
-    assert "| 3 |" in markdown_summary(rows.values()) or "3.00" in markdown_summary(rows.values())
+    md = markdown_summary(rows.values())
+    assert "| 1.00 | 2.00 | 0.50 | 3.00 | 4.00 | 0.10 |" in md  # the done row; the failed one is left out
+    assert "1 runs" in md
