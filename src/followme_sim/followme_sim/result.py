@@ -29,9 +29,9 @@ class FlightResult:
 
     @property
     def ok(self) -> bool:
-        """Every slave landed (and the master finished)."""
+        """Every slave landed and the master (UAV 0) finished."""
         slaves = [s for uid, s in self.final_states.items() if uid != 0]
-        return bool(slaves) and all(s == "landed" for s in slaves)
+        return self.final_states.get(0) == "finished" and bool(slaves) and all(s == "landed" for s in slaves)
 
     @property
     def rtf(self) -> float:

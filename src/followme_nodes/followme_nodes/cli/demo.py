@@ -17,6 +17,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--engine", choices=("ros", "batch"), default="ros")
     p.add_argument("--out", default="out", help="output folder (default %(default)s)")
     p.add_argument("--controller", default="paper", help="paper or predictive (default %(default)s)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="pilot seconds to fly (default: the whole 684 s trace)")
     p.add_argument("--no-progress", action="store_true")
 
 
@@ -33,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
     fly_args = ["fly", "--formation", "matrix", "--uavs", "9", "--distance", "75", "--period", "1.0",
                 "--loss", "wifi_5ghz", "--seed", "1", "--controller", args.controller, "--engine", engine,
                 "--bag", str(bag)] + (["--no-progress"] if args.no_progress else [])
+    fly_args += ["--duration", str(args.duration)] if args.duration is not None else []
     from . import build_parser
 
     parser, _ = build_parser()
