@@ -38,7 +38,8 @@ def machine() -> dict:
 def followme_command() -> list[str]:
     """The installed ``followme`` command of this interpreter's environment (as a user runs it)."""
     exe = os.path.join(os.path.dirname(sys.executable), "followme")
-    return [exe] if os.path.exists(exe) else [sys.executable, "-m", "followme_nodes.cli"]
+    return [exe] if os.path.exists(exe) else [sys.executable, "-c",
+                                              "import sys; from followme_nodes.cli import main; sys.exit(main())"]
 
 
 def bench_env() -> dict[str, str]:
