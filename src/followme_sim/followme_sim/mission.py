@@ -17,7 +17,7 @@ from followme_core.formations import FormationKind
 from . import __version__
 
 FIRMWARES = ("arducopter-4.7", "arducopter-3.5")
-PILOTS = ("sticks", "telemetry", "straight", "yaw_turns", "figure_eight", "sudden_stop")
+PILOTS = ("sticks", "turns", "telemetry", "straight", "yaw_turns", "figure_eight", "sudden_stop")
 # The real trace's first GPS fix (UTM 30N 694233.55 E, 4399724.48 N), near Valencia; WGS84 deg, m.
 DEFAULT_ORIGIN = (39.725298, -0.733694, 393.62)
 
@@ -47,7 +47,8 @@ class Mission:
     ``lead_time_s`` is the predictive law's extra horizon (it helps firmware that only takes
     position targets, such as the 3.5 profile).
     ``loss`` is a followme_core channel model.  ``pilot`` chooses how the master is flown:
-    ``sticks`` (replay the trace's RC into LOITER), ``telemetry`` (follow the recorded GPS track
+    ``sticks`` (replay the trace's RC into LOITER), ``turns`` (the trace's RC plus eleven 90° yaw
+    turns at 5°/s, alternating, one a minute), ``telemetry`` (follow the recorded GPS track
     exactly) or a scripted pilot.  ``duration_s`` limits the flight (None: the whole trace).
     ``altitude_m`` is the slaves' take-off altitude; Follow me starts when the master climbs
     through ``follow_altitude_m``.  ``ground_spacing_m`` is the distance between vehicles on the

@@ -22,7 +22,7 @@ from followme_core.metrics import CollisionEvent
 
 from .collisions import CollisionMonitor
 from .mission import Mission
-from .pilot.remote import StickPilot, TelemetryPilot, scripted_sticks
+from .pilot.remote import StickPilot, TelemetryPilot, TurningPilot, scripted_sticks
 from .radio import RadioMedium
 from .vehicle import Mode, SwarmModel, load_profile
 from .vehicle.drive import COLLISION, RECORD, SnapshotClock, Snapshots, StickSchedule
@@ -63,14 +63,17 @@ def start_positions(mission: Mission, heading: float) -> NDArray[np.float64]:
     return np.vstack([np.zeros((1, 3)), np.column_stack([slots, np.zeros(len(slots))])])
 
 
-def make_pilot(mission: Mission, frame: MissionFrame):
-    """The master's pilot for a mission, from its trace or a script."""
-    if mission.pilot in ("sticks", "telemetry"):
+def make_pilot(mission: Mission, frame: MissionFrame, pilot_y_rate_dps: float = 202.5):
+    """The master's pilot for a mission, from its trace or a script (``pilot_y_rate_dps``: the
+    master's PILOT_Y_RATE, which a turning pilot's stick program follows)."""
+    if mission.pilot in ("sticks", "turns", "telemetry"):
         from .pilot import load_trace
 
         trace = load_trace(mission.trace)
         if mission.pilot == "sticks":
             return StickPilot(trace.rc_t, trace.rc_pwm)
+        if mission.pilot == "turns":
+            return TurningPilot(trace.rc_t, trace.rc_pwm, pilot_y_rate_dps=pilot_y_rate_dps)
         enu = frame.wgs84_to_enu(trace.gps_lat, trace.gps_lon, trace.gps_alt_abs)
         enu[:, 2] = trace.gps_rel_alt
         return TelemetryPilot(trace.gps_t, enu, trace.gps_heading)
@@ -80,7 +83,7 @@ def make_pilot(mission: Mission, frame: MissionFrame):
 
 def initial_heading(mission: Mission) -> float:
     """The trace's first recorded heading (compass rad), so the master starts facing its way."""
-    if mission.pilot in ("sticks", "telemetry"):
+    if mission.pilot in ("sticks", "turns", "telemetry"):
         from .pilot import load_trace
 
         h = load_trace(mission.trace).gps_heading
@@ -117,7 +120,7 @@ class World:
                                 params_override=override or None)
         self.radio = RadioMedium(m.channel(), n)
         self.collisions = CollisionMonitor(m.collision_horizontal_m, m.collision_vertical_m)
-        self.pilot = make_pilot(m, self.frame)
+        self.pilot = make_pilot(m, self.frame, float(self.model.profile.p("PILOT_Y_RATE", 202.5)))
         self.model.warm_up()
         self._next_collision_check = 0.0
         self._positions_at = -1.0

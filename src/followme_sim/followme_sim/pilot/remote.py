@@ -6,6 +6,8 @@
   its path is the real flown path whatever the vehicle model does.
 * :func:`scripted_sticks` builds synthetic stick traces: straight legs, yaw-heavy turns, a
   figure-eight and sudden stops (the real trace barely turns: heading 280–306°).
+* :func:`with_yaw_turns` adds planned yaw turns to a recorded stick trace (the ``turns`` pilot:
+  the real sticks plus eleven 90° turns at 5°/s, alternating, one a minute).
 
 Times are seconds from the pilot's start (the master's *start* in the protocol).  RC is PWM µs in
 RCMAP order roll, pitch, throttle, yaw.  Headings are compass radians.
@@ -147,3 +149,78 @@ def scripted_sticks(kind: str, duration_s: float = 180.0, rate_hz: float = 5.0
             else:
                 raise ValueError(f"unknown scripted pilot '{kind}'")
     return t, rows
+
+
+@dataclass(frozen=True)
+class TurnPlan:
+    """Yaw turns a pilot flies on top of a stick trace: ``count`` turns of ``angle_deg``, the first
+    at ``first_s`` then one every ``every_s`` (pilot time, s), alternating direction (the first
+    clockwise), each wanted at ``rate_dps`` (deg/s, compass, clockwise positive)."""
+
+    count: int = 11
+    angle_deg: float = 90.0
+    rate_dps: float = 5.0
+    first_s: float = 60.0
+    every_s: float = 60.0
+
+    def windows(self, pilot_y_rate_dps: float) -> list[tuple[float, float, float]]:
+        """(start s, end s, signed stick deflection in [-1, 1]) of each turn, for a vehicle whose
+        full yaw stick is ``pilot_y_rate_dps`` (ArduCopter PILOT_Y_RATE).  The pilot wants
+        ``rate_dps`` and keeps yawing until the heading has turned ``angle_deg``: where the
+        autopilot allows less than the wanted rate, the stick is full and the turn lasts longer."""
+        rate = min(self.rate_dps, pilot_y_rate_dps)
+        stick = min(1.0, self.rate_dps / pilot_y_rate_dps)
+        length = self.angle_deg / rate
+        return [(self.first_s + k * self.every_s, self.first_s + k * self.every_s + length,
+                 stick if k % 2 == 0 else -stick) for k in range(self.count)]
+
+
+def with_yaw_turns(rc_t: NDArray[np.float64], rc_pwm: NDArray[np.float64], plan: TurnPlan,
+                   pilot_y_rate_dps: float, yaw_dz_us: float = 20.0, yaw_span_us: float = 480.0
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``rc_t`` (k,) s and ``rc_pwm`` (k, 4) µs with the turns of ``plan`` on the yaw channel.
+
+    During a turn the yaw stick is held at the deflection that gives the wanted rate (beyond the
+    RC4 dead zone ``yaw_dz_us`` about 1500 µs, ``yaw_span_us`` from there to full stick); the other
+    channels keep the recorded sticks.  Rows are added at each turn's start and end (zero-order
+    hold, as :class:`StickPilot` replays)."""
+    t = np.asarray(rc_t, float)
+    pwm = np.asarray(rc_pwm, float)
+    windows = plan.windows(pilot_y_rate_dps)
+    cuts = np.array([w[i] for w in windows for i in (0, 1)])
+    cuts = cuts[cuts <= t[-1]] if len(t) else cuts
+    held = np.clip(np.searchsorted(t, cuts, side="right") - 1, 0, max(len(t) - 1, 0))
+    tt = np.concatenate([t, cuts])
+    rows = np.concatenate([pwm, pwm[held]])
+    order = np.argsort(tt, kind="stable")
+    tt, rows = tt[order], rows[order].copy()
+    for start, end, stick in windows:
+        on = (tt >= start) & (tt < end)
+        rows[on, 3] = 1500.0 + np.sign(stick) * (yaw_dz_us + abs(stick) * yaw_span_us)
+    return tt, rows
+
+
+@dataclass
+class TurningPilot(StickPilot):
+    """A :class:`StickPilot` replaying ``base_t``/``base_pwm`` plus the turns of ``plan``.  The
+    stick program follows the master's PILOT_Y_RATE (:meth:`set_pilot_y_rate`): a pilot who wants
+    90° turns at 5°/s, whatever yaw rate the autopilot allows."""
+
+    base_t: NDArray[np.float64] = None  # type: ignore[assignment]
+    base_pwm: NDArray[np.float64] = None  # type: ignore[assignment]
+    plan: TurnPlan = TurnPlan()
+    pilot_y_rate_dps: float = 202.5
+
+    def __post_init__(self) -> None:
+        if self.base_t is None:
+            self.base_t, self.base_pwm = self.rc_t, self.rc_pwm
+        self.set_pilot_y_rate(self.pilot_y_rate_dps)
+
+    def set_pilot_y_rate(self, dps: float) -> None:
+        """The autopilot's full-stick yaw rate changed (deg/s): replan the turns' sticks."""
+        self.pilot_y_rate_dps = float(dps)
+        self.rc_t, self.rc_pwm = with_yaw_turns(self.base_t, self.base_pwm, self.plan, self.pilot_y_rate_dps)
+
+    def turn_windows(self) -> list[tuple[float, float, float]]:
+        """The turns as flown: (start, end, stick) in pilot time (s)."""
+        return self.plan.windows(self.pilot_y_rate_dps)
