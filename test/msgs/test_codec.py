@@ -145,3 +145,17 @@ def test_qos_profiles_are_as_documented():
     assert qos.COORDINATES_QOS.reliability == ReliabilityPolicy.BEST_EFFORT and qos.COORDINATES_QOS.depth == 1
     assert qos.SETUP_QOS.reliability == ReliabilityPolicy.BEST_EFFORT
     assert qos.ORIGIN_QOS.durability == DurabilityPolicy.TRANSIENT_LOCAL
+
+
+def test_coordinates_with_acceleration_round_trip_and_stay_optional():
+    from followme_msgs_py.messages import Coordinates
+
+    plain = Coordinates(sender=0, seq=1, stamp=2.0, position=(1.0, 2.0, 3.0), heading=1.0, velocity=(1.0, 0.0, 0.0))
+    with_acc = Coordinates(sender=0, seq=2, stamp=2.0, position=(1.0, 2.0, 3.0), heading=1.0,
+                           velocity=(1.0, 0.0, 0.0), acceleration=(0.5, -0.25, 0.0))
+    assert len(encode(plain)) == 54 and decode(encode(plain)).acceleration is None
+    assert len(encode(with_acc)) == 66
+    assert decode(encode(with_acc)).acceleration == (0.5, -0.25, 0.0)
+    bad = Coordinates(sender=0, seq=3, stamp=2.0, acceleration=(float("nan"), 0.0, 0.0))
+    with pytest.raises(EncodeError):
+        encode(bad)

@@ -25,6 +25,7 @@ Payloads (float32 unless said; positions ENU m, headings compass rad in [0, 2π)
                  if formation == 255 (custom): n × offset x,y (f32)     47 + 2n [+ 8n] bytes
     Ready        master id (uint16)                                     2 bytes
     Coordinates  position x,y,z, heading, velocity x,y,z, yaw_rate     32 bytes (frame 54)
+                 [+ acceleration x,y,z (m/s²), when the master sends it]  44 bytes (frame 66)
     Land         (empty)                                                0 bytes
 
 Tag (only when flags bit 0): uint8 length L (1..64), then L bytes.  Version 1 carries and
@@ -54,12 +55,14 @@ _V3 = struct.Struct("<3f")
 _TAKEOFF_HEAD = struct.Struct("<ddf3ffBffH")
 _READY = struct.Struct("<H")
 _COORDS = struct.Struct("<3ff3ff")
+_COORDS_ACC = struct.Struct("<3ff3ff3f")
 FORMATION_VALUES = frozenset({0, 1, 2, 255})
 
 # Plausibility bounds: anything outside is a corrupt or hostile frame, not a flight.
 MAX_ABS_POSITION_M = 1.0e6
 MAX_ABS_SPEED_MPS = 150.0
 MAX_ABS_YAW_RATE = 20.0
+MAX_ABS_ACCEL_MPS2 = 100.0
 MAX_DISTANCE_M = 1.0e5
 ALTITUDE_RANGE_M = (-1000.0, 20000.0)
 _HEADING_MAX = 2.0 * math.pi + 1e-5  # float32 rounding of a value just below 2π
@@ -110,6 +113,11 @@ def validate(msg: Message) -> str | None:
             return "velocity must have 3 components"
         if err := _finite("velocity", tuple(msg.velocity), MAX_ABS_SPEED_MPS):
             return err
+        if msg.acceleration is not None:
+            if len(msg.acceleration) != 3:
+                return "acceleration must have 3 components"
+            if err := _finite("acceleration", tuple(msg.acceleration), MAX_ABS_ACCEL_MPS2):
+                return err
         if err := _finite("yaw_rate", msg.yaw_rate, MAX_ABS_YAW_RATE):
             return err
     if isinstance(msg, TakeOff):
@@ -151,6 +159,8 @@ def _payload(msg: Message) -> bytes:
     if isinstance(msg, Hello):
         return _V3.pack(*msg.position)
     if isinstance(msg, Coordinates):
+        if msg.acceleration is not None:
+            return _COORDS_ACC.pack(*msg.position, msg.heading, *msg.velocity, msg.yaw_rate, *msg.acceleration)
         return _COORDS.pack(*msg.position, msg.heading, *msg.velocity, msg.yaw_rate)
     if isinstance(msg, Ready):
         return _READY.pack(msg.master)
@@ -241,6 +251,10 @@ def _decode_payload(kind: MsgType, payload: bytes, common: dict) -> Message:
         _expect(payload, _V3.size, kind)
         return Hello(**common, position=_V3.unpack(payload))
     if kind is MsgType.COORDINATES:
+        if len(payload) == _COORDS_ACC.size:
+            px, py, pz, h, vx, vy, vz, wr, ax, ay, az = _COORDS_ACC.unpack(payload)
+            return Coordinates(**common, position=(px, py, pz), heading=h, velocity=(vx, vy, vz), yaw_rate=wr,
+                               acceleration=(ax, ay, az))
         _expect(payload, _COORDS.size, kind)
         px, py, pz, h, vx, vy, vz, wr = _COORDS.unpack(payload)
         return Coordinates(**common, position=(px, py, pz), heading=h, velocity=(vx, vy, vz), yaw_rate=wr)

@@ -88,12 +88,15 @@ class Ready(Message):
 @dataclass(frozen=True)
 class Coordinates(Message):
     """Master → slaves: its state.  ``position`` ENU (m), ``heading`` compass rad, ``velocity``
-    ENU (m/s), ``yaw_rate`` compass rad/s (positive clockwise)."""
+    ENU (m/s), ``yaw_rate`` compass rad/s (positive clockwise, filtered by the master).
+    ``acceleration``: the master's ENU acceleration (m/s²), sent only by masters that estimate
+    it (None: not on the wire, the paper's message)."""
 
     position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     heading: float = 0.0
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw_rate: float = 0.0
+    acceleration: tuple[float, float, float] | None = None
 
     TYPE: ClassVar[MsgType] = MsgType.COORDINATES
 
