@@ -19,7 +19,8 @@ class LeaderState:
     """What the slave knows of its master, from the last Coordinates.
 
     ``position`` ENU m (3,), ``heading`` compass rad, ``velocity`` ENU m/s (3,), ``yaw_rate``
-    compass rad/s (clockwise positive), ``stamp`` s (when the master sampled it).
+    compass rad/s (clockwise positive), ``stamp`` s (when the master sampled it),
+    ``acceleration`` ENU m/s² (3,) (zero when the master does not send it).
     """
 
     position: NDArray[np.float64]
@@ -27,6 +28,7 @@ class LeaderState:
     velocity: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     yaw_rate: float = 0.0
     stamp: float = 0.0
+    acceleration: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
 
 
 @dataclass(frozen=True)
@@ -150,11 +152,136 @@ class PredictiveLaw:
         return SetpointBatch(position=target, yaw=np.full(k, float(wrap_2pi(heading))), velocity=ff)
 
 
-CONTROL_LAWS = {"paper": PaperLaw, "predictive": PredictiveLaw}
+@dataclass
+class FormationLaw:
+    """The recommended follower: holds the slot through turns, starts and stops, and never flies
+    a slot's path that the vehicle cannot fly.
+
+    * **Leader motion**: the leader is extrapolated from its stamp with its acceleration (for at
+      most ``accel_horizon_s``; LOITER does not accelerate for ever) and its turn rate, so the
+      slot leads the master's starts and stops instead of lagging them.
+    * **Feasible slot paths**: around the predicted master, the slot's bearing may move only as
+      fast as the vehicle can fly round the master given the master's velocity
+      (``speed_limit_mps``), once it is ``free_bearing_rad`` ahead of the commanded bearing (a
+      smaller lag is closed straight, the shortest way).  A slot that turns faster (a pilot's fast yaw, a heading step) is
+      approached along the circle of its radius, at full speed, never across the formation; the
+      velocity feed-forward never asks more than ``speed_limit_mps``.
+    * **Separation guard**: the target keeps ``guard_fraction`` × the slot's radius from the
+      master's predicted path over ``guard_horizon_s``.
+    * ``resend_period_s``: how often the slave should re-evaluate the law between Coordinates
+      (the setpoint then moves on smoothly, as the leader's extrapolation does).
+
+    The law remembers, per slot (keyed by the offset), the bearing it last commanded; one law
+    object may serve many slaves.  Inputs and outputs as :class:`PredictiveLaw`.
+    """
+
+    speed_limit_mps: float = 9.5
+    accel_horizon_s: float = 1.0
+    max_extrapolation_s: float = 3.0
+    lead_time_s: float = 0.0
+    free_bearing_rad: float = 0.5
+    guard_fraction: float = 0.5
+    guard_horizon_s: float = 5.0
+    resend_period_s: float = 0.1
+    altitude_offset_m: float = 0.0
+    min_altitude_m: float = 5.0
+    name: str = "formation"
+    _memory: dict = field(default_factory=dict, repr=False)
+
+    def setpoint(self, leader: LeaderState, offset: NDArray[np.float64], now: float) -> Setpoint:
+        return self.setpoints(leader, np.asarray(offset, float).reshape(1, -1), now).row(0)
+
+    def _predict(self, leader: LeaderState, now: float) -> tuple[NDArray, NDArray, float]:
+        """Leader position (3,), velocity (3,) and compass heading at ``now`` (+ lead time)."""
+        dt = min(max(now - leader.stamp, 0.0) + self.lead_time_s, self.max_extrapolation_s)
+        da = min(dt, self.accel_horizon_s)
+        acc = np.asarray(leader.acceleration, float)
+        vel = np.asarray(leader.velocity, float) + acc * da
+        pos = np.asarray(leader.position, float) + np.asarray(leader.velocity, float) * dt + acc * (da * dt - 0.5 * da * da)
+        return pos, vel, leader.heading + leader.yaw_rate * dt
+
+    def _bearings(self, keys: list[bytes], ideal: NDArray, radius: NDArray, vel_xy: NDArray, now: float
+                  ) -> tuple[NDArray, NDArray, NDArray]:
+        """Commanded bearings (math angle about the master, rad), whether each was rate-limited,
+        and the tangential speed each may fly (m/s)."""
+        k = len(keys)
+        prev = np.full(k, np.nan)
+        since = np.zeros(k)
+        for j, key in enumerate(keys):
+            m = self._memory.get(key)
+            if m is not None and 0.0 <= now - m[1] <= 2.0:
+                prev[j], since[j] = m
+        since = now - since
+        d = np.mod(ideal - prev + np.pi, 2 * np.pi) - np.pi
+        sign = np.where(d >= 0.0, 1.0, -1.0)
+        ref = np.where(np.isnan(prev), ideal, prev)
+        # unit tangent in the direction the slot must turn, at the current bearing
+        u = np.stack([-np.sin(ref), np.cos(ref)], axis=1) * sign[:, None]
+        along = u @ vel_xy
+        vmax = self.speed_limit_mps
+        budget = -along + np.sqrt(np.maximum(along * along - vel_xy @ vel_xy + vmax * vmax, 0.0))
+        budget = np.maximum(budget, 0.2 * vmax)
+        step = budget / np.maximum(radius, 1e-6) * since + self.free_bearing_rad
+        limited = ~np.isnan(prev) & (np.abs(d) > step)
+        out = np.where(limited, prev + sign * step, ideal)
+        for j, key in enumerate(keys):
+            self._memory[key] = (float(out[j]), now)
+        return out, limited, budget * sign
+
+    def setpoints(self, leader: LeaderState, offsets: NDArray[np.float64], now: float) -> SetpointBatch:
+        off = np.asarray(offsets, float)[:, :2]
+        k = off.shape[0]
+        pos, vel, heading = self._predict(leader, now)
+        rel = body_to_map(off, heading)
+        radius = np.hypot(rel[:, 0], rel[:, 1])
+        ideal = np.arctan2(rel[:, 1], rel[:, 0])
+        keys = [row.tobytes() for row in off]
+        bearing, limited, tangential = self._bearings(keys, ideal, radius, vel[:2], now)
+        cb, sb = np.cos(bearing), np.sin(bearing)
+        target = np.empty((k, 3))
+        target[:, 0] = pos[0] + radius * cb
+        target[:, 1] = pos[1] + radius * sb
+        # slot velocity: the master's plus the rotation (ω × r; clockwise compass rate) where the
+        # bearing tracks, the full tangential budget where it is catching up
+        ff = np.empty((k, 3))
+        w = leader.yaw_rate
+        ff[:, 0] = vel[0] + np.where(limited, -sb * tangential, radius * sb * w)
+        ff[:, 1] = vel[1] + np.where(limited, cb * tangential, -radius * cb * w)
+        speed = np.hypot(ff[:, 0], ff[:, 1])
+        scale = np.minimum(1.0, self.speed_limit_mps / np.maximum(speed, 1e-9))
+        ff[:, :2] *= scale[:, None]
+        self._guard(target, pos, vel, radius)
+        z = pos[2] + self.altitude_offset_m
+        vz = vel[2]
+        if z < self.min_altitude_m:
+            z, vz = self.min_altitude_m, 0.0
+        target[:, 2] = z
+        ff[:, 2] = vz
+        return SetpointBatch(position=target, yaw=np.full(k, float(wrap_2pi(heading))), velocity=ff)
+
+    def _guard(self, target: NDArray, pos: NDArray, vel: NDArray, radius: NDArray) -> None:
+        """Push targets out to ``guard_fraction`` × radius from the master's predicted path
+        (the segment it flies over ``guard_horizon_s`` at its velocity), in place."""
+        a = pos[:2]
+        seg = vel[:2] * self.guard_horizon_s
+        L2 = float(seg @ seg)
+        rel = target[:, :2] - a
+        s = np.clip(rel @ seg / L2, 0.0, 1.0) if L2 > 1e-9 else np.zeros(len(rel))
+        closest = a + s[:, None] * seg
+        away = target[:, :2] - closest
+        dist = np.hypot(away[:, 0], away[:, 1])
+        need = self.guard_fraction * radius
+        push = dist < need
+        if push.any():
+            unit = away[push] / np.maximum(dist[push], 1e-9)[:, None]
+            target[push, :2] = closest[push] + unit * need[push, None]
+
+
+CONTROL_LAWS = {"paper": PaperLaw, "predictive": PredictiveLaw, "formation": FormationLaw}
 
 
 def make_control_law(name: str, **kwargs: float) -> ControlLaw:
-    """Build a control law by name (``paper`` or ``predictive``)."""
+    """Build a control law by name (``paper``, ``predictive`` or ``formation``)."""
     try:
         cls = CONTROL_LAWS[name]
     except KeyError:

@@ -19,7 +19,8 @@ import numpy as np
 from followme_core.control import make_control_law
 from followme_core.formations import FormationKind, load_custom_offsets, make_formation
 from followme_core.metrics import flight_errors
-from followme_core.protocol import (Arm, GoTo, Hold, LandNow, Log, MasterConfig, MasterMachine, MissingSlaves,
+from followme_core.governor import GovernorConfig, SlaveLimits
+from followme_core.protocol import (Arm, GoTo, Hold, LandNow, LimitPilot, Log, MasterConfig, MasterMachine, MissingSlaves,
                                     OperatorLand, Received, ReturnToLaunch, Send, SlaveConfig, SlaveMachine,
                                     StateChanged, TakeOffTo, Tick, VehicleReady, VehicleState, receive_coordinates)
 from followme_msgs_py.codec import decode, encode
@@ -53,6 +54,17 @@ def mission_record(mission: Mission, engine: str) -> dict:
             "controller": mission.controller, "loss": mission.loss, "seed": mission.seed}
 
 
+def governor_config(mission: Mission) -> GovernorConfig:
+    """The governor's inputs for a mission: the slaves' WPNAV_SPEED / WPNAV_ACCEL (profile or
+    ``speed_mps``) and the master's LOIT_SPEED."""
+    from .vehicle import load_profile
+
+    prof = load_profile(mission.firmware)
+    speed = mission.speed_mps if mission.speed_mps is not None else prof.p("WPNAV_SPEED") / 100.0
+    loit = (mission.loit_speed_cms if mission.loit_speed_cms is not None else prof.p("LOIT_SPEED")) / 100.0
+    return GovernorConfig(slave=SlaveLimits(speed, prof.p("WPNAV_ACCEL") / 100.0), max_speed_mps=loit)
+
+
 class BatchEngine:
     """One flight.  ``run()`` returns a :class:`FlightResult` and leaves the bag closed."""
 
@@ -63,10 +75,12 @@ class BatchEngine:
         self.master = MasterMachine(MasterConfig(
             uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
             expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True, follow_altitude_m=m.follow_altitude_m,
-            origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else ()))
-        law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller == "predictive" else {}))
+            origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else (),
+            send_motion=m.controller == "formation", governor=governor_config(m) if m.governor else None))
+        law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller != "paper" else {}))
         self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
-                                                abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action),
+                                                abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action,
+                                                resend_period_s=getattr(law, "resend_period_s", None)),
                                     law=law) for i in range(1, m.uavs)]
         self.machines = [self.master, *self.slaves]
         self.deadline = np.full(m.uavs, np.inf)
@@ -115,6 +129,9 @@ class BatchEngine:
                 w.land(uav)
             elif isinstance(a, ReturnToLaunch):
                 w.rtl(uav)
+            elif isinstance(a, LimitPilot):
+                w.limit_pilot(uav, a.params)
+                self.logs.append(f"{now:8.2f} uav{uav}: pilot limits {a.params}")
             elif isinstance(a, (Log, MissingSlaves)):
                 self.logs.append(f"{now:8.2f} uav{uav}: {a}")
         machine = self.machines[uav]

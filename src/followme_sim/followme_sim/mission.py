@@ -44,7 +44,8 @@ class Mission:
 
     ``uavs`` counts every UAV, master included (the paper's "9 UAVs" = master + 8 slaves).
     ``period_s`` is the Coordinates period.  ``controller`` is a followme_core control law;
-    ``lead_time_s`` is the predictive law's extra horizon (it helps firmware that only takes
+    ``governor``: at setup the master bounds its pilot (LOITER speed, yaw rate, acceleration) to
+    what the formation's outer slot can follow.  ``lead_time_s`` is the predictive law's extra horizon (it helps firmware that only takes
     position targets, such as the 3.5 profile).
     ``loss`` is a followme_core channel model.  ``pilot`` chooses how the master is flown:
     ``sticks`` (replay the trace's RC into LOITER), ``turns`` (the trace's RC plus eleven 90° yaw
@@ -60,6 +61,7 @@ class Mission:
     distance_m: float = 75.0
     period_s: float = 1.0
     controller: str = "paper"
+    governor: bool = False
     lead_time_s: float = 0.0
     loss: str = "wifi_5ghz"
     seed: int = 1

@@ -260,6 +260,16 @@ class World:
         if batch.yaw is not None:
             self._sp_yaw[ids] = batch.yaw
 
+    def limit_pilot(self, i: int, params: dict[str, float]) -> None:
+        """The master's autopilot takes the governor's parameters (PILOT_Y_RATE, LOIT_SPEED, ...),
+        as PARAM_SET on ArduCopter; a turning pilot replans its sticks for the new yaw rate."""
+        if i != getattr(self.pilot, "index", 0):
+            raise ValueError(f"pilot limits apply to the master (vehicle {self.pilot.index}), not {i}")
+        self.model.set_params(params)
+        if isinstance(self.pilot, TurningPilot) and "PILOT_Y_RATE" in params:
+            self.pilot.set_pilot_y_rate(float(params["PILOT_Y_RATE"]))
+            self._sticks = None
+
     def hold(self, i: int) -> None:
         self._sp_mask[i] = False
         self.model.hold(i)

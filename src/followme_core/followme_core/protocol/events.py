@@ -135,6 +135,16 @@ class ReturnToLaunch(Action):
 
 
 @dataclass(frozen=True)
+class LimitPilot(Action):
+    """Bound what the pilot can ask of the master's vehicle (master): ``params`` are the
+    ArduCopter parameters (firmware units) that impose ``limits`` (a
+    :class:`~followme_core.governor.PilotLimits`)."""
+
+    limits: Any
+    params: dict[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class MissingSlaves(Action):
     """Slaves in the TakeOff list that stopped answering during setup (master)."""
 

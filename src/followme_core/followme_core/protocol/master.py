@@ -17,7 +17,9 @@ from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, 
 
 from ..formations import FormationKind, make_formation
 from ..headings import wrap_2pi
-from .events import (MachineBase, Action, Event, Log, MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup,
+from ..governor import GovernorConfig, pilot_limits
+from ..leader import LeaderFilter
+from .events import (MachineBase, Action, Event, LimitPilot, Log, MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup,
                      OperatorStart, Received, Send, Tick, VehicleFault, VehicleReady, VehicleState)
 
 
@@ -60,6 +62,8 @@ class MasterConfig:
     follow_altitude_m: float | None = None
     origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
     custom_offsets: tuple[tuple[float, float], ...] = ()
+    send_motion: bool = False  # Coordinates carry filtered acceleration and yaw rate (LeaderFilter)
+    governor: GovernorConfig | None = None  # at setup, bound the pilot to what the formation can follow
 
     def __post_init__(self) -> None:
         FormationKind.parse(self.formation)
@@ -95,6 +99,7 @@ class MasterMachine(MachineBase):
     _reported_missing: tuple[int, ...] = ()
     _takeoff_msg: TakeOff | None = None
     _waiting_since: float = 0.0
+    motion: LeaderFilter = field(default_factory=LeaderFilter)
 
     # --- helpers ---------------------------------------------------------------------------
     @property
@@ -109,6 +114,12 @@ class MasterMachine(MachineBase):
     def _coordinates(self, now: float) -> Coordinates:
         v = self._vehicle
         assert v is not None
+        if self.config.send_motion:
+            f = self.motion
+            return Coordinates(sender=self.config.uav_id, seq=self._next_seq(), stamp=max(v.now, 0.0),
+                               position=tuple(float(x) for x in v.position), heading=float(wrap_2pi(v.heading)),
+                               velocity=tuple(float(x) for x in v.velocity), yaw_rate=float(f.yaw_rate),
+                               acceleration=tuple(float(x) for x in f.acceleration))
         return Coordinates(sender=self.config.uav_id, seq=self._next_seq(), stamp=max(v.now, 0.0),
                            position=tuple(float(x) for x in v.position), heading=float(wrap_2pi(v.heading)),
                            velocity=tuple(float(x) for x in v.velocity), yaw_rate=float(v.yaw_rate))
@@ -127,13 +138,27 @@ class MasterMachine(MachineBase):
                        formation=int(kind), distance=c.distance_m, altitude=c.altitude_m,
                        slave_ids=self.slave_ids, custom_offsets=offsets)
 
+    def _govern(self, out: list[Action]) -> None:
+        """The turn and speed governor: the pilot limits for this formation of these slaves."""
+        c = self.config
+        kind = FormationKind.parse(c.formation)
+        custom = np.asarray(c.custom_offsets) if kind is FormationKind.CUSTOM else None
+        offsets = make_formation(kind, max(len(self.slave_ids), 1), c.distance_m, custom_offsets=custom).offsets
+        limits = pilot_limits(offsets, c.governor)
+        out.append(LimitPilot(limits, limits.ardupilot_params()))
+        out.append(Log(f"governor: pilot limited to {limits.speed_mps:.2f} m/s, "
+                       f"{np.degrees(limits.yaw_rate):.2f} deg/s, {limits.accel_mps2:.2f} m/s²"))
+
     def _start_setup(self, now: float, out: list[Action]) -> None:
+        c = self.config
         if self._vehicle is None:
             out.append(Log("setup needs the master's position: no vehicle state yet", "warn"))
             return
         self.slave_ids = tuple(sorted(self.discovered))
         self._takeoff_msg = self._build_takeoff(now)
         self._next_takeoff = now
+        if c.governor is not None:
+            self._govern(out)
         out.append(Log(f"setup: {len(self.slave_ids)} slaves {list(self.slave_ids)}"))
         self._goto(MasterState.WAIT_TAKEOFF, now, out)
         self._tick(now, out)
@@ -168,6 +193,8 @@ class MasterMachine(MachineBase):
                 self._waiting_since = now
         elif isinstance(event, VehicleState):
             self._vehicle = event
+            if self.config.send_motion:
+                self.motion.update(event.now, event.velocity, float(event.heading), float(event.yaw_rate))
             if self.state is MasterState.TAKING_OFF and event.position[2] >= self.follow_altitude:
                 self._goto(MasterState.FOLLOW_ME, now, out)
                 self._next_coords = now

@@ -283,7 +283,8 @@ class SlaveMachine(MachineBase):
 def leader_of(msg: Coordinates) -> LeaderState:
     """The leader state a Coordinates message carries (ENU m, m/s; compass rad, rad/s)."""
     return LeaderState(position=np.asarray(msg.position, float), heading=float(msg.heading),
-                       velocity=np.asarray(msg.velocity, float), yaw_rate=float(msg.yaw_rate), stamp=float(msg.stamp))
+                       velocity=np.asarray(msg.velocity, float), yaw_rate=float(msg.yaw_rate), stamp=float(msg.stamp),
+                       acceleration=np.zeros(3) if msg.acceleration is None else np.asarray(msg.acceleration, float))
 
 
 @dataclass

@@ -20,7 +20,10 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--uavs", type=int, default=d.uavs, help="UAVs including the master (default %(default)s)")
     g.add_argument("--distance", type=float, default=d.distance_m, help="formation distance d, m (default %(default)s)")
     g.add_argument("--period", type=float, default=d.period_s, help="Coordinates period, s (default %(default)s)")
-    g.add_argument("--controller", default=d.controller, help="follower control law: paper or predictive")
+    g.add_argument("--controller", default=d.controller,
+                   help="follower control law: paper, predictive or formation (recommended)")
+    g.add_argument("--governor", action="store_true",
+                   help="bound the master's pilot (speed, yaw rate, acceleration) to what the formation can follow")
     g.add_argument("--lead-time", type=float, default=d.lead_time_s,
                    help="predictive controller: extra prediction horizon, s (default %(default)s)")
     g.add_argument("--loss", default=d.loss, help="radio model: unrestricted, fixed_range or wifi_5ghz")
@@ -48,7 +51,7 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
 def mission_from_args(args: argparse.Namespace) -> Mission:
     try:
         return Mission(formation=args.formation, custom_formation=args.custom_formation, uavs=args.uavs,
-                       distance_m=args.distance, period_s=args.period, controller=args.controller, lead_time_s=args.lead_time, loss=args.loss,
+                       distance_m=args.distance, period_s=args.period, controller=args.controller, governor=bool(getattr(args, "governor", False)), lead_time_s=args.lead_time, loss=args.loss,
                        extra_latency_s=args.extra_latency, seed=args.seed, duration_s=args.duration,
                        trace=str(pathlib.Path(args.trace).resolve()) if args.trace else None, pilot=args.pilot,
                        firmware=args.firmware, altitude_m=args.altitude, speed_mps=args.speed, dt_s=args.dt,

@@ -337,6 +337,15 @@ class SwarmModel:
             self.leash = self.a_max / (2 * kp * kp) + self.v_max ** 2 / (2 * self.a_max)
         self.slow_dist = self.v_max ** 2 / (4 * self.a_max)
 
+    def set_params(self, params: Mapping[str, float]) -> None:
+        """Set ArduCopter parameters (firmware units) in flight, as PARAM_SET does: the
+        constants derived from them apply from the next step.  The parameters are the swarm's;
+        LOITER's (LOIT_*, PILOT_Y_RATE) only act on vehicles flown in LOITER (the master)."""
+        self.profile = self.profile.with_params(params)
+        self._load_constants()
+        self._P = self._kernel_params()
+        self._dirty = True
+
     # ------------------------------------------------------------------ helpers
     def _idx(self, idx: Index) -> np.ndarray:
         if isinstance(idx, slice):
