@@ -1,13 +1,22 @@
 """Codec: round trips, strict decoding, and hypothesis fuzzing."""
-import math
 import struct
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from followme_msgs_py import (Coordinates, DecodeError, EncodeError, Hello, Land, Ready, TakeOff, decode,
-                              decode_frame, encode)
+from followme_msgs_py import (
+    Coordinates,
+    DecodeError,
+    EncodeError,
+    Hello,
+    Land,
+    Ready,
+    TakeOff,
+    decode,
+    decode_frame,
+    encode,
+)
 from followme_msgs_py.codec import ENVELOPE_SIZE, MAX_FRAME
 
 f32 = st.floats(-1e5, 1e5, allow_nan=False, width=32)
@@ -148,7 +157,7 @@ def test_qos_profiles_are_as_documented():
 
 
 def test_coordinates_with_acceleration_round_trip_and_stay_optional():
-    from followme_msgs_py.messages import Coordinates
+    from followme_core.messages import Coordinates
 
     plain = Coordinates(sender=0, seq=1, stamp=2.0, position=(1.0, 2.0, 3.0), heading=1.0, velocity=(1.0, 0.0, 0.0))
     with_acc = Coordinates(sender=0, seq=2, stamp=2.0, position=(1.0, 2.0, 3.0), heading=1.0,

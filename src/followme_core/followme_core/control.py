@@ -163,8 +163,8 @@ class FormationLaw:
     * **Feasible slot paths**: around the predicted master, the slot's bearing may move only as
       fast as the vehicle can fly round the master given the master's velocity
       (``speed_limit_mps``), once it is ``free_bearing_rad`` ahead of the commanded bearing (a
-      smaller lag is closed straight, the shortest way).  A slot that turns faster (a pilot's fast yaw, a heading step) is
-      approached along the circle of its radius, at full speed, never across the formation; the
+      smaller lag is closed straight, the shortest way).  A slot that jumps further (a heading
+      step) is approached along the circle of its radius, at full speed, never across the formation; the
       velocity feed-forward never asks more than ``speed_limit_mps``.
     * **Separation guard**: the target keeps ``guard_fraction`` × the slot's radius from the
       master's predicted path over ``guard_horizon_s``.
@@ -197,7 +197,8 @@ class FormationLaw:
         da = min(dt, self.accel_horizon_s)
         acc = np.asarray(leader.acceleration, float)
         vel = np.asarray(leader.velocity, float) + acc * da
-        pos = np.asarray(leader.position, float) + np.asarray(leader.velocity, float) * dt + acc * (da * dt - 0.5 * da * da)
+        v0 = np.asarray(leader.velocity, float)
+        pos = np.asarray(leader.position, float) + v0 * dt + acc * (da * dt - 0.5 * da * da)
         return pos, vel, leader.heading + leader.yaw_rate * dt
 
     def _bearings(self, keys: list[bytes], ideal: NDArray, radius: NDArray, vel_xy: NDArray, now: float

@@ -45,7 +45,8 @@ class Mission:
     ``uavs`` counts every UAV, master included (the paper's "9 UAVs" = master + 8 slaves).
     ``period_s`` is the Coordinates period.  ``controller`` is a followme_core control law;
     ``governor``: at setup the master bounds its pilot (LOITER speed, yaw rate, acceleration) to
-    what the formation's outer slot can follow.  ``lead_time_s`` is the predictive law's extra horizon (it helps firmware that only takes
+    what the formation's outer slot can follow.
+    ``lead_time_s`` is the predictive law's extra horizon (it helps firmware that only takes
     position targets, such as the 3.5 profile).
     ``loss`` is a followme_core channel model.  ``pilot`` chooses how the master is flown:
     ``sticks`` (replay the trace's RC into LOITER), ``turns`` (the trace's RC plus eleven 90° yaw
@@ -151,7 +152,7 @@ class Mission:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Mission":
+    def from_dict(cls, data: dict[str, Any]) -> Mission:
         """Rebuild from a bag's mission record; unknown keys are kept in ``extra``."""
         names = {f.name for f in fields(cls)}
         known = {k: v for k, v in data.items() if k in names}
@@ -165,7 +166,7 @@ class Mission:
         except TypeError as exc:
             raise MissionError(f"malformed mission record: {exc}") from None
 
-    def with_(self, **changes: Any) -> "Mission":
+    def with_(self, **changes: Any) -> Mission:
         """A copy with ``changes``.  A record rate that was the default for the old ``uavs``
         follows a new ``uavs`` (it is the default again), unless ``record_rate_hz`` is given."""
         if "uavs" in changes and "record_rate_hz" not in changes and \
