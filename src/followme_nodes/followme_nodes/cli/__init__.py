@@ -22,6 +22,7 @@ COMMANDS = {
     "replay": "replay",
     "bag": "bag",
     "sweep": "sweep",
+    "export": "export",
 }
 
 
