@@ -55,3 +55,11 @@ def recorder_qos(offered: QoSProfile, depth: int = 1000) -> QoSProfile:
     publisher), with a deep queue so a busy recorder drops nothing."""
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(offered.depth, depth),
                       reliability=offered.reliability, durability=offered.durability)
+
+
+# tf2's own profiles (tf2_ros' broadcasters): /tf reliable, keep last 100, volatile; /tf_static
+# reliable, keep last 1, transient local (one message holds every static transform).
+TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+TF_STATIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                           reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)

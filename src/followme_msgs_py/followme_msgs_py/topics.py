@@ -28,6 +28,9 @@ std_msgs/msg/UInt8MultiArray carriers.  On a real swarm they are remapped onto t
 topics :data:`DOWNLINK` (master → slaves broadcast) and :data:`UPLINK` (slaves → master); in
 simulation the sim node is the medium between every ``/uav{id}/protocol_tx`` and ``protocol_rx``.
 ``fm_state`` (std_msgs/msg/String, latched) is the protocol state machine's state.
+
+Transforms (:mod:`followme_msgs_py.tf`): :data:`TF` carries ``map`` → ``uav{id}/base_link`` of every
+vehicle (the pose of its ``odom``), :data:`TF_STATIC` ``uav{id}/base_link`` → ``uav{id}/gps``.
 """
 from __future__ import annotations
 
@@ -49,6 +52,8 @@ UPLINK = "/followme/uplink"
 ORIGIN = "/followme/origin"
 MISSION = "/followme/mission"
 CLOCK = "/clock"
+TF = "/tf"
+TF_STATIC = "/tf_static"
 
 TYPES = {
     ODOM: "nav_msgs/msg/Odometry",
@@ -68,6 +73,8 @@ TYPES = {
     CLOCK: "rosgraph_msgs/msg/Clock",
     DOWNLINK: "std_msgs/msg/UInt8MultiArray",
     UPLINK: "std_msgs/msg/UInt8MultiArray",
+    TF: "tf2_msgs/msg/TFMessage",
+    TF_STATIC: "tf2_msgs/msg/TFMessage",
 }
 
 

@@ -51,7 +51,7 @@ def bag_topics(n: int) -> list[str]:
     for i in range(n):
         names = [T.ODOM, T.FIX, T.FM_STATE, T.PROTOCOL_TX, T.PROTOCOL_RX] + ([T.SETPOINT] if i else [])
         out += [f"{T.uav_topic(i, x)}:{T.TYPES[x]}" for x in names]
-    out += [f"{T.CLOCK}:{T.TYPES[T.CLOCK]}", f"{T.ORIGIN}:{T.TYPES[T.ORIGIN]}"]
+    out += [f"{x}:{T.TYPES[x]}" for x in (T.CLOCK, T.ORIGIN, T.TF, T.TF_STATIC)]
     return out
 
 
@@ -334,7 +334,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         # in-process, every fm_state go straight into the bag: no recorder subscription per vehicle
         # (each DDS endpoint costs bring-up time in proportion to the endpoints already there)
         per_uav = (T.ODOM, T.FIX, T.PROTOCOL_RX, T.PROTOCOL_TX, T.SETPOINT) + (() if processes else (T.FM_STATE,))
-        tapped = [T.uav_topic(i, x) for i in range(n) for x in per_uav]
+        tapped = [T.uav_topic(i, x) for i in range(n) for x in per_uav] + [T.TF, T.TF_STATIC]
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), tapped=tapped, **node_kw)
         sim.tap = recorder.write_tapped
         from followme_sim.batch import mission_record

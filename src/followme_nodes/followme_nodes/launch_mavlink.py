@@ -321,7 +321,12 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
             bnode.create_timer(0.05, remote.tick)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
                     "use_sim_time": True}
-        recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over))
+        from followme_msgs_py import qos, topics
+
+        recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over),
+                                tapped=[topics.TF, topics.TF_STATIC])
+        for b in bridges:  # the bridges' /tf and /tf_static go straight into the bag
+            b.tap = recorder.write_tapped
         from followme_sim.batch import mission_record
 
         recorder.writer.write_mission(mission_record(mission, "ros"))
@@ -330,8 +335,6 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         monitor.attach()
         from rosgraph_msgs.msg import Clock as ClockMsg
         from std_msgs.msg import String
-
-        from followme_msgs_py import qos, topics
 
         def on_clock(m: Any) -> None:
             clock_now["t"] = m.clock.sec + m.clock.nanosec * 1e-9

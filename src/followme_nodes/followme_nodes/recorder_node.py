@@ -32,6 +32,10 @@ def qos_for(topic: str) -> QoSProfile | None:
         return qos.PROTOCOL_QOS
     if topic in (topics.ORIGIN, topics.MISSION):
         return qos.ORIGIN_QOS
+    if topic == topics.TF:
+        return qos.TF_QOS
+    if topic == topics.TF_STATIC:
+        return qos.TF_STATIC_QOS
     m = re.fullmatch(r"/uav[0-9]+/(.+)", topic)
     if not m:
         return None

@@ -54,6 +54,7 @@ class ReplayStats:
     loops: int = 0
     per_topic: dict[str, int] = field(default_factory=dict)
     wall_s: float = 0.0
+    skipped: dict[str, str] = field(default_factory=dict)  # topic -> why it was not replayed
 
 
 def select_topics(available: Sequence[str], patterns: Sequence[str] | None) -> list[str]:
@@ -143,8 +144,13 @@ def replay(path: str, node: Any, options: ReplayOptions | None = None, stop: thr
             try:
                 cls = get_message(info.msgtype)
             except BagError as exc:
-                raise ReplayError(f"{path}: topic {tp}: {exc}") from None
+                if opt.topics:  # asked for by name: say why it cannot be
+                    raise ReplayError(f"{path}: topic {tp}: {exc}") from None
+                # e.g. /tf where tf2_msgs is not installed: the other topics still replay
+                stats.skipped[tp] = f"{info.msgtype} is not installed"
+                continue
             pubs[tp] = node.create_publisher(cls, tp, qos_of(info.offered_qos_profiles))
+        topics = [t for t in topics if t in pubs]
         clock_pub = node.create_publisher(Clock, "/clock", 10) if opt.clock else None
         stats.per_topic = {tp: 0 for tp in topics}
         if opt.wait_for_subscribers_s > 0:

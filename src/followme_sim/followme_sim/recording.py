@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from followme_core.headings import compass_to_enu_yaw
-from followme_msgs_py import qos, topics
+from followme_msgs_py import qos, tf, topics
 from followme_msgs_py.bag import BagWriter
 from followme_msgs_py.bag.qos_yaml import dump_qos, qos_dict_from_profile
 from followme_msgs_py.bag.cdr import (encode_clock_batch, encode_navsatfix, encode_navsatfix_group, encode_setpoint, same_length_groups,
@@ -101,7 +101,8 @@ class FlightRecorder:
         # than level 1 for a bag 1.5 % larger (a 1000-UAV flight: 0.9 s of 14 s)
         self.writer = BagWriter(str(self.path), chunk_size=max(768 * 1024, 32 * 1024 * self.n), zstd_level=-1)
         w = self.writer
-        names = ("STATE_QOS", "ORIGIN_QOS", "FM_STATE_QOS", "PROTOCOL_QOS", "SETPOINT_QOS", "CLOCK_QOS")
+        names = ("STATE_QOS", "ORIGIN_QOS", "FM_STATE_QOS", "PROTOCOL_QOS", "SETPOINT_QOS", "CLOCK_QOS", "TF_QOS",
+                 "TF_STATIC_QOS")
         q = {name: dump_qos([qos_dict_from_profile(getattr(qos, name))]) for name in names}
         self._odom = [topics.uav_topic(i, topics.ODOM) for i in range(self.n)]
         self._fix_topics = [topics.uav_topic(i, topics.FIX) for i in range(self.n)]
@@ -120,6 +121,9 @@ class FlightRecorder:
                 w.add_topic(topics.uav_topic(i, topics.SETPOINT), topics.TYPES[topics.SETPOINT], q["SETPOINT_QOS"])
         w.add_topic(topics.CLOCK, topics.TYPES[topics.CLOCK], q["CLOCK_QOS"])
         w.add_topic(topics.ORIGIN, topics.TYPES[topics.ORIGIN], q["ORIGIN_QOS"])
+        w.add_topic(topics.TF, topics.TYPES[topics.TF], q["TF_QOS"])
+        w.add_topic(topics.TF_STATIC, topics.TYPES[topics.TF_STATIC], q["TF_STATIC_QOS"])
+        w.write_raw(topics.TF_STATIC, 0, tf.static_tf(range(self.n)))
         # channel ids per UAV, so a fan-out to 999 receivers is one array index, not 999 lookups
         self._proto_cid = {d: np.array([w.channel_id(tp) for tp in names]) for d, names in self._proto.items()}
         self._sp_cid = np.array([w.channel_id(tp) if i else 0 for i, tp in enumerate(self._sp_topics)])
@@ -162,7 +166,8 @@ class FlightRecorder:
                 self._flush_block()
 
     def _flush_block(self) -> None:
-        """Write the block's samples: /clock, the 1 Hz NavSatFix and the Odometry, vectorised."""
+        """Write the block's samples: /clock, the 1 Hz NavSatFix, the Odometry and /tf (one
+        message per sample with every vehicle), vectorised."""
         blk = self._blk
         if blk is None or blk.len == 0:
             return
@@ -185,6 +190,7 @@ class FlightRecorder:
         ang[..., 2] = -blk.rate[:m].T  # compass rate (clockwise) → ENU yaw rate (counter-clockwise)
         w.write_odometry_batch(self._odom, t_ns, pos, heading=blk.head[:m].T, velocity=blk.vel[:m].swapaxes(0, 1),
                                angular_velocity=ang)
+        w.write_batch([topics.TF], t_ns, [tf.vehicle_tf_batch(t_ns, range(self.n), blk.pos[:m], blk.head[:m])])
         self._tracks.append((blk.t[:m].copy(), blk.pos[:m].copy(), blk.head[:m].copy()))
 
     # --- events ----------------------------------------------------------------------------

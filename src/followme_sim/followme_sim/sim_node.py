@@ -10,7 +10,9 @@ The sim node is the clock source and itself runs on wall time.
 
 Per vehicle ``/uav{i}`` (i = 0 master, 1..N−1 slaves):
 
-* pub ``odom`` (ENU, frame ``map``, child ``uav{i}/base_link``, ENU yaw = π/2 − compass),
+* pub ``odom`` (ENU, frame ``map``, child ``uav{i}/base_link``, ENU yaw = π/2 − compass) and the
+  same pose of every vehicle in one ``/tf`` message (``/tf_static``: ``uav{i}/base_link`` → ``uav{i}/gps``,
+  once; :mod:`followme_msgs_py.tf`),
   ``fix`` (WGS84 via MissionFrame), ``vehicle_status`` (JSON mode/armed/landed/link_ok),
   ``protocol_rx`` (what the radio delivered to i);
 * sub ``setpoint``, ``cmd/arm``, ``cmd/takeoff``, ``cmd/land``, ``cmd/mode`` and ``protocol_tx``:
@@ -45,7 +47,7 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Bool, Empty, Float64, String
 
-from followme_msgs_py import qos, topics
+from followme_msgs_py import qos, tf, topics
 from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_string, encode_uint8_multiarray
 
 from .mission import Mission
@@ -167,6 +169,8 @@ class SimNode(Node):
             nd.create_subscription(Empty, f"{u}/{topics.CMD_LAND}", lambda _m, i=i: w.land(i), qos.COMMAND_QOS)
             nd.create_subscription(String, f"{u}/{topics.CMD_MODE}", lambda msg, i=i: self._on_mode(i, msg),
                                    qos.COMMAND_QOS)
+        # /tf and /tf_static of every vehicle (DDS only where tf2_msgs is installed; the bag via tap)
+        self._tf_pubs = tf.tf_publishers(self) if self.vehicle_interface else None
         self.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), self._on_master_state, qos.FM_STATE_QOS)
         # A zero-period wall timer in both modes: every message already queued is handled between two
         # calls.  (Finite-period timers next to many sim-time timers stalled the EventsExecutor here.)
@@ -202,6 +206,7 @@ class SimNode(Node):
             self._sim_wall0 = time.monotonic()
             if self.vehicle_interface:
                 self._publish_status(force=True)
+                self._publish_tf_static()
                 self._publish_odom()
         if self.rtf <= 0:
             self.tick()
@@ -273,14 +278,27 @@ class SimNode(Node):
         from followme_nodes.vehicle_io import odometry_cdr_batch
 
         mdl = self.world.model
-        rows = odometry_cdr_batch(self.world.time, np.arange(self.n), mdl.measured_pos(), mdl.vel,
-                                  self.world.heading(), mdl.yaw_rate)
+        pos, heading = mdl.measured_pos(), self.world.heading()
+        rows = odometry_cdr_batch(self.world.time, np.arange(self.n), pos, mdl.vel, heading, mdl.yaw_rate)
         for pub, data in zip(self._odom, rows):
             pub.publish(data)
+        tn = int(round(self.world.time * 1e9))
+        tf_data = tf.vehicle_tf(tn, range(self.n), pos, heading)
+        if self._tf_pubs is not None:
+            self._tf_pubs[0].publish(tf_data)
         if self.tap is not None:
-            tn, tap = int(round(self.world.time * 1e9)), self.tap
+            tap = self.tap
             for topic, data in zip(self._odom_topics, rows):
                 tap(topic, tn, data)
+            tap(topics.TF, tn, tf_data)
+
+    def _publish_tf_static(self) -> None:
+        tn = int(round(self.world.time * 1e9))
+        data = tf.static_tf(range(self.n), tn)
+        if self._tf_pubs is not None:
+            self._tf_pubs[1].publish(data)
+        if self.tap is not None:
+            self.tap(topics.TF_STATIC, tn, data)
 
     def _publish_fix(self) -> None:
         lat, lon, alt = self.world.frame.enu_to_wgs84(self.world.model.measured_pos())

@@ -42,10 +42,16 @@ def normalize_type(msgtype: str) -> str:
     return f"{pkg}/{ns}/{name}"
 
 
+# definitions the ROS wheels lack (tf2_msgs/msg/TFMessage), shipped with this package
+SHIPPED_SHARE = Path(__file__).resolve().parent.parent / "data" / "share"
+
+
 def share_dirs() -> list[Path]:
-    """Directories searched for ``<pkg>/msg/*.msg``: AMENT_PREFIX_PATH entries, then sys.prefix."""
+    """Directories searched for ``<pkg>/msg/*.msg``: AMENT_PREFIX_PATH entries, sys.prefix, then
+    the definitions shipped in ``followme_msgs_py/data/share``."""
     dirs = [Path(p) / "share" for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     dirs.append(Path(sys.prefix) / "share")
+    dirs.append(SHIPPED_SHARE)
     return dirs
 
 

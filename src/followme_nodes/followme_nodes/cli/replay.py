@@ -59,4 +59,6 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"replayed {stats.messages} messages on {len(stats.per_topic)} topics "
               f"({stats.clock_messages} /clock) in {stats.wall_s:.1f} s", file=sys.stderr)
+    if stats.skipped:
+        print("not replayed: " + "; ".join(f"{t} ({why})" for t, why in stats.skipped.items()), file=sys.stderr)
     return 0

@@ -21,7 +21,7 @@ import sys
 import time
 from typing import Any, Callable, Optional, Union
 
-from followme_msgs_py import topics
+from followme_msgs_py import tf, topics
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
 
 from ..executors import log_text
@@ -90,8 +90,13 @@ class MavlinkBridge:
         if cfg.origin is None:
             self._subs.append(node.create_subscription(NavSatFix, topics.ORIGIN, self._on_origin, ORIGIN_QOS))
         self._timer = node.create_timer(poll_period_s, self.spin_once)
-        self._frame_id = "map"
-        self._child = f"uav{uid}/base_link"
+        self._frame_id = tf.MAP_FRAME
+        self._child = tf.base_link(uid)
+        # /tf and /tf_static (DDS only where tf2_msgs is installed); tap(topic, log_time_ns, cdr), if
+        # set, gets the same bytes (a launcher's recorder)
+        self._tf_pubs = tf.tf_publishers(node)
+        self._tf_static_sent = False
+        self.tap: Optional[Callable[[str, int, bytes], None]] = None
 
     # ------------------------------------------------------------------ plumbing
     def _run(self, fn: Callable, *args: Any) -> None:
@@ -138,6 +143,18 @@ class MavlinkBridge:
         m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = v
         m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z = w
         self.pub_odom.publish(m)
+        self._publish_tf(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, p, q)
+
+    def _publish_tf(self, stamp_ns: int, pos: tuple, quat: tuple) -> None:
+        out = [(topics.TF, tf.vehicle_pose_tf(stamp_ns, self.cfg.uav_id, pos, quat))]
+        if not self._tf_static_sent:
+            self._tf_static_sent = True
+            out.insert(0, (topics.TF_STATIC, tf.static_tf([self.cfg.uav_id], stamp_ns)))
+        for topic, data in out:
+            if self._tf_pubs is not None:
+                self._tf_pubs[topic == topics.TF_STATIC].publish(data)
+            if self.tap is not None:
+                self.tap(topic, stamp_ns, data)
 
     def _publish_fix(self, a: Fix) -> None:
         from sensor_msgs.msg import NavSatStatus
