@@ -109,7 +109,7 @@ def test_batch_flight_records_tf_of_every_odometry(tmp_path):
 def test_mavlink_bridge_puts_each_odometry_pose_on_tf():
     """The bridge's /tf bytes (through its tap, as a launcher's recorder gets them) carry the pose of
     the Odometry it publishes, and its /tf_static comes once, first."""
-    from followme_nodes.env import ensure_localhost_discovery
+    from followme_msgs_py.env import ensure_localhost_discovery
 
     ensure_localhost_discovery()
     import time
@@ -160,7 +160,8 @@ def test_mavlink_bridge_puts_each_odometry_pose_on_tf():
             tr = by_stamp[o.header.stamp.sec * 10**9 + o.header.stamp.nanosec]
             assert (tr.header.frame_id, tr.child_frame_id) == (o.header.frame_id, o.child_frame_id)
             p, q = o.pose.pose.position, o.pose.pose.orientation
-            assert (tr.transform.translation.x, tr.transform.translation.y, tr.transform.translation.z) == (p.x, p.y, p.z)
+            t = tr.transform.translation
+            assert (t.x, t.y, t.z) == (p.x, p.y, p.z)
             assert (tr.transform.rotation.z, tr.transform.rotation.w) == (q.z, q.w)
     finally:
         ex.shutdown()

@@ -13,12 +13,13 @@ definition and type hash ship in ``data/share/tf2_msgs`` (for bag schemas) and
 from __future__ import annotations
 
 import struct
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from . import topics
-from .bag.cdr import ENCAPSULATION, _pad, _string, _stamped_rows, heading_to_quaternion
+from .bag.cdr import ENCAPSULATION, _pad, _stamped_rows, _string, heading_to_quaternion
 
 MAP_FRAME = "map"
 TF_TYPE = topics.TYPES[topics.TF]

@@ -21,14 +21,14 @@ COORD_DIGITS = 8  # 1e-8 deg is about 1 mm
 
 def sample_times(tracks: ExportTracks) -> list[dt.datetime]:
     """UTC datetimes of the samples."""
-    t0 = dt.datetime.fromtimestamp(0, dt.timezone.utc) + dt.timedelta(microseconds=tracks.t0_ns // 1000)
+    t0 = dt.datetime.fromtimestamp(0, dt.UTC) + dt.timedelta(microseconds=tracks.t0_ns // 1000)
     return [t0 + dt.timedelta(seconds=float(s)) for s in tracks.t]
 
 
 def write_kml(tracks: ExportTracks, path: Path) -> None:
     """One Folder per UAV, each with a timed ``gx:Track`` (Google Earth's time slider) and a
     ``LineString`` of the whole path (for readers without the gx extension)."""
-    from fastkml import Document, Folder, KML, Placemark
+    from fastkml import KML, Document, Folder, Placemark
     from fastkml.enums import AltitudeMode
     from fastkml.geometry import LineString
     from fastkml.gx import Track, TrackItem

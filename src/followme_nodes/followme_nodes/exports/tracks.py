@@ -44,7 +44,7 @@ class ExportTracks:
         """``master`` for index 0, ``slave`` for the others."""
         return ["master"] + ["slave"] * (len(self.ids) - 1)
 
-    def resampled(self, rate_hz: float | None) -> "ExportTracks":
+    def resampled(self, rate_hz: float | None) -> ExportTracks:
         """Every sample at most ``1/rate_hz`` s after the last one kept (None: all of them)."""
         if rate_hz is None or len(self.t) == 0:
             return self

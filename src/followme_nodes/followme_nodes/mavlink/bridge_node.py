@@ -98,7 +98,7 @@ class MavlinkBridge:
         # set, gets the same bytes (a launcher's recorder)
         self._tf_pubs = tf.tf_publishers(node)
         self._tf_static_sent = False
-        self.tap: Optional[Callable[[str, int, bytes], None]] = None
+        self.tap: Callable[[str, int, bytes], None] | None = None
 
     # ------------------------------------------------------------------ plumbing
     def _run(self, fn: Callable, *args: Any) -> None:
