@@ -23,6 +23,7 @@ COMMANDS = {
     "bag": "bag",
     "sweep": "sweep",
     "export": "export",
+    "view": "view",
 }
 
 

@@ -9,6 +9,7 @@ import sys
 from followme_sim.mission import FIRMWARES, PILOTS, Mission, MissionError
 
 from . import UserError
+from .view import add_live_arguments, check_live, live_flight
 
 
 def add_mission_arguments(p: argparse.ArgumentParser) -> None:
@@ -80,6 +81,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                         "0 = everything on one domain (default: 50 above 200 UAVs, else 0)")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g.add_argument("--live", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                   help="serve the flight live to Foxglove on ws://127.0.0.1:PORT (default 8765; ROS engine; "
+                        "real time unless --rtf)")
+    add_live_arguments(g)
 
 
 def load_mission_from_bag(path: str) -> Mission:
@@ -97,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"the bag's folder {bag.parent} does not exist")
     if args.vehicle_blocks is not None and args.vehicle_blocks < 0:
         raise UserError(f"--vehicle-blocks must be 0 or more followers, got {args.vehicle_blocks}")
+    check_live(args)
     if args.engine == "batch":
         from followme_sim.batch import run_batch
 
@@ -104,9 +110,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         from ..launch import run_ros
 
-        result = run_ros(mission, bag, processes=args.processes, rtf=args.rtf, progress=not args.no_progress,
-                         params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
-                         block_size=args.vehicle_blocks)
+        with live_flight(args, mission.uavs) as (probe, rtf):
+            result = run_ros(mission, bag, processes=args.processes, rtf=rtf, progress=not args.no_progress,
+                             params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
+                             block_size=args.vehicle_blocks, probe=probe)
     print(json.dumps(result.summary(), indent=2) if args.json else result.table(), file=sys.stdout)
     print(f"bag: {bag.resolve()}")
     return 0 if result.ok else 1
