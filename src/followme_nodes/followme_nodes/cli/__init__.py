@@ -23,6 +23,8 @@ COMMANDS = {
     "bag": "bag",
     "sweep": "sweep",
     "keys": "keys",
+    "export": "export",
+    "view": "view",
 }
 
 

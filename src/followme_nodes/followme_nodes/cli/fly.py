@@ -9,6 +9,7 @@ import sys
 from followme_sim.mission import FIRMWARES, PILOTS, Mission, MissionError
 
 from . import UserError
+from .view import add_live_arguments, check_live, live_flight
 
 
 def add_mission_arguments(p: argparse.ArgumentParser) -> None:
@@ -88,6 +89,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="no authentication: frames neither signed nor verified (the paper's protocol)")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g.add_argument("--live", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                   help="serve the flight live to Foxglove on ws://127.0.0.1:PORT (default 8765; ROS engine; "
+                        "real time unless --rtf)")
+    add_live_arguments(g)
 
 
 def load_mission_from_bag(path: str) -> Mission:
@@ -152,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
         from followme_msgs_py.auth import load_key
 
         key = load_key(args.key)  # KeyFileError: one line, exit 2
+    check_live(args)
     if args.engine == "batch":
         from followme_sim.batch import run_batch
 
@@ -159,9 +165,11 @@ def run(args: argparse.Namespace) -> int:
     else:
         from ..launch import run_ros
 
-        result = run_ros(mission, bag, processes=args.processes, rtf=args.rtf, progress=not args.no_progress,
-                         params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
-                         block_size=args.vehicle_blocks, key_file=args.key, insecure=args.insecure)
+        with live_flight(args, mission.uavs) as (probe, rtf):
+            result = run_ros(mission, bag, processes=args.processes, rtf=rtf, progress=not args.no_progress,
+                             params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
+                             block_size=args.vehicle_blocks, probe=probe, key_file=args.key,
+                             insecure=args.insecure)
     print(json.dumps(result.summary(), indent=2) if args.json else result.table(), file=sys.stdout)
     print(f"bag: {bag.resolve()}")
     return 0 if result.ok else 1
