@@ -202,4 +202,4 @@ def test_trace_import_default_destination():
 
     parser, _ = build_parser()
     args = parser.parse_args(["trace", "import", "x.txt"])
-    assert args.dst == os.path.join("bags", "pilot_trace.mcap")
+    assert args.dst is None  # SRC's name with .mcap in the current folder, never the shipped trace

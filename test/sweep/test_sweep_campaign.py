@@ -107,7 +107,8 @@ def test_bad_yaml_exit_2(tmp_path, capsys):
 @pytest.mark.slow
 def test_campaign_runs_then_resume_skips(tmp_path):
     out = tmp_path / "camp"
-    runs = expand(Grid(axes={"formation": ["matrix", "linear"], "uavs": [3]}, fixed={"duration": 20, "dt": 0.05}))
+    # 40 s: the set-up and the master's take-off take about 23 s of it
+    runs = expand(Grid(axes={"formation": ["matrix", "linear"], "uavs": [3]}, fixed={"duration": 40, "dt": 0.05}))
     c = Campaign(runs, out, jobs=2, program=FOLLOWME, progress=False)
     rep = c.run()
     assert (rep.done, rep.failed, rep.skipped) == (2, 0, 0)

@@ -405,7 +405,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=round(pilot_len + 60.0), unit="sim s", desc=f"ROS flight ({n} UAVs)", leave=False)
+            total = pilot_len if mission.duration_s is not None else pilot_len + 60.0  # (+ set-up)
+            bar = tqdm(total=round(total), unit="sim s", desc=f"ROS flight ({n} UAVs)", leave=False)
         from rclpy.clock import Clock, ClockType
         from rclpy.task import Future
 
@@ -453,6 +454,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             executor.spin_until_future_complete(drained, timeout_sec=drain_s + 10.0)
         monitor.poll()
         sim_time = sim.world.time
+        land_command = sim.pilot_ended_at
         collisions = list(sim.collisions)
         final_states, counters = monitor_outcome(monitor)
     finally:
@@ -472,7 +474,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         notes.append(f"no σ/ε: {exc}")
     return FlightResult(mission=mission, bag=bag, engine="ros" + ("-processes" if processes else ""),
                         sim_time_s=sim_time, wall_time_s=wall, final_states=final_states, counters=counters,
-                        collisions=collisions, errors=errors, follow_window_s=window, notes=notes)
+                        collisions=collisions, errors=errors, follow_window_s=window, notes=notes,
+                        land_command_s=land_command)
 
 
 def errors_from_bag(bag: str | os.PathLike):

@@ -77,10 +77,12 @@ class MasterRemote:
     """
 
     def __init__(self, bridge: Any, pilot: Any, duration_s: float, now: Callable[[], float],
-                 log: Callable[[str, str], None]) -> None:
+                 log: Callable[[str, str], None], ends_at: Optional[Callable[[float], float]] = None) -> None:
         from .mavlink.ardupilot import COPTER_MODES
 
         self.bridge, self.pilot, self.duration_s, self.now, self.log = bridge, pilot, float(duration_s), now, log
+        # when the pilot lands, from the replay's start (default: after duration_s of sticks)
+        self.ends_at = ends_at or (lambda start: start + self.duration_s)
         self.loiter, self.land = COPTER_MODES["LOITER"], COPTER_MODES["LAND"]
         self.phase = "waiting"
         self.started_at: Optional[float] = None   # the pilot's t = 0 (the master armed in LOITER)
@@ -153,8 +155,8 @@ class MasterRemote:
             if core.armed and core.mode == self.loiter:
                 self.phase = "flying"
                 self.started_at = t
-                self.log("info", f"pilot: master armed in LOITER at {t:.1f} s: replaying {self.duration_s:g} s "
-                                 "of sticks")
+                self.log("info", f"pilot: master armed in LOITER at {t:.1f} s: replaying the sticks until "
+                                 f"{self.ends_at(t):.1f} s")
             elif core.mode != self.loiter:
                 self.phase = "loiter"
             elif t >= self._next_cmd:
@@ -163,7 +165,7 @@ class MasterRemote:
         if self.phase == "flying":
             assert self.started_at is not None
             tp = t - self.started_at
-            if tp >= self.duration_s:
+            if t >= self.ends_at(self.started_at):
                 self.phase = "landing"
                 self.ended_at = t
                 self._release()
@@ -317,7 +319,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
             from .executors import log_text
 
             lg = bnode.get_logger()
-            remote = MasterRemote(bridges[0], pilot, duration, sim_clock, lambda level, text: log_text(lg, level, text))
+            remote = MasterRemote(bridges[0], pilot, duration, sim_clock, lambda level, text: log_text(lg, level, text),
+                                  ends_at=lambda start: mission.pilot_end_s(start, pilot.duration_s))
             bnode.create_timer(0.05, remote.tick)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
                     "use_sim_time": True}
@@ -419,6 +422,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         while time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.05)
         sim_time = now_sim()
+        land_command = pilot_ended()
         collisions = list(sim.collisions) if sim is not None else []
         final_states, counters = monitor_outcome(monitor)
         vehicle_status = {k: dict(b.last_status or {}) for k, b in enumerate(bridges)}
@@ -448,7 +452,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         notes.append(f"no σ/ε: {exc}")
     result = FlightResult(mission=mission, bag=bag, engine="ros-mavlink" + ("-processes" if processes else ""),
                           sim_time_s=sim_time, wall_time_s=wall, final_states=final_states, counters=counters,
-                          collisions=collisions, errors=errors, follow_window_s=window, notes=notes)
+                          collisions=collisions, errors=errors, follow_window_s=window, notes=notes,
+                          land_command_s=land_command)
     result.vehicle_status = vehicle_status  # type: ignore[attr-defined]  # last vehicle_status per UAV
     result.bridge_stats = bridge_stats      # type: ignore[attr-defined]
     return result

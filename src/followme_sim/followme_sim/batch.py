@@ -59,6 +59,7 @@ class BatchEngine:
     def __init__(self, mission: Mission, bag: str | pathlib.Path | None) -> None:
         self.mission = m = mission
         self.world = World(m)
+        self.land_command_s: float | None = None
         offsets = custom_offsets(m)
         self.master = MasterMachine(MasterConfig(
             uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
@@ -171,7 +172,8 @@ class BatchEngine:
         for i, machine in enumerate(self.machines):
             self._do(i, machine.handle(self._vehicle_state(i, 0.0)), 0.0)
             self._do(i, machine.handle(VehicleReady(0.0)), 0.0)
-        pilot_len = m.duration_s if m.duration_s is not None else w.pilot.duration_s
+        trace_len = w.pilot.duration_s
+        pilot_len = m.duration_s if m.duration_s is not None else trace_len  # progress bar's total
         hard_stop = pilot_len + 600.0
         next_watch = 0.0
         next_telemetry = 0.0
@@ -193,7 +195,7 @@ class BatchEngine:
                 if self._watch:
                     t_next = min(t_next, next_watch)
                 if w.pilot.start_time is not None and not land_sent:
-                    t_next = min(t_next, w.pilot.start_time + pilot_len)
+                    t_next = min(t_next, m.pilot_end_s(w.pilot.start_time, trace_len))
                 w.advance_to(t_next, rec)
                 now = w.time
                 if m.stop_on_collision and w.collisions.events:
@@ -210,19 +212,21 @@ class BatchEngine:
                 for k in np.flatnonzero(self.deadline <= now + 1e-9).tolist():
                     self._do(k, self.machines[k].handle(Tick(now)), now)
                 started = w.pilot.start_time
+                if bar is not None and not land_sent:
+                    shown = now if m.duration_s is not None else (now - started if started is not None else 0.0)
+                    bar.update(max(0.0, min(shown, pilot_len) - bar.n))  # tqdm throttles redraws
                 if started is not None and not land_sent:
-                    flown = now - started
-                    if bar is not None:
-                        bar.update(max(0.0, min(flown, pilot_len) - bar.n))  # tqdm throttles redraws
-                    if flown >= pilot_len:
+                    end = m.pilot_end_s(started, trace_len)
+                    if now + 1e-9 >= end:
                         land_sent = True
+                        self.land_command_s = now
                         self._do(0, self.master.handle(OperatorLand(now)), now)
                         if not bool(w.model.landed[0]):
                             w.land(0)  # the pilot lands the master at the end of the flight
                 if land_sent and self.master.state.value == "finished" and all(
                         s.state.value in ("landed", "fault") or s.master_id is None for s in self.slaves):
                     break  # slaves that never joined (out of range at discovery) stay on the ground
-                if now > hard_stop or (land_sent and now - started - pilot_len > LANDING_GRACE_S):
+                if now > hard_stop or (land_sent and now - m.pilot_end_s(started, trace_len) > LANDING_GRACE_S):
                     self.logs.append(f"{now:8.2f} timed out before every slave landed")
                     break
         finally:
@@ -257,7 +261,8 @@ class BatchEngine:
                               final_states={i: mch.state.value for i, mch in enumerate(self.machines)},
                               counters={i: dict(s.counters) for i, s in enumerate(self.slaves, start=1)},
                               collisions=list(w.collisions.events), errors=errors, follow_window_s=window,
-                              notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line])
+                              notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line],
+                              land_command_s=self.land_command_s)
         if self.recorder:
             import json
 

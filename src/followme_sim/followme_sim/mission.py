@@ -48,7 +48,11 @@ class Mission:
     position targets, such as the 3.5 profile).
     ``loss`` is a followme_core channel model.  ``pilot`` chooses how the master is flown:
     ``sticks`` (replay the trace's RC into LOITER), ``telemetry`` (follow the recorded GPS track
-    exactly) or a scripted pilot.  ``duration_s`` limits the flight (None: the whole trace).
+    exactly) or a scripted pilot.  ``duration_s`` is the flight's length on the sim clock from the
+    mission start (t = 0, every vehicle on the ground) to the pilot's landing command: the set-up
+    (discovery, the slaves' take-off and move to their slots) and the master's take-off count in
+    it; the landing that follows does not (None: the pilot flies the whole trace), see
+    :meth:`pilot_end_s`.
     ``altitude_m`` is the slaves' take-off altitude; Follow me starts when the master climbs
     through ``follow_altitude_m``.  ``ground_spacing_m`` is the distance between vehicles on the
     ground at start.
@@ -161,6 +165,18 @@ class Mission:
             return cls(**known, extra=extra)
         except TypeError as exc:
             raise MissionError(f"malformed mission record: {exc}") from None
+
+    def pilot_end_s(self, pilot_start_s: float, trace_length_s: float) -> float:
+        """Sim time (s from the mission start) at which the pilot lands the master.
+
+        ``pilot_start_s``: when the pilot took control (the master began its take-off);
+        ``trace_length_s``: the pilot trace's length.  With ``duration_s`` the landing command comes
+        at ``duration_s`` whatever the set-up took (at once if the set-up took longer); without it,
+        when the trace ends.
+        """
+        if self.duration_s is None:
+            return pilot_start_s + trace_length_s
+        return max(float(self.duration_s), pilot_start_s)
 
     def with_(self, **changes: Any) -> "Mission":
         """A copy with ``changes``.  A record rate that was the default for the old ``uavs``

@@ -19,9 +19,9 @@ Per vehicle ``/uav{i}`` (i = 0 master, 1..N−1 slaves):
   comes out on the receivers' ``protocol_rx`` when due (checked after
   every step).  Malformed frames are carried like any other: receivers count and drop them.
 
-Pilot: the master's pilot starts when ``/uav0/fm_state`` reaches ``taking_off``.  After
-``mission.duration_s`` of pilot time (default: the whole trace) the sim switches the master's vehicle to
-LAND — the pilot lands — and its ``vehicle_status`` mode LAND is what tells the master node to send
+Pilot: the master's pilot starts when ``/uav0/fm_state`` reaches ``taking_off``.  At sim time
+``mission.duration_s`` (counted from the mission start; default: when the whole trace has been flown,
+:meth:`Mission.pilot_end_s`) the sim switches the master's vehicle to LAND — the pilot lands — and its ``vehicle_status`` mode LAND is what tells the master node to send
 Land (``land_on_vehicle_land``).  Also latched ``/followme/origin`` (NavSatFix of the mission origin).
 
 Start-up: ticks begin once ``/clock`` has ``wait_subscribers`` subscribers and every
@@ -237,8 +237,7 @@ class SimNode(Node):
                 if tap is not None:
                     tap(self._rx_topics[rx], int(round(w.time * 1e9)), data)
             if self.pilot_started_at is not None and self.pilot_ended_at is None:
-                flown = w.time - self.pilot_started_at
-                if flown >= self.pilot_length_s:
+                if w.time + 1e-9 >= m.pilot_end_s(self.pilot_started_at, self.world.pilot.duration_s):
                     self.pilot_ended_at = w.time
                     w.land(0)  # the pilot lands the master: its LAND mode tells the master node
                     self.get_logger().info(f"pilot trace ended at {w.time:.1f} s: master lands")

@@ -106,7 +106,7 @@ class BagReader:
         self._f.seek(max(0, size - 8))
         if size < 8 + _FOOTER_SIZE + 8 or self._f.read(8) != R.MAGIC:
             raise BagError(f"{self.path} is truncated (no footer: the writer did not close it); "
-                           "run followme_msgs_py.bag.recover() on it")
+                           f"repair it with: followme bag recover {self.path} {_fixed_name(self.path)}")
         self._f.seek(size - 8 - _FOOTER_SIZE)
         foot = self._f.read(_FOOTER_SIZE)
         if foot[0] != R.OP_FOOTER:
@@ -118,7 +118,8 @@ class BagReader:
         except Exception as exc:  # mcap raises several unrelated types on corrupt input
             raise BagError(f"{self.path} is not a readable mcap file: {exc}") from None
         if self._summary is None:
-            raise BagError(f"{self.path} has no summary section; run recover() on it")
+            raise BagError(f"{self.path} has no summary section; repair it with: "
+                           f"followme bag recover {self.path} {_fixed_name(self.path)}")
         stats = self._summary.statistics
         counts = stats.channel_message_counts if stats else {}
         self.topics: dict[str, TopicInfo] = {}
@@ -322,3 +323,10 @@ class BagReader:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _fixed_name(path: str | os.PathLike) -> str:
+    """Where ``followme bag recover`` suggests writing the repaired copy of ``path``."""
+    p = os.fspath(path)
+    stem, ext = os.path.splitext(p)
+    return f"{stem}.recovered{ext or '.mcap'}"

@@ -56,6 +56,23 @@ def _time_plot(plt, t: np.ndarray, y: np.ndarray, ids: list[int], title: str, yl
     plt.close(fig)
 
 
+def box_axis_top(samples: list[np.ndarray], whis: float = 1.5, margin: float = 0.15) -> tuple[float, int, float]:
+    """Top of a box plot's value axis that shows every box and whisker (Tukey's ``whis`` × IQR, as
+    matplotlib draws them) rather than being squashed by a few far outliers; the number of samples
+    above it and the highest sample.  Metres in, metres out."""
+    whisker_top, highest = 0.0, 0.0
+    for x in samples:
+        if x.size == 0:
+            continue
+        q1, q3 = np.percentile(x, [25.0, 75.0])
+        inside = x[x <= q3 + whis * (q3 - q1)]
+        whisker_top = max(whisker_top, float(inside.max()) if inside.size else float(q3))
+        highest = max(highest, float(x.max()))
+    top = whisker_top * (1.0 + margin) if whisker_top > 0 else max(highest, 1e-3)
+    above = int(sum(np.count_nonzero(x > top) for x in samples))
+    return (top, above, highest) if above else (max(top, highest * (1.0 + margin)), 0, highest)
+
+
 def write_plots(a: Analysis, out_dir: str | os.PathLike[str]) -> list[Path]:
     """Write the figures of ``a`` into ``out_dir`` (created if needed); return their paths."""
     plt = _plt()
@@ -88,14 +105,19 @@ def write_plots(a: Analysis, out_dir: str | os.PathLike[str]) -> list[Path]:
     _time_plot(plt, t, fe.epsilon, slaves, "Global error \u03b5 per slave", "\u03b5 (m)", out / FIGURES[2])
     paths += [out / FIGURES[1], out / FIGURES[2]]
 
-    # box plot of sigma per slave
+    # box plot of sigma per slave, the axis scaled to the whiskers (outliers above it are counted)
     fig, ax = plt.subplots(figsize=(max(6, 0.35 * len(slaves) + 2), 4.5))
-    ax.boxplot([fe.sigma[:, k][np.isfinite(fe.sigma[:, k])] for k in range(len(slaves))], showfliers=True,
-               flierprops={"markersize": 2})
+    samples = [fe.sigma[:, k][np.isfinite(fe.sigma[:, k])] for k in range(len(slaves))]
+    ax.boxplot(samples, showfliers=True, flierprops={"markersize": 2})
+    top, above, highest = box_axis_top(samples)
+    title = "Formation error \u03c3 per slave"
+    if above:
+        ax.set_ylim(bottom=0.0, top=top)
+        title += f" ({above} outlier samples above the axis, up to {highest:.1f} m)"
     ax.set_xticks(range(1, len(slaves) + 1), [str(u) for u in slaves], fontsize=7 if len(slaves) > 20 else 9)
     ax.set_xlabel("UAV id")
     ax.set_ylabel("\u03c3 (m)")
-    ax.set_title("Formation error \u03c3 per slave")
+    ax.set_title(title, fontsize=10)
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     paths.append(out / FIGURES[3])

@@ -26,6 +26,20 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--brief", action="store_true", help="no per-UAV rows in the text report")
 
 
+def _refuse_pilot_trace(bag: str) -> None:
+    """A pilot trace (the master's sticks and GPS) holds no swarm to analyse: say what to do with it."""
+    from followme_msgs_py.bag import BagError, BagReader
+
+    try:
+        with BagReader(bag) as r:
+            kind = r.mission.get("kind") if r.has_mission else None
+    except (BagError, OSError):
+        return  # analyze_bag reports an unreadable bag itself
+    if kind == "pilot_trace":
+        raise UserError(f"{bag} is a pilot trace (the master's RC sticks and GPS), not a recorded swarm flight: "
+                        f"fly it with `followme fly --trace {bag} --bag flight.mcap`, then analyse flight.mcap")
+
+
 def run(args: argparse.Namespace) -> int:
     from ..analysis import AnalysisError, analyze_bag
     from ..analysis.report import compare_table, table
@@ -39,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--max-lag must be between 0 and 120 s, got {args.max_lag}")
     results = []
     for bag in bags:
+        _refuse_pilot_trace(bag)
         try:
             results.append(analyze_bag(bag, dt=args.dt, max_lag_s=args.max_lag))
         except AnalysisError as exc:

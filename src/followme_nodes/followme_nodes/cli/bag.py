@@ -59,7 +59,10 @@ def _info(path: str, as_json: bool) -> int:
     print(f"messages:  {doc['messages']} on {len(topics)} topics")
     print(f"duration:  {dur:.3f} s from {start.isoformat()} ({doc['start_ns']} ns)")
     print(f"metadata:  {', '.join(names) or '-'}")
-    if mission is not None:
+    if mission is not None and mission.get("kind") == "pilot_trace":
+        print(f"mission:   none: a pilot trace from {mission.get('input_file', '?')} ({mission.get('source', '?')}), "
+              f"input of `followme fly --trace {path}`")
+    elif mission is not None:
         m = mission.get("mission", {}) if isinstance(mission.get("mission"), dict) else {}
         keys = ("uavs", "formation", "distance_m", "period_s", "controller", "loss", "seed")
         desc = ", ".join(f"{k}={m[k]}" for k in keys if k in m)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import time
 
@@ -59,6 +60,35 @@ def _fmt(v) -> str:
     return str(v)
 
 
+class _Waiting:
+    """Says on stderr what echo is waiting for: the topic's publishers appearing, then frames."""
+
+    NAG_AFTER_S = 5.0
+
+    def __init__(self, node, topic: str) -> None:
+        self.node, self.topic = node, topic
+        self.publishers = 0
+        self.nagged = False
+        domain = os.environ.get("ROS_DOMAIN_ID", "0")
+        self._say(f"listening on {topic} (ROS_DOMAIN_ID {domain}): waiting for a publisher... (Ctrl-C to stop)")
+
+    def _say(self, text: str) -> None:
+        print(f"followme echo: {text}", file=sys.stderr, flush=True)
+
+    def update(self, elapsed_s: float, frames: int) -> None:
+        n = self.node.count_publishers(self.topic)
+        if n != self.publishers:
+            if n and not frames:
+                self._say(f"{n} publisher(s) on {self.topic}: waiting for frames")
+            elif not n:
+                self._say(f"no publisher on {self.topic} any more: waiting")
+            self.publishers = n
+        if not self.nagged and not n and elapsed_s >= self.NAG_AFTER_S:
+            self.nagged = True
+            self._say(f"still no publisher on {self.topic} after {self.NAG_AFTER_S:g} s: is a flight running "
+                      "on this ROS_DOMAIN_ID? (`followme fly` in another terminal)")
+
+
 def run(args: argparse.Namespace) -> int:
     if not args.topic.startswith("/"):
         raise UserError(f"topic must be absolute, got {args.topic!r}")
@@ -95,8 +125,10 @@ def run(args: argparse.Namespace) -> int:
         ex = make_executor(ctx)
         ex.add_node(node)
         t0 = time.monotonic()
+        waiting = _Waiting(node, args.topic)
         while ctx.ok():
             ex.spin_once(timeout_sec=0.1)
+            waiting.update(time.monotonic() - t0, seen["n"])
             if args.count and seen["n"] >= args.count:
                 break
             if args.timeout and time.monotonic() - t0 >= args.timeout:

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import sys
 
@@ -26,7 +27,9 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--loss", default=d.loss, help="radio model: unrestricted, fixed_range or wifi_5ghz")
     g.add_argument("--extra-latency", type=float, default=d.extra_latency_s, help="extra radio latency, s")
     g.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
-    g.add_argument("--duration", type=float, default=None, help="flight duration, s (default: the whole trace)")
+    g.add_argument("--duration", type=float, default=None,
+                   help="flight length, s of sim time from the start on the ground to the pilot's landing command "
+                        "(set-up and take-off included; the landing comes after; default: the whole trace)")
     g.add_argument("--trace", default=None, help="pilot trace: FollowMeRealFlight.txt, .mcap, .tlog or .bin "
                                                  "(default: the shipped bags/pilot_trace.mcap)")
     g.add_argument("--pilot", default=d.pilot, choices=PILOTS, help="how the master is flown (default %(default)s)")
@@ -102,10 +105,20 @@ def run(args: argparse.Namespace) -> int:
         result = run_batch(mission, bag, progress=not args.no_progress)
     else:
         from ..launch import run_ros
+        from .node_logs import problems, this_process_log, to_files
 
-        result = run_ros(mission, bag, processes=args.processes, rtf=args.rtf, progress=not args.no_progress,
-                         params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
-                         block_size=args.vehicle_blocks)
-    print(json.dumps(result.summary(), indent=2) if args.json else result.table(), file=sys.stdout)
-    print(f"bag: {bag.resolve()}")
+        logs = pathlib.Path(os.environ.get("ROS_LOG_DIR") or pathlib.Path.home() / ".ros" / "log")
+        with to_files(logs):  # node log lines to a file: the console keeps the progress bar and the result
+            result = run_ros(mission, bag, processes=args.processes, rtf=args.rtf, progress=not args.no_progress,
+                             params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
+                             block_size=args.vehicle_blocks)
+        log = this_process_log(logs)
+        if log is not None:
+            bad = problems(log)
+            print(f"node logs: {log}" + (f" ({bad} warnings or errors)" if bad else ""), file=sys.stderr)
+    if args.json:  # stdout holds the JSON document only
+        print(json.dumps(result.summary(), indent=2))
+    else:
+        print(result.table())
+        print(f"bag: {bag.resolve()}")
     return 0 if result.ok else 1

@@ -15,8 +15,10 @@ address explicitly to leave loopback):
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import re
+import sys
 from dataclasses import dataclass
 from typing import Any, Optional
 
@@ -103,7 +105,11 @@ class MavlinkLink:
             kw["baud"] = self.spec.baud
         if self.spec.kind == "tcp":
             kw["retries"] = connect_retries
-        self.conn = mavutil.mavlink_connection(self.spec.url, **kw)
+        try:  # pymavlink prints its TCP retries: to stderr, so that stdout stays the command's output
+            with contextlib.redirect_stdout(sys.stderr):
+                self.conn = mavutil.mavlink_connection(self.spec.url, **kw)
+        except OSError as exc:
+            raise OSError(f"cannot connect to {url}: {exc.strerror or exc}") from None
         if self.spec.kind == "serial":
             self.conn.port.timeout = 0
         self.errors = 0

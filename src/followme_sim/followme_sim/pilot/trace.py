@@ -53,12 +53,17 @@ def _airborne(t: np.ndarray, rel: np.ndarray) -> tuple[float, float]:
     return float(t[up[0]]), float(t[up[-1]])
 
 
+def shipped_trace_paths() -> tuple[Path, Path]:
+    """Where the project ships its pilot trace: the package data, then the repository's ``bags/``."""
+    here = Path(__file__).resolve()
+    return here.parent.parent / "data" / "pilot_trace.mcap", here.parents[4] / "bags" / "pilot_trace.mcap"
+
+
 def default_trace_path() -> Path:
     """The packaged pilot trace: followme_sim/data/pilot_trace.mcap, else <repo>/bags/pilot_trace.mcap."""
-    pkg = Path(__file__).resolve().parent.parent / "data" / "pilot_trace.mcap"
+    pkg, repo = shipped_trace_paths()
     if pkg.is_file():
         return pkg
-    repo = Path(__file__).resolve().parents[4] / "bags" / "pilot_trace.mcap"
     if repo.is_file():
         return repo
     raise TraceError(f"no packaged pilot trace at {pkg} or {repo}")
