@@ -152,7 +152,7 @@ class Mission:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Mission":
+    def from_dict(cls, data: dict[str, Any]) -> Mission:
         """Rebuild from a bag's mission record; unknown keys are kept in ``extra``."""
         names = {f.name for f in fields(cls)}
         known = {k: v for k, v in data.items() if k in names}
@@ -178,7 +178,7 @@ class Mission:
             return pilot_start_s + trace_length_s
         return max(float(self.duration_s), pilot_start_s)
 
-    def with_(self, **changes: Any) -> "Mission":
+    def with_(self, **changes: Any) -> Mission:
         """A copy with ``changes``.  A record rate that was the default for the old ``uavs``
         follows a new ``uavs`` (it is the default again), unless ``record_rate_hz`` is given."""
         if "uavs" in changes and "record_rate_hz" not in changes and \
