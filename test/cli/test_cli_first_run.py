@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import socket
 import subprocess
@@ -53,10 +52,10 @@ def test_fly_text_names_the_bag_once(tmp_path, capsys):
 def test_duration_is_the_flight_up_to_the_landing_command(tmp_path, duration):
     """``--duration D``: the Land command leaves the master at sim time D (set-up and take-off
     counted); the landing comes after and is reported apart."""
+    from followme_core.messages import Land
     from followme_msgs_py.bag import BagReader
+    from followme_msgs_py.carrier import carrier_payload
     from followme_msgs_py.codec import decode
-    from followme_msgs_py.messages import Land
-    from followme_nodes.executors import carrier_payload
     from followme_sim.batch import run_batch
     from followme_sim.mission import Mission
 

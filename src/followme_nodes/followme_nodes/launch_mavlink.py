@@ -77,7 +77,7 @@ class MasterRemote:
     """
 
     def __init__(self, bridge: Any, pilot: Any, duration_s: float, now: Callable[[], float],
-                 log: Callable[[str, str], None], ends_at: Optional[Callable[[float], float]] = None) -> None:
+                 log: Callable[[str, str], None], ends_at: Callable[[float], float] | None = None) -> None:
         from .mavlink.ardupilot import COPTER_MODES
 
         self.bridge, self.pilot, self.duration_s, self.now, self.log = bridge, pilot, float(duration_s), now, log

@@ -21,8 +21,9 @@ Per vehicle ``/uav{i}`` (i = 0 master, 1..N−1 slaves):
 
 Pilot: the master's pilot starts when ``/uav0/fm_state`` reaches ``taking_off``.  At sim time
 ``mission.duration_s`` (counted from the mission start; default: when the whole trace has been flown,
-:meth:`Mission.pilot_end_s`) the sim switches the master's vehicle to LAND — the pilot lands — and its ``vehicle_status`` mode LAND is what tells the master node to send
-Land (``land_on_vehicle_land``).  Also latched ``/followme/origin`` (NavSatFix of the mission origin).
+:meth:`Mission.pilot_end_s`) the sim switches the master's vehicle to LAND — the pilot lands — and its
+``vehicle_status`` mode LAND is what tells the master node to send Land (``land_on_vehicle_land``).
+Also latched ``/followme/origin`` (NavSatFix of the mission origin).
 
 Start-up: ticks begin once ``/clock`` has ``wait_subscribers`` subscribers and every
 ``/uav{i}/protocol_tx`` has a publisher (or after ``wait_timeout`` wall seconds).
