@@ -83,6 +83,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        if getattr(args, "config", None) and hasattr(modules[args.command], "config_defaults"):
+            # the file's values become the defaults: flags given on the command line still win
+            sub = _innermost(parser, args)
+            sub.set_defaults(**modules[args.command].config_defaults(args.config, sub))
+            args = parser.parse_args(argv)
         return int(modules[args.command].run(args) or 0)
     except BrokenPipeError:  # the reader went away (`followme bag info X | head`): not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

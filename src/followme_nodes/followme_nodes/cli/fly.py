@@ -81,6 +81,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="ROS engine, in-process: put each K followers (their vehicle interfaces and one "
                         "slave_group node) in their own Context on DDS domain ROS_DOMAIN_ID+1+block; "
                         "0 = everything on one domain (default: 50 above 200 UAVs, else 0)")
+    g.add_argument("--config", metavar="MISSION.yaml",
+                   help="the whole mission (formation, UAVs, law, radio, pilot, vehicles) from one YAML file; "
+                        "flags given here win (format: followme fly --print-config)")
+    g.add_argument("--print-config", action="store_true",
+                   help="print the mission file of the current flags (and --config) and exit without flying")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -93,7 +98,20 @@ def load_mission_from_bag(path: str) -> Mission:
     return Mission.from_dict(data.get("mission", data))
 
 
+def config_defaults(path: str, parser: argparse.ArgumentParser) -> dict:
+    """--config: the mission file's values, as defaults of this parser's flags."""
+    from .mission_config import load
+
+    return load(path, parser)
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.print_config:
+        from .mission_config import dump
+
+        mission_from_args(args)  # an impossible mission is refused here too
+        print(dump(args), end="")
+        return 0
     mission = load_mission_from_bag(args.from_bag) if args.from_bag else mission_from_args(args)
     bag = pathlib.Path(args.bag)
     if bag.parent and not bag.parent.exists():
