@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import sys
 
@@ -30,7 +31,9 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--loss", default=d.loss, help="radio model: unrestricted, fixed_range or wifi_5ghz")
     g.add_argument("--extra-latency", type=float, default=d.extra_latency_s, help="extra radio latency, s")
     g.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
-    g.add_argument("--duration", type=float, default=None, help="flight duration, s (default: the whole trace)")
+    g.add_argument("--duration", type=float, default=None,
+                   help="flight length, s of sim time from the start on the ground to the pilot's landing command "
+                        "(set-up and take-off included; the landing comes after; default: the whole trace)")
     g.add_argument("--trace", default=None, help="pilot trace: FollowMeRealFlight.txt, .mcap, .tlog or .bin "
                                                  "(default: the shipped bags/pilot_trace.mcap)")
     g.add_argument("--pilot", default=d.pilot, choices=PILOTS, help="how the master is flown (default %(default)s)")
@@ -87,6 +90,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                                                  "key of this flight)")
     g.add_argument("--insecure", action="store_true",
                    help="no authentication: frames neither signed nor verified (the paper's protocol)")
+    g.add_argument("--config", metavar="MISSION.yaml",
+                   help="the whole mission (formation, UAVs, law, radio, pilot, vehicles) from one YAML file; "
+                        "flags given here win (format: followme fly --print-config)")
+    g.add_argument("--print-config", action="store_true",
+                   help="print the mission file of the current flags (and --config) and exit without flying")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g.add_argument("--live", nargs="?", type=int, const=8765, default=None, metavar="PORT",
@@ -140,7 +148,20 @@ def refuse_flags_that_would_do_nothing(args: argparse.Namespace, mission: Missio
                         "no --vehicles mavlink)")
 
 
+def config_defaults(path: str, parser: argparse.ArgumentParser) -> dict:
+    """--config: the mission file's values, as defaults of this parser's flags."""
+    from .mission_config import load
+
+    return load(path, parser)
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.print_config:
+        from .mission_config import dump
+
+        mission_from_args(args)  # an impossible mission is refused here too
+        print(dump(args), end="")
+        return 0
     mission = load_mission_from_bag(args.from_bag) if args.from_bag else mission_from_args(args)
     bag = pathlib.Path(args.bag)
     if bag.parent and not bag.parent.exists():
@@ -164,12 +185,22 @@ def run(args: argparse.Namespace) -> int:
         result = run_batch(mission, bag, progress=not args.no_progress, key=key, insecure=args.insecure)
     else:
         from ..launch import run_ros
+        from .node_logs import problems, this_process_log, to_files
 
-        with live_flight(args, mission.uavs) as (probe, rtf):
+        logs = pathlib.Path(os.environ.get("ROS_LOG_DIR") or pathlib.Path.home() / ".ros" / "log")
+        with to_files(logs), live_flight(args, mission.uavs) as (probe, rtf):
+            # node log lines go to a file: the console keeps the progress bar and the result
             result = run_ros(mission, bag, processes=args.processes, rtf=rtf, progress=not args.no_progress,
                              params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
                              block_size=args.vehicle_blocks, probe=probe, key_file=args.key,
                              insecure=args.insecure)
-    print(json.dumps(result.summary(), indent=2) if args.json else result.table(), file=sys.stdout)
-    print(f"bag: {bag.resolve()}")
+        log = this_process_log(logs)
+        if log is not None:
+            bad = problems(log)
+            print(f"node logs: {log}" + (f" ({bad} warnings or errors)" if bad else ""), file=sys.stderr)
+    if args.json:  # stdout holds the JSON document only
+        print(json.dumps(result.summary(), indent=2))
+    else:
+        print(result.table())
+        print(f"bag: {bag.resolve()}")
     return 0 if result.ok else 1
