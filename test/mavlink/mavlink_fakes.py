@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from followme_nodes.mavlink.common import BridgeConfig, Log, Send, Status, make_core
+from followme_nodes.mavlink.autopilots import make_core
+from followme_nodes.mavlink.common import BridgeConfig, Log, Send, Status
 
 ORIGIN = (39.725298, -0.733694, 393.62)
 GUIDED, LOITER, STABILIZE, LAND = 4, 5, 0, 9
@@ -38,6 +39,14 @@ class FakeAutopilot:
     def heartbeat(self, now: float, mode: int, armed: bool) -> list:
         return self.feed(mav2.MAVLink_heartbeat_message(mav2.MAV_TYPE_QUADROTOR, self.ap, ARMED if armed else DISARMED,
                                                         mode, 4 if armed else 3, 3), now)
+
+    def ready(self, now: float, lat: float = ORIGIN[0], lon: float = ORIGIN[1], alt: float = ORIGIN[2]) -> list:
+        """The autopilot knows where it is: a 3D fix, an EKF using it, and its home position."""
+        acts = self.feed(mav2.MAVLink_gps_raw_int_message(int(now * 1e6), 3, int(lat * 1e7), int(lon * 1e7),
+                                                          int(alt * 1000), 80, 120, 0, 65535, 10), now)
+        acts += self.feed(mav2.MAVLink_ekf_status_report_message(0x3FF, 0.1, 0.1, 0.1, 0.1, 0.0), now)
+        return acts + self.feed(mav2.MAVLink_home_position_message(
+            int(lat * 1e7), int(lon * 1e7), int(alt * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0), now)
 
     def ack(self, now: float, cmd: int, result: int) -> list:
         return self.feed(mav2.MAVLink_command_ack_message(cmd, result), now)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from followme_nodes.mavlink.common import BridgeConfig, Odom, Rc, Send, make_core
+from followme_nodes.mavlink.autopilots import make_core
+from followme_nodes.mavlink.common import BridgeConfig, Odom, Rc, Send
 from followme_nodes.mavlink.connection import MavlinkLink
 from followme_sim.mavlink_endpoint import MavlinkEndpoints
 from followme_sim.mission import Mission
@@ -67,9 +68,11 @@ def test_arm_takeoff_goto_land_disarm_over_loopback(transport):
         home = world.model.pos[i].copy()
         assert loop.odom.pos_enu == pytest.approx(tuple(home), abs=0.05)
         loop.do(core.takeoff, 10.0)
+        loop.run_until(lambda: core.armed, 40)
+        # a careful ground station: no arming attempt before a 3D fix and an EKF using it
+        assert world.time >= 3.0 and core.stats["arm_rejected"] == 0
+        assert any("waiting for the autopilot's home position" in t for t in loop.texts)
         loop.run_until(lambda: core.phase == "flying", 40)
-        assert core.stats["arm_rejected"] >= 1                  # pre-arm failed during "boot"
-        assert any("PreArm" in t for t in loop.texts)
         assert world.model.mode[i] == Mode.GUIDED and world.model.armed[i]
         loop.run_until(lambda: abs(world.model.pos[i, 2] - 10.0) < 0.2, 15)
         target = home + np.array([30.0, 20.0, 10.0])

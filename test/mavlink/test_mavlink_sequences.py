@@ -22,6 +22,7 @@ OK, FAILED = mav2.MAV_RESULT_ACCEPTED, mav2.MAV_RESULT_FAILED
 def flying(fake: FakeAutopilot, t: float = 0.0) -> float:
     """Bring the fake to: linked, armed in GUIDED, taking off to 10 m.  Returns the time."""
     fake.heartbeat(t, STABILIZE, False)
+    fake.ready(t + 0.05)
     fake.core.takeoff(t + 0.1, 10.0)
     fake.ack(t + 0.2, ARM, OK)
     fake.heartbeat(t + 0.3, GUIDED, True)
@@ -45,20 +46,26 @@ def test_nothing_commanded_before_heartbeat_then_streams_requested():
 def test_arm_retries_while_prearm_fails_resending_guided_then_takes_off_straight_away():
     f = FakeAutopilot(arm_retry_s=2.0)
     f.heartbeat(0.0, STABILIZE, False)
+    f.ready(0.05)
     acts = f.core.takeoff(0.1, 10.0)
     modes = commands(acts, SET_MODE)
     assert [int(m.param2) for m in modes] == [GUIDED] and commands(acts, ARM)[0].param1 == 1
-    acts = f.feed(mav2.MAVLink_statustext_message(mav2.MAV_SEVERITY_CRITICAL, b"PreArm: Gyros inconsistent"), 0.15)
-    assert any("PreArm: Gyros inconsistent" in s for s in logs(acts, "error"))
+    gyros = mav2.MAVLink_statustext_message(mav2.MAV_SEVERITY_CRITICAL, b"PreArm: Gyros inconsistent")
+    acts = f.feed(gyros, 0.15)
+    said = [s for s in logs(acts, "warn") if '"PreArm: Gyros inconsistent"' in s]
+    assert len(said) == 1 and "retrying every 2 s" in said[0] and "60 s" in said[0]
     acts = f.ack(0.2, ARM, FAILED)
-    assert any("arming rejected" in s for s in logs(acts, "warn"))
+    assert any("arming refused (FAILED)" in s for s in logs(acts))
     assert commands(f.tick(1.0), ARM) == []           # not before arm_retry_s
     for attempt, t in enumerate((2.1, 4.1), start=2):
         f.heartbeat(t - 0.05, STABILIZE, False)
         acts = f.tick(t)
         assert len(commands(acts, ARM)) == 1, attempt
         assert [int(m.param2) for m in commands(acts, SET_MODE)] == [GUIDED]   # GUIDED again, every time
-        f.ack(t + 0.1, ARM, FAILED)
+        acts = f.feed(gyros, t + 0.05) + f.ack(t + 0.1, ARM, FAILED)
+        assert logs(acts, "warn") == [] and logs(acts, "info") == [], attempt   # each reason said once
+    acts = f.feed(mav2.MAVLink_statustext_message(mav2.MAV_SEVERITY_CRITICAL, b"PreArm: Compass not healthy"), 4.3)
+    assert len([s for s in logs(acts, "warn") if "Compass not healthy" in s]) == 1   # a new reason is said
     assert f.core.stats["arm_rejected"] == 3
     f.tick(6.1)
     f.heartbeat(6.15, GUIDED, False)
@@ -220,6 +227,7 @@ def test_px4_offboard_stream_modes_and_local_ned():
                                                     393620, 0, 0, 0, 0, 0), 0.05)
     f.feed(mav2.MAVLink_local_position_ned_message(100, 0.0, 0.0, 0.0, 0, 0, 0), 0.05)
     assert f.core.local_origin_enu == pytest.approx((10.0, 20.0, 0.0), abs=0.02)
+    f.ready(0.06, float(lat), float(lon))
     acts = f.core.takeoff(0.1, 10.0)
     for k in range(1, 12):
         acts += f.tick(0.1 + 0.1 * k)

@@ -228,7 +228,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
             probe: Any = None, slave_group: bool | None = None, block_size: int | None = None,
-            block_domain: int | None = None) -> FlightResult:
+            block_domain: int | None = None, origin: Sequence[float] | None = None) -> FlightResult:
     """Fly ``mission`` through the ROS graph, record ``bag``, return the FlightResult.
 
     ``probe``: optional callable(context) → node added to the executor (benchmarks, tests).
@@ -253,7 +253,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
 
         return run_mavlink(mission, bag, connect=connect, processes=processes, rtf=rtf, progress=progress,
                            params_file=params_file, wall_timeout_s=wall_timeout_s, clock_period=clock_period,
-                           probe=probe)
+                           probe=probe, origin=origin)
+    if origin is not None:   # the simulated swarm flies where it is told
+        mission = mission.with_(origin=tuple(float(x) for x in origin))
     if vehicles != "sim":
         from .cli import UserError
 

@@ -20,12 +20,26 @@ Who carries the radio and the clock:
   are elsewhere (SITL, hardware), the radio takes their positions from their odometry and the
   clock is paced at ``rtf`` (1 if 0 was asked: the autopilots run in real time).
 
+Vehicles elsewhere (SITL, hardware) are brought up in stages, as a careful ground station does,
+before any protocol node starts:
+
+1. **link**: every bridge hears its autopilot's heartbeat and the autopilot knows where it is
+   (home position, 3D fix, EKF using it), within ``ready_timeout_s``;
+2. **place**: the mission origin is the master's home (or its first good fix), unless ``origin``
+   is given; each vehicle's home height above it becomes its bridge's ``home_alt_m``.  A trace
+   contributes sticks, never a place;
+3. **parameters**: every autopilot parameter the mission assumes (:func:`mission_autopilot_params`:
+   the master's LOITER speed, the slaves' WPNAV speeds and acceleration, from the mission's
+   firmware profile) is set over MAVLink and read back; a mismatch ends the run before take-off;
+4. **flight**: radio medium and clock, recorder, master, slaves, and the pilot.
+
 The master's pilot: with a trace (``--trace``, or a scripted ``--pilot``) :class:`MasterRemote`
-flies the master's autopilot as ArduSim's MasterRemote flew SITL: LOITER, arm, then the trace's
-sticks as RC_CHANNELS_OVERRIDE at their recorded times, and LOITER → LAND when the pilot time is
-up.  Without one, nobody overrides anything: the pilot (or the sim's own pilot) flies the master,
-and the master node sends Land when its vehicle enters LAND (``land_on_vehicle_land``: the
-pilot's LAND switch, which the bridge reports in vehicle_status).
+flies the master's autopilot as ArduSim's MasterRemote flew SITL: arm in LOITER with roll, pitch
+and yaw centred and the throttle low (the bridge's retry and timeout policy, each pre-arm reason
+reported once), then the trace's sticks as RC_CHANNELS_OVERRIDE at their recorded times, and
+LAND when the pilot time is up.  Without one, nobody overrides anything: the pilot (or the
+sim's own pilot) flies the master.  Either way the master node lands the swarm when the master's
+vehicle comes down (LAND/RTL, touch-down or disarm, as its bridge reports in vehicle_status).
 """
 from __future__ import annotations
 
@@ -49,14 +63,39 @@ MASTER_LAND_WAIT_S = 60.0  # sim s to wait, once the slaves landed, for the mast
 DISCOVERY_WAIT_S = 5.0     # wall s to look for a sim that already publishes /clock (DDS discovery takes ~3 s)
 RC_SEND_PERIOD_S = 0.5     # RC_CHANNELS_OVERRIDE is repeated at least this often (RC_OVERRIDE_TIME 3 s)
 COMMAND_RETRY_S = 1.0
-ARM_TIMEOUT_S = 60.0
+READY_TIMEOUT_S = 180.0    # wall s for every autopilot to answer and know where it is (SITL: ~20-40 s)
+PARAMS_TIMEOUT_S = 30.0    # wall s to set and read back the mission's parameters
 BRIDGE_NODE = "mavlink_bridge"
+# Sticks while the master arms: roll, pitch, yaw centred, throttle low (ArduCopter refuses to arm
+# with "Arm: Roll (RC1) is not neutral" otherwise, and a trace's first sticks are the pilot's
+# arming gesture).
+ARMING_STICKS = (1500.0, 1500.0, 1000.0, 1500.0)
+# Parameter names that differ from the model's (4.x) names, per firmware profile.
+FIRMWARE_PARAM_NAMES = {"arducopter-3.5": {"LOIT_SPEED": "WPNAV_LOIT_SPEED"}}
+MASTER_PARAMS = ("LOIT_SPEED",)
+SLAVE_PARAMS = ("WPNAV_SPEED", "WPNAV_ACCEL", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN")
 
 
 def _user_error(text: str) -> Exception:
     from .cli import UserError
 
     return UserError(text)
+
+
+def mission_autopilot_params(mission: Mission, master: bool) -> dict[str, float]:
+    """The ArduCopter parameters (firmware names and units) that ``mission`` assumes of the
+    master's (``master``) or a slave's autopilot: its firmware profile with the mission's own
+    speeds on top, as the simulator flies them."""
+    from followme_sim.vehicle.params import load_profile
+
+    override: dict[str, float] = {}
+    if mission.speed_mps is not None:
+        override["WPNAV_SPEED"] = 100.0 * mission.speed_mps
+    if mission.loit_speed_cms is not None:
+        override["LOIT_SPEED"] = float(mission.loit_speed_cms)
+    prof = load_profile(mission.firmware, override or None)
+    names = FIRMWARE_PARAM_NAMES.get(mission.firmware, {})
+    return {names.get(k, k): prof.p(k) for k in (MASTER_PARAMS if master else SLAVE_PARAMS)}
 
 
 def replays_sticks(mission: Mission) -> bool:
@@ -70,8 +109,8 @@ class MasterRemote:
     """Replays a stick trace into the master's ArduCopter over MAVLink (what ArduSim's MasterRemote
     did with SITL), on the master bridge's link and on ``now()`` (sim or wall seconds).
 
-    Phases: ``waiting`` → (:meth:`start`) ``loiter`` (DO_SET_MODE LOITER until the heartbeat shows
-    it; low sticks held) → ``arming`` (arm until armed) → ``flying`` (sticks_at(t − t_armed) as
+    Phases: ``waiting`` → (:meth:`start`) ``arming`` (the bridge arms in LOITER with its retry
+    and timeout policy; :data:`ARMING_STICKS` held) → ``flying`` (sticks_at(t − t_armed) as
     RC_CHANNELS_OVERRIDE whenever they change and every ``RC_SEND_PERIOD_S``) → ``landing`` (the
     pilot time is up: DO_SET_MODE LAND until it shows, sticks released) → ``done``.
     """
@@ -82,6 +121,7 @@ class MasterRemote:
 
         self.bridge, self.pilot, self.duration_s, self.now, self.log = bridge, pilot, float(duration_s), now, log
         self.loiter, self.land = COPTER_MODES["LOITER"], COPTER_MODES["LAND"]
+        self.failed = ""
         self.phase = "waiting"
         self.started_at: Optional[float] = None   # the pilot's t = 0 (the master armed in LOITER)
         self.ended_at: Optional[float] = None
@@ -118,48 +158,32 @@ class MasterRemote:
             self.core.cfg.target_system, self.core.target_component or 1, 0, 0, 0, 0, 65535, 65535, 65535, 65535,
             *([0] * 10)))
 
-    def _low_sticks(self) -> list[float]:
-        first = [float(x) for x in self.pilot.sticks_at(0.0)]
-        first[2] = min(first[2], 1500.0)  # never more than mid throttle before the replay starts
-        return first
-
     def start(self) -> None:
         if self.phase == "waiting":
-            self.phase = "loiter"
-            self._deadline = self.now() + ARM_TIMEOUT_S
-            self.log("info", "pilot: master to LOITER, arm, then the trace's sticks as RC_CHANNELS_OVERRIDE")
+            self.phase = "arming"
+            self.log("info", "pilot: master armed in LOITER (sticks centred, throttle low), then the trace's "
+                             "sticks as RC_CHANNELS_OVERRIDE")
+            self._sticks(ARMING_STICKS, self.now(), force=True)
+            self.bridge.run(self.core.arm, True, "LOITER")
 
     def tick(self) -> None:
-        from pymavlink.dialects.v20 import ardupilotmega as mav2
-
         t = self.now()
         core = self.core
         if self.phase in ("waiting", "done") or not core.link_ok:
             return
-        if self.phase in ("loiter", "arming"):
-            self._sticks(self._low_sticks(), t)
-            if t > self._deadline:
-                self.log("error", f"pilot: the master is not armed in LOITER after {ARM_TIMEOUT_S:g} s")
-                self.phase = "done"
-                return
-        if self.phase == "loiter":
-            if core.mode == self.loiter:
-                self.phase = "arming"
-                self._next_cmd = -math.inf
-            elif t >= self._next_cmd:
-                self._next_cmd = t + COMMAND_RETRY_S
-                self._send(core.set_mode_msg(self.loiter))
         if self.phase == "arming":
+            self._sticks(ARMING_STICKS, t)
             if core.armed and core.mode == self.loiter:
                 self.phase = "flying"
                 self.started_at = t
                 self.log("info", f"pilot: master armed in LOITER at {t:.1f} s: replaying {self.duration_s:g} s "
                                  "of sticks")
-            elif core.mode != self.loiter:
-                self.phase = "loiter"
-            elif t >= self._next_cmd:
-                self._next_cmd = t + COMMAND_RETRY_S
-                self._send(core.command_long(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+            elif core.phase == "arm_failed":
+                self.failed = f"the master did not arm: {core.fault}"
+                self.log("error", f"pilot: {self.failed}")
+                self._release()
+                self.phase = "done"
+                return
         if self.phase == "flying":
             assert self.started_at is not None
             tp = t - self.started_at
@@ -188,12 +212,13 @@ def _bridge_host(context: Any) -> Any:
     return Node("mavlink_bridges", context=context, parameter_overrides=overrides({"use_sim_time": True}))
 
 
-def _bridge_values(params: dict, k: int, url: str, mission: Mission) -> dict[str, Any]:
+def _bridge_values(params: dict, k: int, url: str, mission: Optional[Mission]) -> dict[str, Any]:
+    """Bridge k's parameters; ``mission`` None: no origin yet (it comes from the vehicles)."""
     from .mavlink.bridge_node import PARAMETERS
 
     vals: dict[str, Any] = {name: default for name, default, _ in PARAMETERS}
     vals["target_system"] = k + 1
-    vals["origin"] = [float(x) for x in mission.origin]
+    vals["origin"] = [float(x) for x in mission.origin] if mission is not None else [0.0]
     vals.update(params_for(params, BRIDGE_NODE, f"/uav{k}"))
     vals["uav_id"], vals["connection"] = k, url
     return vals
@@ -211,10 +236,58 @@ def _external_clock(node: Any, executor: Any, wait_s: float) -> bool:
     return False
 
 
+def _spin_until(executor: Any, cond: Callable[[], bool], timeout_s: float) -> bool:
+    """Spin ``executor`` until ``cond()`` or ``timeout_s`` wall seconds; returns ``cond()``."""
+    end = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > end:
+            return False
+        executor.spin_once(timeout_sec=0.05)
+    return True
+
+
+def locate_swarm(bridges: Sequence[Any], executor: Any, origin: Optional[Sequence[float]],
+                 timeout_s: float) -> tuple[tuple[float, float, float], list[float]]:
+    """Stages 1 and 2 (see the module doc): wait until every autopilot answers and knows where it
+    is; the mission origin (``origin`` or the master's home / first good fix) and each vehicle's
+    home height above it, m.  A vehicle that never gets there is one clear error."""
+    ready = _spin_until(executor, lambda: all(b.core.link_ok and b.core.position_ready for b in bridges), timeout_s)
+    if not ready:
+        late = [f"uav{k} ({'no heartbeat' if not b.core.link_ok else 'no home position / 3D fix / EKF'})"
+                for k, b in enumerate(bridges) if not (b.core.link_ok and b.core.position_ready)]
+        raise _user_error(f"autopilots not ready after {timeout_s:g} s: {', '.join(late)}")
+    if origin is None:
+        loc = bridges[0].core.vehicle_location()
+        assert loc is not None   # position_ready implies a home
+        origin = loc
+    o = (float(origin[0]), float(origin[1]), float(origin[2]))
+    homes = [b.core.vehicle_location() for b in bridges]
+    return o, [float(h[2] - o[2]) if h is not None else 0.0 for h in homes]
+
+
+def set_mission_params(bridges: Sequence[Any], executor: Any, mission: Mission, timeout_s: float) -> list[str]:
+    """Stage 3: set the parameters the mission assumes on every ArduPilot autopilot and read them
+    back; returns one text per problem ([] when every value reads back as set)."""
+    todo = [b for b in bridges if b.core.AUTOPILOT == "ardupilot"]
+    for k, b in enumerate(bridges):
+        if b in todo:
+            b.run(b.core.set_params, mission_autopilot_params(mission, master=k == 0))
+    done = _spin_until(executor, lambda: all(b.core.params.done for b in todo), timeout_s)
+    problems = [f"uav{b.cfg.uav_id}: {p}" for b in todo for p in b.core.params.problems()]
+    if not done:
+        problems += [f"uav{b.cfg.uav_id}: parameters not confirmed in {timeout_s:g} s" for b in todo
+                     if not b.core.params.done]
+    return problems
+
+
 def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[str] = (), processes: bool = False,
                 rtf: float = 0.0, progress: bool = True, params_file: str | None = None,
-                wall_timeout_s: float | None = None, clock_period: float = 0.1, probe: Any = None) -> FlightResult:
-    """Fly ``mission`` with MAVLink vehicles (see the module doc), record ``bag``, return the result."""
+                wall_timeout_s: float | None = None, clock_period: float = 0.1, probe: Any = None,
+                origin: Optional[Sequence[float]] = None, ready_timeout_s: float = READY_TIMEOUT_S) -> FlightResult:
+    """Fly ``mission`` with MAVLink vehicles (see the module doc), record ``bag``, return the result.
+
+    ``origin`` (WGS84 deg, deg, m): the mission origin; None: from the vehicles (the master's
+    home), or the simulator's own origin when the simulator serves the vehicles."""
     from .launch import (_Monitor, bag_topics, destroy_nodes, errors_from_bag, master_params, monitor_outcome,
                          slave_params, spawn_protocol_nodes, spin_to_end, stop_children)
     from .mavlink.connection import ConnectionError_, parse_url
@@ -269,17 +342,20 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         nodes.append(mon_node)
         executor.add_node(mon_node)
         # a sim serving the autopilots in this process was asked for: no need to look for another one
-        external = not sim_p.get("mavlink", False) and _external_clock(mon_node, executor, DISCOVERY_WAIT_S)
-        serve = False
+        serve = bool(sim_p.get("mavlink", False))
+        external = not serve and _external_clock(mon_node, executor, DISCOVERY_WAIT_S)
+        simulated = serve or external   # the vehicles are the simulator's: they are where its mission says
         if external:
             if not connect:
                 raise _user_error("a followme_sim sim is already running: give its vehicles with --connect")
             notes.append("radio medium and /clock: an already running followme_sim sim")
-        else:
-            serve = bool(sim_p.get("mavlink", False))
-            if not serve and rtf <= 0:
-                rtf = 1.0
-                notes.append("rtf 1: the autopilots run in real time")
+        elif not serve and rtf <= 0:
+            rtf = 1.0
+            notes.append("rtf 1: the autopilots run in real time")
+        if origin is not None:
+            mission = mission.with_(origin=tuple(float(x) for x in origin))
+
+        def make_sim(m: Mission) -> Any:
             sim_over = {**sim_p, "rtf": float(rtf), "wait_subscribers": n + 2, "clock_period": float(clock_period),
                         "mavlink": serve, "vehicle_interface": False, "pilot": serve and not replay}
             if serve and connect:
@@ -292,21 +368,41 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                                       "spaced (e.g. 5760, 5770, 5780)")
                 sim_over["mavlink_port_step"] = step
                 sim_over["mavlink_transport"] = "udp" if parse_url(connect[0]).kind == "udpout" else "tcp"
-            sim = SimNode(mission=mission, context=ctx, parameter_overrides=overrides(sim_over))
-            nodes.append(sim)
-            if serve and not connect:
+            node = SimNode(mission=m, context=ctx, parameter_overrides=overrides(sim_over))
+            nodes.append(node)
+            return node
+
+        if serve:   # the simulated autopilots must exist before their bridges connect
+            sim = make_sim(mission)
+            if not connect:
                 connect = [sim.endpoints.url(k) for k in range(n)]
-        # the bridges: one node, every bridge on it (absolute /uav{k}/ topics), stamps on sim time
+        # stage 1: the bridges (one node, absolute /uav{k}/ topics, stamps on sim time)
         bnode = _bridge_host(ctx)
         nodes.append(bnode)
+        executor.add_node(bnode)
         sim_clock = (lambda: bnode.get_clock().now().nanoseconds * 1e-9)
-        link_clock = sim_clock if (serve or external) else time.monotonic  # simulated autopilots: sim time
+        link_clock = sim_clock if simulated else time.monotonic  # simulated autopilots: sim time
         for k, url in enumerate(connect):
-            vals = _bridge_values(params, k, url, mission)
+            vals = _bridge_values(params, k, url, mission if simulated or origin is not None else None)
             cfg, url_k, period, src = config_from_parameters(vals.__getitem__)
             bridges.append(MavlinkBridge(bnode, cfg, url_k, poll_period_s=period, clock=link_clock,
                                          source_system=src))
             bnode.get_logger().info(f"uav{k}: bridge to {url_k} (system {cfg.target_system})")
+        if not simulated:
+            # stages 1-3: autopilots answering and located, the place, the parameters (the simulator's
+            # vehicles only start once the nodes subscribe: they are brought up by the flight itself)
+            place, home_alts = locate_swarm(bridges, executor, origin, ready_timeout_s)
+            mission = mission.with_(origin=place)
+            for b, h in zip(bridges, home_alts):
+                b.core.cfg.home_alt_m = h
+                b.run(lambda now, *a, b=b: b.core.set_origin(*a), *place)
+            source = "given" if origin is not None else "the master's home"
+            notes.append(f"mission origin {place[0]:.7f}, {place[1]:.7f}, {place[2]:.2f} m ({source})")
+            problems = set_mission_params(bridges, executor, mission, PARAMS_TIMEOUT_S)
+            if problems:
+                raise _user_error("parameter check failed, not taking off: " + "; ".join(problems))
+            sim = make_sim(mission)
+            executor.add_node(sim)
         remote = None
         if replay:
             from followme_core.geodesy import MissionFrame
@@ -356,8 +452,10 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sp)))
         if probe is not None:
             nodes.append(probe(ctx))
-        for nd in nodes[1:]:
-            executor.add_node(nd)
+        present = set(executor.get_nodes())
+        for nd in nodes:
+            if nd not in present:
+                executor.add_node(nd)
 
         pilot_len = float(mission.duration_s) if mission.duration_s is not None else (
             remote.duration_s if remote is not None else (sim.pilot_length_s if sim is not None else 600.0))
@@ -422,9 +520,18 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         collisions = list(sim.collisions) if sim is not None else []
         final_states, counters = monitor_outcome(monitor)
         vehicle_status = {k: dict(b.last_status or {}) for k, b in enumerate(bridges)}
+        autopilot_speed: dict[int, Optional[float]] = {}
         bridge_stats = {k: dict(b.core.stats) for k, b in enumerate(bridges)}
         if remote is not None:
             notes.append(f"pilot: {remote.overrides_sent} RC_CHANNELS_OVERRIDE sent to the master")
+            if remote.failed:
+                notes.append(f"pilot: {remote.failed}")
+        if not simulated:   # did the autopilots keep the pace the clock assumed?
+            speeds = [b.core.autopilot_speed() for b in bridges]
+            known = [x for x in speeds if x is not None]
+            if known:
+                notes.append(f"autopilot speed {min(known):.2f}-{max(known):.2f}x real time (clock rtf {rtf:g})")
+            autopilot_speed = {k: x for k, x in enumerate(speeds)}
     finally:
         if bar is not None:
             bar.close()
@@ -451,6 +558,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                           collisions=collisions, errors=errors, follow_window_s=window, notes=notes)
     result.vehicle_status = vehicle_status  # type: ignore[attr-defined]  # last vehicle_status per UAV
     result.bridge_stats = bridge_stats      # type: ignore[attr-defined]
+    result.autopilot_speed = autopilot_speed  # type: ignore[attr-defined]  # autopilot s per wall s, per UAV
     return result
 
 

@@ -7,9 +7,10 @@ it only reads ``odom`` and ``vehicle_status``.
 Topics (relative, so a namespace and remaps place them):
 
 * sub ``odom`` (nav_msgs/Odometry, raw CDR) → VehicleReady (first one) and VehicleState;
-* sub ``vehicle_status`` (String JSON) → OperatorLand when the vehicle enters LAND mode (the pilot
-  lands: on a real swarm the pilot's LAND switch; in simulation the sim node switches the master
-  to LAND when the pilot trace ends) — parameter ``land_on_vehicle_land``;
+* sub ``vehicle_status`` (String JSON) → VehicleLanded when the vehicle comes down: it enters LAND
+  or RTL (the pilot's switch; in simulation the sim node switches the master to LAND when the
+  pilot trace ends), touches down after flying, or disarms (the pilot landed with the sticks);
+  the master machine then lands the swarm — parameter ``land_on_vehicle_land``;
 * sub ``protocol_rx`` (UInt8MultiArray) → Received; undecodable frames are counted and dropped;
 * sub ``~/land``, ``~/setup``, ``~/start``, ``~/proceed`` (std_msgs/Empty) → the operator's buttons;
 * pub ``protocol_tx`` (UInt8MultiArray) ← Send; ``fm_state`` (String, latched) ← StateChanged;
@@ -25,7 +26,7 @@ from rclpy.node import Node
 from std_msgs.msg import Empty, String
 
 from followme_core.protocol import (Log, MasterConfig, MasterMachine, MissingSlaves, OperatorLand, OperatorProceed,
-                                    OperatorSetup, OperatorStart, Received, Send, StateChanged, Tick)
+                                    OperatorSetup, OperatorStart, Received, Send, StateChanged, Tick, VehicleLanded)
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
 from followme_msgs_py.codec import DecodeError, decode, encode
@@ -61,7 +62,8 @@ class MasterNode(Node):
         custom = declare(self, "custom_offsets", [0.0], "custom formation: flat [x0, y0, x1, y1, ...] body offsets, m")
         tick = declare(self, "tick_period", 0.05, "how often time is passed to the state machine (Tick), s")
         self._land_on_vehicle = declare(self, "land_on_vehicle_land", True,
-                                        "send Land when the master's vehicle enters LAND mode (pilot lands / trace end)")
+                                        "land the swarm when the master's vehicle comes down: LAND or RTL mode, "
+                                        "touch-down after flying, or disarm")
         offsets = tuple((float(custom[i]), float(custom[i + 1])) for i in range(0, len(custom) - 1, 2))
         self.config = MasterConfig(
             uav_id=int(uav_id), formation=str(formation), distance_m=float(distance), altitude_m=float(altitude),
@@ -134,8 +136,10 @@ class MasterNode(Node):
             return
         prev = self._status
         self._status = st
-        if self._land_on_vehicle and st.mode == "LAND" and (prev is None or prev.mode != "LAND"):
-            self._handle(OperatorLand(now=self._now()))
+        if self._land_on_vehicle:
+            reason = vehicle_down(prev, st)
+            if reason:
+                self._handle(VehicleLanded(now=self._now(), reason=reason))
 
     def _on_rx(self, data: bytes) -> None:
         try:
@@ -147,6 +151,19 @@ class MasterNode(Node):
             self.dropped_frames += 1
             return
         self._handle(Received(now=self._now(), msg=msg))
+
+
+def vehicle_down(prev: VehicleStatus | None, st: VehicleStatus) -> str:
+    """Why two successive vehicle statuses mean the vehicle came down ('' if they do not)."""
+    if st.mode in ("LAND", "RTL") and (prev is None or prev.mode != st.mode):
+        return f"{st.mode} mode"
+    if prev is None:
+        return ""
+    if prev.armed and not st.armed:
+        return "disarmed"
+    if not prev.landed and st.landed:
+        return "touched down"
+    return ""
 
 
 def _carrier_type():

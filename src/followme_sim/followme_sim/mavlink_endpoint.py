@@ -17,7 +17,13 @@ The ArduCopter subset served:
 * out: HEARTBEAT (1 Hz, ArduCopter ``custom_mode`` numbers, armed flag), and on request
   (MAV_CMD_SET_MESSAGE_INTERVAL / MAV_CMD_REQUEST_MESSAGE) GLOBAL_POSITION_INT, ATTITUDE,
   LOCAL_POSITION_NED (about home), RC_CHANNELS (the model's sticks: for the master, the pilot
-  trace), EXTENDED_SYS_STATE; COMMAND_ACK for every command; STATUSTEXT on refusals;
+  trace), EXTENDED_SYS_STATE, GPS_RAW_INT and EKF_STATUS_REPORT (a 3D fix and an absolute
+  position once ``prearm_delay_s`` has passed), HOME_POSITION (the vehicle's start point);
+  COMMAND_ACK for every command; STATUSTEXT on refusals;
+* parameters: PARAM_SET and PARAM_REQUEST_READ answer PARAM_VALUE from a table that starts as
+  the model's firmware profile (ArduCopter names and units).  A value set is stored and read
+  back, but the physics keep the values the model was built with (a World applies its
+  mission's parameters itself);
 * in: MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_NAV_TAKEOFF (GUIDED, armed, altitude above home),
   MAV_CMD_NAV_LAND, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_DO_SET_MODE and SET_MODE,
   SET_POSITION_TARGET_GLOBAL_INT (position, or position + velocity, optional yaw: type masks
@@ -50,7 +56,7 @@ RC_OVERRIDE_TIME_S = 3.0
 _NOT_ARMABLE = {int(Mode.RTL), int(Mode.LAND)}
 _SUPPORTED_MODES = {int(m) for m in Mode}
 _STREAMABLE = ("HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "LOCAL_POSITION_NED", "RC_CHANNELS",
-               "EXTENDED_SYS_STATE")
+               "EXTENDED_SYS_STATE", "GPS_RAW_INT", "EKF_STATUS_REPORT", "HOME_POSITION")
 _STREAM_IDS = {int(getattr(mav2, f"MAVLINK_MSG_ID_{n}")): n for n in _STREAMABLE}
 _DEFAULT_INTERVALS = {"HEARTBEAT": 1.0}
 _MAX_OUT_BUFFER = 1 << 20
@@ -81,6 +87,7 @@ class _Vehicle:
     rc_override_t: float = -math.inf
     boot_reset_done: bool = False
     stats: dict = field(default_factory=lambda: {"rx": 0, "bad": 0, "ignored": 0, "setpoints": 0})
+    params: dict = field(default_factory=dict)
 
 
 class MavlinkEndpoints:
@@ -128,7 +135,8 @@ class MavlinkEndpoints:
                 port = base_port + port_step * i if base_port else 0
                 server = self._open(port)
                 enc = mav2.MAVLink(None, srcSystem=sysid, srcComponent=mav2.MAV_COMP_ID_AUTOPILOT1)
-                v = _Vehicle(i, sysid, server.getsockname()[1], enc, server)
+                v = _Vehicle(i, sysid, server.getsockname()[1], enc, server,
+                             params={k: float(x) for k, x in self.model.profile.params.items()})
                 if transport == "udp":
                     v.udp_parser = self._parser(sysid)
                 self.vehicles.append(v)
@@ -331,12 +339,30 @@ class MavlinkEndpoints:
                             continue
                         v.rc_override[k] = np.nan if val == 0 else float(val)
                     v.rc_override_t = now
+            elif t in ("PARAM_SET", "PARAM_REQUEST_READ"):
+                if msg.target_system in (0, v.sysid):
+                    self._param(v, msg)
             elif t == "HEARTBEAT":
                 pass
             else:
                 v.stats["ignored"] += 1
         except Exception:  # noqa: BLE001 - a bad message is ignored, as the firmware does
             v.stats["bad"] += 1
+
+    def _param(self, v: _Vehicle, msg: Any) -> None:
+        name = msg.param_id.decode() if isinstance(msg.param_id, bytes) else str(msg.param_id)
+        name = name.rstrip("\x00")
+        if name not in v.params:   # as ArduPilot: an unknown name gets no answer
+            v.stats["ignored"] += 1
+            return
+        if msg.get_type() == "PARAM_SET":
+            if not math.isfinite(msg.param_value):
+                v.stats["bad"] += 1
+                return
+            v.params[name] = float(msg.param_value)
+        names = list(v.params)
+        self._emit(v, mav2.MAVLink_param_value_message(name.encode(), v.params[name], mav2.MAV_PARAM_TYPE_REAL32,
+                                                       len(names), names.index(name)))
 
     def _set_mode(self, v: _Vehicle, mode: int) -> bool:
         if mode not in _SUPPORTED_MODES:
@@ -405,6 +431,9 @@ class MavlinkEndpoints:
                 v.intervals[name] = us / 1e6
             v.next_due[name] = now
             self._ack(v, cmd, ok)
+        elif cmd == mav2.MAV_CMD_GET_HOME_POSITION:
+            self._ack(v, cmd, ok)
+            self._emit(v, self._telemetry(v, "HOME_POSITION", now))
         elif cmd == mav2.MAV_CMD_REQUEST_MESSAGE:
             name = _STREAM_IDS.get(int(p[0]))
             if name is None:
@@ -496,6 +525,21 @@ class MavlinkEndpoints:
         if name == "RC_CHANNELS":
             rc = [int(round(x)) for x in m.rc[i]] + [1500] * 4 + [65535] * 10
             return mav2.MAVLink_rc_channels_message(ms, 8, *rc, 255)
+        ready = now - self.boot_t >= self.prearm_delay_s
+        if name == "GPS_RAW_INT":
+            lat, lon, alt = self.frame.enu_to_wgs84(pos)
+            return mav2.MAVLink_gps_raw_int_message(
+                int(now * 1e6), 3 if ready else 1, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
+                int(round((self.frame.alt_m + pos[2]) * 1000)), 80, 120, int(np.hypot(vel[0], vel[1]) * 100), 65535,
+                10)
+        if name == "EKF_STATUS_REPORT":
+            flags = 0x3FF if ready else 0x0B   # attitude, velocity, vertical only until "GPS" is in use
+            return mav2.MAVLink_ekf_status_report_message(flags, 0.1, 0.1, 0.1, 0.1, 0.0)
+        if name == "HOME_POSITION":
+            lat, lon, alt = self.frame.enu_to_wgs84(m.home[i])
+            return mav2.MAVLink_home_position_message(
+                int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), int(round(float(alt) * 1000)),
+                0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0)
         if name == "EXTENDED_SYS_STATE":
             if m.landed[i]:
                 ls = mav2.MAV_LANDED_STATE_ON_GROUND

@@ -74,6 +74,14 @@ class OperatorProceed(Event):
 
 
 @dataclass(frozen=True)
+class VehicleLanded(Event):
+    """The master's own vehicle came down or is coming down (it touched down, disarmed, or
+    entered LAND/RTL): the pilot has ended the flight.  ``reason`` says which."""
+
+    reason: str = ""
+
+
+@dataclass(frozen=True)
 class VehicleFault(Event):
     """The vehicle link or autopilot failed (e.g. heartbeat lost); ``reason`` says what."""
 

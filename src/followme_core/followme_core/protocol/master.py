@@ -18,7 +18,7 @@ from followme_msgs_py.messages import Coordinates, Hello, Land, Message, Ready, 
 from ..formations import FormationKind, make_formation
 from ..headings import wrap_2pi
 from .events import (MachineBase, Action, Event, Log, MissingSlaves, OperatorLand, OperatorProceed, OperatorSetup,
-                     OperatorStart, Received, Send, Tick, VehicleFault, VehicleReady, VehicleState)
+                     OperatorStart, Received, Send, Tick, VehicleFault, VehicleLanded, VehicleReady, VehicleState)
 
 
 class MasterState(str, Enum):
@@ -188,6 +188,13 @@ class MasterMachine(MachineBase):
                 self._goto(MasterState.TAKING_OFF, now, out)
         elif isinstance(event, OperatorLand):
             if self.state not in (MasterState.START, MasterState.LANDING, MasterState.FINISHED):
+                self._goto(MasterState.LANDING, now, out)
+                self._next_land = now
+                self._tick(now, out)
+        elif isinstance(event, VehicleLanded):
+            # the pilot brought the master down once it had started flying: the swarm lands too
+            if self.state in (MasterState.TAKING_OFF, MasterState.FOLLOW_ME):
+                out.append(Log(f"master vehicle down ({event.reason}): landing the swarm", "warn"))
                 self._goto(MasterState.LANDING, now, out)
                 self._next_land = now
                 self._tick(now, out)

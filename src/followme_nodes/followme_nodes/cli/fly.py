@@ -73,12 +73,28 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--params-file", help="ros2 param YAML applied to the nodes")
     g.add_argument("--vehicles", choices=("sim", "mavlink"), default="sim", help="simulated or MAVLink vehicles")
     g.add_argument("--connect", action="append", default=[], help="MAVLink URL per vehicle (first = master)")
+    g.add_argument("--origin", type=parse_origin, default=None, metavar="LAT,LON,ALT",
+                   help="mission origin, WGS84 deg, deg, m (default: MAVLink vehicles: the master's home; "
+                        "simulated vehicles: the trace's first fix)")
     g.add_argument("--vehicle-blocks", type=int, default=None, metavar="K",
                    help="ROS engine, in-process: put each K followers (their vehicle interfaces and one "
                         "slave_group node) in their own Context on DDS domain ROS_DOMAIN_ID+1+block; "
                         "0 = everything on one domain (default: 50 above 200 UAVs, else 0)")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def parse_origin(text: str) -> tuple[float, float, float]:
+    """``LAT,LON,ALT`` (deg, deg, m) for --origin."""
+    import math
+
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT in degrees, degrees, metres, got {text!r}") from None
+    if not (all(map(math.isfinite, (lat, lon, alt))) and abs(lat) <= 90 and abs(lon) <= 180):
+        raise argparse.ArgumentTypeError(f"origin {text!r} is not a place on Earth")
+    return lat, lon, alt
 
 
 def load_mission_from_bag(path: str) -> Mission:
@@ -99,13 +115,15 @@ def run(args: argparse.Namespace) -> int:
     if args.engine == "batch":
         from followme_sim.batch import run_batch
 
+        if args.origin is not None:
+            mission = mission.with_(origin=args.origin)
         result = run_batch(mission, bag, progress=not args.no_progress)
     else:
         from ..launch import run_ros
 
         result = run_ros(mission, bag, processes=args.processes, rtf=args.rtf, progress=not args.no_progress,
                          params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
-                         block_size=args.vehicle_blocks)
+                         block_size=args.vehicle_blocks, origin=args.origin)
     print(json.dumps(result.summary(), indent=2) if args.json else result.table(), file=sys.stdout)
     print(f"bag: {bag.resolve()}")
     return 0 if result.ok else 1

@@ -61,10 +61,10 @@ class ArduPilotBridge(BridgeCore):
     def set_mode_msg(self, custom_mode: int) -> Any:
         return self.command_long(mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
 
-    def _send_guided(self, now: float) -> None:
+    def _send_mode(self, now: float, mode: int) -> None:
         self._guided_sent_t = now
-        self.send(self.set_mode_msg(self.control_mode))
-        self._expect_mode(self.control_mode, now)
+        self.send(self.set_mode_msg(mode))
+        self._expect_mode(mode, now)
 
     def _send_arm_attempt(self, now: float) -> None:
         self._guided_sent_t = now
@@ -75,12 +75,14 @@ class ArduPilotBridge(BridgeCore):
         guided = self.control_mode
         arming = self.want_armed and not self.armed
         taking_off_soon = self.armed and self.pending_takeoff is not None
-        if (arming or taking_off_soon) and self.mode != guided and not self.override:
+        wanted = self.arming_mode if arming else guided
+        if (arming or taking_off_soon) and self.mode != wanted and not self.override:
             if old_mode is not None and old_mode != self.mode:
                 self.stats["mode_resets"] += 1
-                self.log("warn", f"mode reset to {self.mode_name(self.mode)} during boot: re-sending GUIDED")
+                self.log("warn", f"mode reset to {self.mode_name(self.mode)} during boot: re-sending "
+                                 f"{self.mode_name(wanted)}")
             if now - self._guided_sent_t >= 0.5:
-                self._send_guided(now)
+                self._send_mode(now, wanted)
         if self.armed and self.mode == guided and self.pending_takeoff is not None:
             self._do_takeoff(now)
 

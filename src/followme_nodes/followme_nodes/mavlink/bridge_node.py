@@ -25,7 +25,9 @@ from followme_msgs_py import topics
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
 
 from ..executors import log_text
-from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status, make_core
+from .autopilots import make_core
+from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status
+from .stamps import SampleStamps
 from .connection import MavlinkLink
 
 def _status_qos():
@@ -70,6 +72,7 @@ class MavlinkBridge:
         self.link = link if isinstance(link, MavlinkLink) else MavlinkLink(link, source_system=source_system)
         self._own_link = not isinstance(link, MavlinkLink)
         self.last_status: Optional[dict] = None
+        self.stamps = SampleStamps()   # odometry stamped with the sample's own (autopilot) time
         uid = int(cfg.uav_id)
         t = lambda name: topics.uav_topic(uid, name)  # noqa: E731
         self._Odometry, self._NavSatFix, self._Joy, self._String = Odometry, NavSatFix, Joy, String
@@ -89,13 +92,20 @@ class MavlinkBridge:
         ]
         if cfg.origin is None:
             self._subs.append(node.create_subscription(NavSatFix, topics.ORIGIN, self._on_origin, ORIGIN_QOS))
-        self._timer = node.create_timer(poll_period_s, self.spin_once)
+        from rclpy.clock import Clock, ClockType
+
+        # the link is read on the wall clock: before any /clock exists, and however fast sim time runs
+        self._timer = node.create_timer(poll_period_s, self.spin_once, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._frame_id = "map"
         self._child = f"uav{uid}/base_link"
 
     # ------------------------------------------------------------------ plumbing
     def _run(self, fn: Callable, *args: Any) -> None:
         self._execute(fn(self.clock(), *args))
+
+    def run(self, fn: Callable, *args: Any) -> None:
+        """Call a core command (``fn(now, *args)``, e.g. ``core.set_params``) and carry out its actions."""
+        self._run(fn, *args)
 
     def spin_once(self) -> None:
         """Read the link, feed the state machine, tick it, carry out the actions."""
@@ -127,8 +137,13 @@ class MavlinkBridge:
                 log_text(self.node.get_logger(), a.level, a.text)
 
     def _publish_odom(self, a: Odom) -> None:
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        t = self.stamps.stamp(a.boot_s, now)
+        if t is None:   # a repeated sample: no second odometry with its time
+            self.core.stats["repeated_samples"] += 1
+            return
         m = self._Odometry()
-        m.header.stamp = self.node.get_clock().now().to_msg()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
         m.header.frame_id = self._frame_id
         m.child_frame_id = self._child
         p, v, q, w = a.pos_enu, a.vel_enu, a.quat_xyzw, a.ang_vel_flu

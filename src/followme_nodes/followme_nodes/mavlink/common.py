@@ -1,5 +1,7 @@
 """What every autopilot bridge shares: configuration, actions, frame conversions and the core
-state machine (link supervision, telemetry, command retries, pilot-override detection).
+state machine (link supervision, telemetry, command retries, parameter set-and-read-back,
+readiness and pre-arm reporting, pilot-override detection).  The autopilot itself is chosen
+outside this module (:mod:`.autopilots`).
 
 The core is pure: :meth:`BridgeCore.handle` (a decoded MAVLink message), :meth:`BridgeCore.tick`
 (the clock) and the command methods (from ROS) each return the list of actions to carry out.
@@ -23,6 +25,8 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 from followme_core.geodesy import MissionFrame
 from followme_core.headings import enu_yaw_to_compass
 
+from .params import ParamSync
+
 # --------------------------------------------------------------------------------------- actions
 
 
@@ -42,6 +46,7 @@ class Odom:
     vel_enu: tuple[float, float, float]
     quat_xyzw: tuple[float, float, float, float]
     ang_vel_flu: tuple[float, float, float]
+    boot_s: float = 0.0   # the sample's own time: the autopilot's time since boot, s
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,21 @@ DEFAULT_STREAMS: dict[str, float] = {
     "RC_CHANNELS": 5.0,
     "HEARTBEAT": 1.0,
     "EXTENDED_SYS_STATE": 1.0,
+    "GPS_RAW_INT": 2.0,
+    "EKF_STATUS_REPORT": 1.0,
 }
+# Streams some firmware does not have (ArduCopter 3.5 sends no EXTENDED_SYS_STATE, PX4 no
+# EKF_STATUS_REPORT): never re-requested, a refusal is no warning.
+OPTIONAL_STREAMS = frozenset({"EXTENDED_SYS_STATE", "EKF_STATUS_REPORT"})
+# Firmware without MAV_CMD_SET_MESSAGE_INTERVAL (ArduCopter 3.5) gets REQUEST_DATA_STREAM: the
+# group that carries each stream (ArduPilot's grouping).
+LEGACY_STREAM_GROUPS = {
+    "GLOBAL_POSITION_INT": mav2.MAV_DATA_STREAM_POSITION, "LOCAL_POSITION_NED": mav2.MAV_DATA_STREAM_POSITION,
+    "ATTITUDE": mav2.MAV_DATA_STREAM_EXTRA1, "RC_CHANNELS": mav2.MAV_DATA_STREAM_RC_CHANNELS,
+    "GPS_RAW_INT": mav2.MAV_DATA_STREAM_EXTENDED_STATUS, "EKF_STATUS_REPORT": mav2.MAV_DATA_STREAM_EXTRA3,
+}
+EKF_POS_HORIZ_ABS = 16   # EKF_STATUS_REPORT flag: absolute horizontal position (GPS) in use
+GPS_FIX_3D = 3
 
 AUTOPILOTS = ("ardupilot", "px4")
 
@@ -106,7 +125,7 @@ class BridgeConfig:
     heartbeat_timeout_s: float = 3.0   # no autopilot HEARTBEAT for this long: link lost
     heartbeat_period_s: float = 1.0    # our own (companion computer) HEARTBEAT
     status_period_s: float = 1.0
-    command_retry_s: float = 1.0       # un-acknowledged command (mode, takeoff, land) resent after
+    command_retry_s: float = 1.0       # un-acknowledged command (mode, takeoff, land, parameter) resent after
     command_attempts: int = 5
     arm_retry_s: float = 2.0           # arming retried this often while pre-arm checks fail
     arm_timeout_s: float = 60.0
@@ -237,6 +256,17 @@ class BridgeCore:
         self._stream_req_t: Optional[float] = None
         self._stream_tries = 0
         self._last_rx: dict[str, float] = {}
+        self.legacy_streams = False        # SET_MESSAGE_INTERVAL unsupported: REQUEST_DATA_STREAM
+        self._home_req_next = -math.inf
+        # readiness (a careful ground station arms only once the autopilot knows where it is)
+        self.home: Optional[tuple[float, float, float]] = None   # HOME_POSITION: deg, deg, m AMSL
+        self.first_fix: Optional[tuple[float, float, float]] = None  # first good 3D-fix position
+        self.gps_fix_type: Optional[int] = None
+        self.ekf_flags: Optional[int] = None
+        self.params = ParamSync(cfg.target_system, cfg.command_retry_s, cfg.command_attempts)
+        # the autopilot's clock against ours (how fast a SITL really runs): (now, boot s) first and last
+        self.clock_first: Optional[tuple[float, float]] = None
+        self.clock_last: Optional[tuple[float, float]] = None
         # vehicle state
         self.mode: Optional[int] = None
         self.armed = False
@@ -249,6 +279,11 @@ class BridgeCore:
         self._arm_next = -math.inf
         self._arm_tries = 0
         self._arm_acked = False
+        self.arm_mode: Optional[int] = None   # the mode to arm in (None: the control mode)
+        self._arm_reasons: set[str] = set()   # pre-arm texts already reported in this arming
+        self._arm_last_reason = ""
+        self._ready_logged = False
+        self._params_reported = True
         self.pending_takeoff: Optional[float] = None
         self.takeoff_alt: Optional[float] = None
         self.phase = "waiting_heartbeat"
@@ -276,6 +311,10 @@ class BridgeCore:
             "STATUSTEXT": self._on_statustext,
             "COMMAND_ACK": self._on_command_ack,
             "EXTENDED_SYS_STATE": self._on_extended_sys_state,
+            "HOME_POSITION": self._on_home_position,
+            "GPS_RAW_INT": self._on_gps_raw_int,
+            "EKF_STATUS_REPORT": self._on_ekf_status_report,
+            "PARAM_VALUE": self._on_param_value,
         }
 
     # ------------------------------------------------------------------ autopilot specifics
@@ -333,6 +372,7 @@ class BridgeCore:
                 "link_ok": bool(self.link_ok), "commanding": self.commanding, "override": self.override,
                 "phase": self.phase, "fault": self.fault, "autopilot": self.AUTOPILOT,
                 "autopilot_mode": self.mode_name(self.mode), "uav_id": int(self.cfg.uav_id),
+                "ready": self.position_ready, "params": self.params.state,
                 "ignored": int(self.stats["ignored"] + self.stats["other_system"] + self.stats["bad_data"]
                                + self.stats["malformed"])}
 
@@ -395,11 +435,96 @@ class BridgeCore:
         self._vehicle_state(int(m.custom_mode), bool(m.base_mode & mav2.MAV_MODE_FLAG_SAFETY_ARMED), now)
 
     def _request_streams(self, now: float) -> None:
-        for name, hz in self.cfg.stream_rates_hz.items():
-            interval = 1e6 / hz if hz > 0 else -1
-            self.send(self.command_long(mav2.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id(name), interval))
+        if self.legacy_streams:
+            groups: dict[int, float] = {}
+            for name, hz in self.cfg.stream_rates_hz.items():
+                g = LEGACY_STREAM_GROUPS.get(name)
+                if g is not None and hz > 0:
+                    groups[g] = max(groups.get(g, 0.0), hz)
+            for g, hz in groups.items():
+                self.send(mav2.MAVLink_request_data_stream_message(self.cfg.target_system, self.target_component,
+                                                                   g, max(1, int(round(hz))), 1))
+        else:
+            for name, hz in self.cfg.stream_rates_hz.items():
+                interval = 1e6 / hz if hz > 0 else -1
+                self.send(self.command_long(mav2.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id(name), interval))
         self._stream_req_t = now
         self._stream_tries += 1
+
+    def _request_home(self, now: float) -> None:
+        """HOME_POSITION until it arrives (MAV_CMD_REQUEST_MESSAGE; 3.5 knows only GET_HOME_POSITION)."""
+        if self.home is not None or now < self._home_req_next:
+            return
+        self._home_req_next = now + max(self.cfg.command_retry_s, 2.0)
+        cmd = mav2.MAV_CMD_GET_HOME_POSITION if self.legacy_streams else mav2.MAV_CMD_REQUEST_MESSAGE
+        self.send(self.command_long(cmd, msg_id("HOME_POSITION")) if cmd == mav2.MAV_CMD_REQUEST_MESSAGE
+                  else self.command_long(cmd))
+
+    # ------------------------------------------------------------------ readiness
+    @property
+    def position_ready(self) -> bool:
+        """The autopilot knows where it is: home set, and (where reported) a 3D GPS fix and an EKF
+        using absolute position."""
+        return (self.home is not None
+                and (self.gps_fix_type is None or self.gps_fix_type >= GPS_FIX_3D)
+                and (self.ekf_flags is None or bool(self.ekf_flags & EKF_POS_HORIZ_ABS)))
+
+    def vehicle_location(self) -> Optional[tuple[float, float, float]]:
+        """Where the vehicle is, WGS84 deg, deg, m AMSL: its home, else its first good GPS fix."""
+        return self.home if self.home is not None else self.first_fix
+
+    def autopilot_speed(self) -> Optional[float]:
+        """How fast the autopilot's clock ran against ours since the first sample (1 = real time
+        on a wall clock), from GLOBAL_POSITION_INT's time_boot_ms; None before two samples."""
+        if self.clock_first is None or self.clock_last is None:
+            return None
+        dt = self.clock_last[0] - self.clock_first[0]
+        return (self.clock_last[1] - self.clock_first[1]) / dt if dt > 1.0 else None
+
+    def _on_home_position(self, m: Any, now: float) -> None:
+        if not (abs(m.latitude) <= 900000000 and abs(m.longitude) <= 1800000000):
+            raise Malformed(f"home lat/lon out of range: {m.latitude}, {m.longitude}")
+        home = (m.latitude * 1e-7, m.longitude * 1e-7, m.altitude / 1000.0)
+        if home != self.home:
+            if m.latitude == 0 and m.longitude == 0:
+                return
+            self.log("info" if self.home is None else "warn",
+                     f"home {'moved to' if self.home else 'at'} {home[0]:.7f}, {home[1]:.7f}, {home[2]:.2f} m AMSL")
+            self.home = home
+
+    def _on_gps_raw_int(self, m: Any, now: float) -> None:
+        self.gps_fix_type = int(m.fix_type)
+
+    def _on_ekf_status_report(self, m: Any, now: float) -> None:
+        self.ekf_flags = int(m.flags)
+
+    def _on_param_value(self, m: Any, now: float) -> None:
+        for msg in self.params.on_value(m, now):
+            self.send(msg)
+        self._report_params()
+
+    # ------------------------------------------------------------------ parameters
+    def set_params(self, now: float, values: dict[str, float]) -> list[Action]:
+        """Set autopilot parameters (firmware names and units) and read each back; the outcome
+        is ``params`` in vehicle_status and one log line."""
+        if values:
+            self.params.target_component = self.target_component or 1
+            self._params_reported = False
+            self.log("info", "setting " + ", ".join(f"{k}={v:g}" for k, v in values.items()))
+            for msg in self.params.request(now, values):
+                self.send(msg)
+        return self._take()
+
+    def _report_params(self) -> None:
+        if not self.params.done or getattr(self, "_params_reported", True):
+            return
+        self._params_reported = True
+        problems = self.params.problems()
+        if problems:
+            self.log("error", "parameter check failed: " + "; ".join(problems))
+        else:
+            self.log("info", "parameters read back: " + ", ".join(
+                f"{j.name}={j.got:g}" for j in self.params.jobs.values()))
 
     def _vehicle_state(self, mode: int, armed: bool, now: float) -> None:
         old_mode, was_armed = self.mode, self.armed
@@ -461,11 +586,20 @@ class BridgeCore:
     def _on_global_position_int(self, m: Any, now: float) -> None:
         if not (abs(m.lat) <= 900000000 and abs(m.lon) <= 1800000000):
             raise Malformed(f"lat/lon out of range: {m.lat}, {m.lon}")
+        if self.gpi_boot_ms is not None and int(m.time_boot_ms) == self.gpi_boot_ms:
+            self.stats["repeated_samples"] += 1   # the same sample again: no second odometry
+            return
         lat, lon = m.lat * 1e-7, m.lon * 1e-7
-        ok = not (m.lat == 0 and m.lon == 0)
+        ok = not (m.lat == 0 and m.lon == 0) and (self.gps_fix_type is None or self.gps_fix_type >= GPS_FIX_3D)
         self._out.append(Fix(lat, lon, m.alt / 1000.0, ok))
         self.rel_alt = m.relative_alt / 1000.0
         self.gpi_boot_ms = int(m.time_boot_ms)
+        boot_s = m.time_boot_ms / 1000.0
+        self.clock_last = (now, boot_s)
+        if self.clock_first is None or boot_s < self.clock_first[1]:
+            self.clock_first = self.clock_last
+        if ok and self.first_fix is None and self.gps_fix_type is not None:
+            self.first_fix = (lat, lon, m.alt / 1000.0)
         self._infer_landed()
         if not ok or self.frame is None:
             return
@@ -484,7 +618,7 @@ class BridgeCore:
             yaw = math.radians(m.hdg / 100.0) if m.hdg != 65535 else 0.0
             quat = quat_enu_from_ned_euler(0.0, 0.0, yaw)
             rates = (0.0, 0.0, 0.0)
-        self._out.append(Odom(self.pos_enu, vel, quat, rates))
+        self._out.append(Odom(self.pos_enu, vel, quat, rates, boot_s))
         self._on_position(now)
 
     def _on_position(self, now: float) -> None:
@@ -532,8 +666,22 @@ class BridgeCore:
         if isinstance(text, bytes):
             text = text.decode("utf-8", "replace")
         text = text.rstrip("\x00").strip()
+        if text.startswith(("PreArm:", "Arm:")) or text.lower().startswith("arming check"):
+            self._arm_reason(text)
+            return
         self._out.append(Log(LOG_LEVEL_OF_SEVERITY.get(int(m.severity), "info"),
                              f"uav{self.cfg.uav_id} autopilot: {text}"))
+
+    def _arm_reason(self, text: str) -> None:
+        """A pre-arm failure: one line per distinct reason while arming, the repeats in debug."""
+        self.stats["prearm_texts"] += 1
+        self._arm_last_reason = text
+        if self.want_armed and text not in self._arm_reasons:
+            self._arm_reasons.add(text)
+            self.log("warn", f"cannot arm yet: autopilot says \"{text}\" (retrying every "
+                             f"{self.cfg.arm_retry_s:g} s, for at most {self.cfg.arm_timeout_s:g} s)")
+        else:
+            self._out.append(Log("debug", f"uav{self.cfg.uav_id} autopilot: {text}"))
 
     def _on_extended_sys_state(self, m: Any, now: float) -> None:
         ls = int(m.landed_state)
@@ -550,8 +698,14 @@ class BridgeCore:
             self._on_arm_ack(res, now)
             return
         if cmd == mav2.MAV_CMD_SET_MESSAGE_INTERVAL:
-            if res != mav2.MAV_RESULT_ACCEPTED:
-                self.log("warn", f"stream request rejected: {result_name(res)}")
+            if res == mav2.MAV_RESULT_UNSUPPORTED and not self.legacy_streams:
+                self.legacy_streams = True
+                self.log("info", "SET_MESSAGE_INTERVAL unsupported (older firmware): REQUEST_DATA_STREAM instead")
+                self._request_streams(now)
+            elif res not in (mav2.MAV_RESULT_ACCEPTED, mav2.MAV_RESULT_UNSUPPORTED):
+                self.stats["stream_refused"] += 1
+            return
+        if cmd in (mav2.MAV_CMD_REQUEST_MESSAGE, mav2.MAV_CMD_GET_HOME_POSITION):
             return
         p = self._pending.get(cmd)
         if p is None:
@@ -572,8 +726,10 @@ class BridgeCore:
             return
         if self.want_armed:
             self.stats["arm_rejected"] += 1
-            self.log("warn", f"arming rejected ({result_name(res)}; pre-arm checks?): "
-                             f"retrying in {self.cfg.arm_retry_s:g} s")
+            key = f"refused:{result_name(res)}"
+            if key not in self._arm_reasons:   # once per arming: the texts say why
+                self._arm_reasons.add(key)
+                self.log("info", f"arming refused ({result_name(res)}): retrying every {self.cfg.arm_retry_s:g} s")
 
     # ------------------------------------------------------------------ inputs: clock
     def tick(self, now: float) -> list[Action]:
@@ -591,6 +747,10 @@ class BridgeCore:
             self.log("error", f"{self.fault}: vehicle link down")
         if self.link_ok:
             self._check_streams(now)
+            self._request_home(now)
+            for msg in self.params.tick(now):
+                self.send(msg)
+            self._report_params()
             self._retry_pending(now)
             self._tick_autopilot(now)
         self._maybe_status(now)
@@ -602,7 +762,8 @@ class BridgeCore:
         if self._stream_tries >= 5:
             return
         missing = [n for n, hz in self.cfg.stream_rates_hz.items()
-                   if hz > 0 and n != "EXTENDED_SYS_STATE"
+                   if hz > 0 and n not in OPTIONAL_STREAMS
+                   and not (self.legacy_streams and n not in LEGACY_STREAM_GROUPS and n != "HEARTBEAT")
                    and now - self._last_rx.get(n, -math.inf) > max(self.cfg.stream_check_s, 2.0 / hz)]
         if missing:
             self.log("warn", f"streams not arriving ({', '.join(missing)}): requesting again")
@@ -628,8 +789,14 @@ class BridgeCore:
                 self.want_armed = False
                 self.pending_takeoff = None
                 self.phase = "arm_failed"
-                self.fault = f"could not arm in {self.cfg.arm_timeout_s:g} s"
+                why = (f": the autopilot's last reason: \"{self._arm_last_reason}\"" if self._arm_last_reason
+                       else "" if self.position_ready else ": it never reported a home position and a 3D fix")
+                self.fault = f"could not arm in {self.cfg.arm_timeout_s:g} s ({self._arm_tries} attempts){why}"
                 self.log("error", self.fault)
+            elif now >= self._arm_next and not self.position_ready:
+                if not self._ready_logged:
+                    self._ready_logged = True
+                    self.log("info", "waiting for the autopilot's home position, 3D GPS fix and EKF before arming")
             elif now >= self._arm_next and self._ready_to_arm(now):
                 self._arm_next = now + self.cfg.arm_retry_s
                 self._arm_tries += 1
@@ -638,13 +805,18 @@ class BridgeCore:
     def _ready_to_arm(self, now: float) -> bool:
         return True
 
+    @property
+    def arming_mode(self) -> int:
+        """The mode the vehicle is armed in: the control mode, or the one :meth:`arm` was given."""
+        return self.control_mode if self.arm_mode is None else self.arm_mode
+
     def _send_arm_attempt(self, now: float) -> None:
         # the mode can reset while the autopilot boots: ask for it with every attempt
-        self.send(self.set_mode_msg(self.control_mode))
-        self._expect_mode(self.control_mode, now)
+        self.send(self.set_mode_msg(self.arming_mode))
+        self._expect_mode(self.arming_mode, now)
         self.send(self.command_long(mav2.MAV_CMD_COMPONENT_ARM_DISARM, 1))
         if self._arm_tries > 1:
-            self.log("info", f"arming attempt {self._arm_tries}")
+            self._out.append(Log("debug", f"uav{self.cfg.uav_id}: arming attempt {self._arm_tries}"))
 
     # ------------------------------------------------------------------ inputs: ROS commands
     def _refuse(self, what: str) -> bool:
@@ -658,10 +830,17 @@ class BridgeCore:
             return True
         return False
 
-    def arm(self, now: float, arm: bool = True) -> list[Action]:
+    def arm(self, now: float, arm: bool = True, mode: Optional[str] = None) -> list[Action]:
+        """Arm (in the control mode, or in ``mode``: LOITER for a pilot-flown master) with the
+        retry and timeout policy, or disarm."""
         if self._refuse("arm" if arm else "disarm"):
             return self._take()
         if arm:
+            num = self.control_mode if mode is None else self.mode_number(mode)
+            if num is None:
+                self.log("warn", f"unknown mode {mode!r} for {self.AUTOPILOT}")
+                return self._take()
+            self.arm_mode = None if num == self.control_mode else num
             self._start_arming(now)
         else:
             self.want_armed = False
@@ -678,8 +857,11 @@ class BridgeCore:
             self._arm_next = -math.inf
             self._arm_tries = 0
             self._arm_acked = False
+            self._arm_reasons = set()
+            self._arm_last_reason = ""
+            self._ready_logged = False
             self.phase = "arming"
-            self.log("info", f"arming in {self.CONTROL_MODE_NAME}")
+            self.log("info", f"arming in {self.mode_name(self.arming_mode)}")
         self._tick_autopilot(now)
 
     def takeoff(self, now: float, altitude_m: float) -> list[Action]:
@@ -689,6 +871,7 @@ class BridgeCore:
             return self._take()
         if self._refuse("take-off"):
             return self._take()
+        self.arm_mode = None
         self.pending_takeoff = float(altitude_m)
         if self.armed and self.mode == self.control_mode:
             self._do_takeoff(now)
@@ -765,11 +948,3 @@ class BridgeCore:
             self.log("info", f"mission origin {lat_deg:.7f}, {lon_deg:.7f}, {alt_m:.2f} m")
         return self._take()
 
-
-def make_core(cfg: BridgeConfig) -> BridgeCore:
-    """The bridge state machine for ``cfg.autopilot``."""
-    if cfg.autopilot == "px4":
-        from .px4 import Px4Bridge
-        return Px4Bridge(cfg)
-    from .ardupilot import ArduPilotBridge
-    return ArduPilotBridge(cfg)

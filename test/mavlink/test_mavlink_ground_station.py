@@ -1,0 +1,212 @@
+"""What a careful ground station does with a real autopilot: parameters set and read back, sample
+time stamps that never repeat, the vehicle's own place, older firmware's stream requests, arming
+in the pilot's mode, and the master's protocol landing the swarm when its vehicle comes down."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+from followme_nodes.mavlink.params import ParamSync
+from followme_nodes.mavlink.stamps import SampleStamps
+from mavlink_fakes import LOITER, STABILIZE, FakeAutopilot, commands, logs, sent, statuses
+
+SET_MODE = mav2.MAV_CMD_DO_SET_MODE
+ARM = mav2.MAV_CMD_COMPONENT_ARM_DISARM
+OK = mav2.MAV_RESULT_ACCEPTED
+
+
+def param_value(name: str, value: float):
+    return mav2.MAVLink_param_value_message(name.encode(), value, mav2.MAV_PARAM_TYPE_REAL32, 900, 1)
+
+
+def test_params_set_then_read_back_each_one():
+    f = FakeAutopilot()
+    f.heartbeat(0.0, STABILIZE, False)
+    acts = f.core.set_params(0.1, {"LOIT_SPEED": 500.0, "WPNAV_ACCEL": 250.0})
+    sets = sent(acts, "PARAM_SET")
+    assert {m.param_id: m.param_value for m in sets} == {"LOIT_SPEED": 500.0, "WPNAV_ACCEL": 250.0}
+    assert f.core.status()["params"] == "pending"
+    acts = f.feed(param_value("ESC_CALIBRATION", 0.0), 0.2)     # somebody else's parameter: ignored
+    assert sent(acts) == []
+    acts = f.feed(param_value("LOIT_SPEED", 500.0), 0.2)        # the set's echo: then a read of its own
+    reads = sent(acts, "PARAM_REQUEST_READ")
+    assert [m.param_id for m in reads] == ["LOIT_SPEED"] and reads[0].param_index == -1
+    f.feed(param_value("LOIT_SPEED", 500.0), 0.3)
+    assert f.core.status()["params"] == "pending"                # WPNAV_ACCEL still unanswered
+    acts = f.tick(1.2)                                            # resent after command_retry_s
+    assert [m.param_id for m in sent(acts, "PARAM_SET")] == ["WPNAV_ACCEL"]
+    f.feed(param_value("WPNAV_ACCEL", 250.0), 1.3)
+    acts = f.feed(param_value("WPNAV_ACCEL", 250.0), 1.4) + f.tick(1.5)
+    assert f.core.params.state == "ok" and statuses(acts)[-1]["params"] == "ok"
+    assert any("parameters read back: LOIT_SPEED=500, WPNAV_ACCEL=250" in s for s in logs(acts, "info"))
+
+
+def test_param_mismatch_and_unknown_name_are_reported_once():
+    f = FakeAutopilot(command_attempts=3)
+    f.heartbeat(0.0, STABILIZE, False)
+    f.core.set_params(0.0, {"WPNAV_SPEED": 1000.0, "LOIT_SPEED": 500.0})
+    acts = []
+    for k in range(8):   # the autopilot clips WPNAV_SPEED to 500, and knows no LOIT_SPEED (3.5)
+        t = 0.1 + k * 0.5
+        acts += f.heartbeat(t, STABILIZE, False) + f.feed(param_value("WPNAV_SPEED", 500.0), t) + f.tick(t + 0.1)
+    assert f.core.params.state == "failed"
+    problems = f.core.params.problems()
+    assert "WPNAV_SPEED set to 1000 but reads back 500" in problems[0]
+    assert "LOIT_SPEED: no answer after 3 attempts" in problems[1]
+    errors = [s for s in logs(acts, "error") if "parameter check failed" in s]
+    assert len(errors) == 1 and "WPNAV_SPEED" in errors[0] and "LOIT_SPEED" in errors[0]
+
+
+def test_param_sync_sets_again_once_when_the_read_back_differs():
+    p = ParamSync(1, retry_s=1.0, attempts=2)
+    p.request(0.0, {"WPNAV_SPEED": 1000.0})
+    p.on_value(param_value("WPNAV_SPEED", 500.0), 0.1)            # an old value, not the set's echo
+    again = p.on_value(param_value("WPNAV_SPEED", 500.0), 0.2)
+    assert [m.get_type() for m in again] == ["PARAM_SET"]
+    p.on_value(param_value("WPNAV_SPEED", 1000.0), 0.3)
+    p.on_value(param_value("WPNAV_SPEED", 1000.0), 0.4)
+    assert p.state == "ok"
+    with pytest.raises(ValueError):
+        p.request(0.0, {"A_NAME_LONGER_THAN_16": 1.0})
+
+
+def test_sample_stamps_strictly_increase_and_skip_repeats():
+    s = SampleStamps(max_lag_s=0.3)
+    # a coarse ROS clock (0.1 s ticks, as /clock at 10 Hz) reads samples taken every 20 ms:
+    # five samples share each ROS time, their stamps must not
+    boot = 1.0 + 0.02 * np.arange(200)
+    ros = 9.0 + np.floor((boot + 0.005) * 10) / 10
+    stamps = [s.stamp(b, r) for b, r in zip(boot, ros)]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    # once the least delay is known (one clock tick), the samples keep their own spacing
+    assert np.diff(stamps[10:]) == pytest.approx(0.02, abs=1e-9)
+    assert all(r - 0.3 <= t <= r for t, r in zip(stamps[10:], ros[10:]))
+    assert s.stamp(boot[-1], ros[-1] + 0.1) is None and s.repeats == 1   # the same sample again
+    t = s.stamp(30.0, 60.0)                                        # the clocks drifted apart: re-anchored
+    assert t == pytest.approx(60.0) and s.reanchored == 1
+    t2 = s.stamp(0.5, 60.1)                                        # the autopilot rebooted
+    assert t2 == pytest.approx(60.1)
+    rng = np.random.default_rng(3)
+    boot = np.cumsum(rng.uniform(0.0, 0.05, 500))
+    ros = 5.0 + np.floor((boot + rng.uniform(0.0, 0.08, 500)) * 10) / 10
+    out = [s.stamp(b, r) for b, r in zip(boot + 30.0, ros + 30.0)]
+    vals = [x for x in out if x is not None]
+    assert all(b > a for a, b in zip(vals, vals[1:]))
+
+
+def test_origin_comes_from_the_vehicle_home_and_arming_waits_for_it():
+    f = FakeAutopilot()
+    f.core.frame = None
+    f.heartbeat(0.0, STABILIZE, False)
+    acts = f.core.takeoff(0.1, 10.0) + f.tick(0.2)
+    assert commands(acts, ARM) == [] and f.core.vehicle_location() is None
+    assert any("waiting for the autopilot's home position" in s for s in logs(acts))
+    f.heartbeat(2.9, STABILIZE, False)
+    home_req = [m for m in commands(f.tick(3.0)) if m.command == mav2.MAV_CMD_REQUEST_MESSAGE]
+    assert home_req and int(home_req[0].param1) == mav2.MAVLINK_MSG_ID_HOME_POSITION
+    f.ready(3.1, -35.363261, 149.165230, 584.0)
+    assert f.core.vehicle_location() == pytest.approx((-35.363261, 149.165230, 584.0))
+    assert len(commands(f.tick(3.2), ARM)) == 1
+
+
+def test_older_firmware_gets_request_data_stream():
+    f = FakeAutopilot()
+    f.heartbeat(0.0, STABILIZE, False)
+    acts = f.ack(0.1, mav2.MAV_CMD_SET_MESSAGE_INTERVAL, mav2.MAV_RESULT_UNSUPPORTED)
+    acts += f.ack(0.1, mav2.MAV_CMD_SET_MESSAGE_INTERVAL, mav2.MAV_RESULT_UNSUPPORTED)
+    req = sent(acts, "REQUEST_DATA_STREAM")
+    assert {m.req_stream_id: m.req_message_rate for m in req} == {
+        mav2.MAV_DATA_STREAM_POSITION: 10, mav2.MAV_DATA_STREAM_EXTRA1: 10, mav2.MAV_DATA_STREAM_RC_CHANNELS: 5,
+        mav2.MAV_DATA_STREAM_EXTENDED_STATUS: 2, mav2.MAV_DATA_STREAM_EXTRA3: 1}
+    assert all(m.start_stop == 1 for m in req)
+    assert len([s for s in logs(acts) if "REQUEST_DATA_STREAM" in s]) == 1
+    f.heartbeat(4.9, STABILIZE, False)
+    home = [m for m in commands(f.tick(5.0)) if m.command == mav2.MAV_CMD_GET_HOME_POSITION]
+    assert home   # 3.5 has no MAV_CMD_REQUEST_MESSAGE
+
+
+def test_repeated_position_sample_gives_no_second_odometry():
+    from followme_nodes.mavlink.common import Odom
+
+    f = FakeAutopilot()
+    f.heartbeat(0.0, STABILIZE, False)
+    gpi = mav2.MAVLink_global_position_int_message(1234, 397252980, -7336940, 393620, 0, 0, 0, 0, 0)
+    a = f.feed(gpi, 0.1)
+    b = f.feed(gpi, 0.2)
+    assert [x.boot_s for x in a if isinstance(x, Odom)] == [1.234]
+    assert not [x for x in b if isinstance(x, Odom)] and f.core.stats["repeated_samples"] == 1
+
+
+def test_master_arms_in_loiter_and_each_prearm_reason_is_said_once():
+    f = FakeAutopilot(arm_retry_s=2.0, arm_timeout_s=10.0)
+    f.heartbeat(0.0, STABILIZE, False)
+    f.ready(0.05)
+    acts = f.core.arm(0.1, True, "LOITER")
+    assert [int(m.param2) for m in commands(acts, SET_MODE)] == [LOITER] and len(commands(acts, ARM)) == 1
+    roll = mav2.MAVLink_statustext_message(mav2.MAV_SEVERITY_CRITICAL, b"Arm: Roll (RC1) is not neutral")
+    said = []
+    t = 0.2
+    while t < 11.0:
+        acts = f.feed(roll, t) + f.ack(t, ARM, mav2.MAV_RESULT_FAILED) + f.heartbeat(t, LOITER, False) + f.tick(t)
+        said += [s for s in logs(acts, "warn") + logs(acts, "error") if "Roll (RC1)" in s]
+        t += 0.5
+    assert len(said) == 2, said    # once while retrying, once in the give-up line
+    assert "cannot arm yet" in said[0] and "could not arm in 10 s" in said[1]
+    assert f.core.phase == "arm_failed" and "Roll (RC1)" in f.core.fault
+    # arming again starts a new report; a heartbeat in LOITER, armed, is no pilot override
+    f.core.arm(12.0, True, "LOITER")
+    f.ack(12.1, ARM, OK)
+    f.heartbeat(12.2, LOITER, True)
+    assert f.core.armed and not f.core.override
+
+
+def test_master_machine_lands_the_swarm_when_its_vehicle_comes_down():
+    from followme_core.protocol import (MasterConfig, MasterMachine, MasterState, Send, VehicleLanded,
+                                        VehicleState)
+    from followme_msgs_py.messages import Land
+
+    m = MasterMachine(MasterConfig(expected_slaves=0))
+    assert m.handle(VehicleLanded(now=0.0, reason="disarmed")) == []   # not flying yet: nothing to land
+    m.state = MasterState.FOLLOW_ME
+    m.handle(VehicleState(now=1.0, position=np.array([0.0, 0.0, 15.0])))
+    out = m.handle(VehicleLanded(now=2.0, reason="touched down"))
+    assert m.state is MasterState.LANDING
+    assert any(isinstance(a, Send) and isinstance(a.msg, Land) for a in out)
+
+
+def test_vehicle_down_reasons():
+    from followme_nodes.master_node import vehicle_down
+    from followme_nodes.vehicle_io import VehicleStatus
+
+    air = VehicleStatus(mode="LOITER", armed=True, landed=False)
+    assert vehicle_down(air, VehicleStatus(mode="LOITER", armed=True, landed=True)) == "touched down"
+    assert vehicle_down(air, VehicleStatus(mode="LOITER", armed=False, landed=True)) == "disarmed"
+    assert vehicle_down(air, VehicleStatus(mode="RTL", armed=True, landed=False)) == "RTL mode"
+    assert vehicle_down(None, VehicleStatus(mode="STABILIZE")) == ""
+    assert vehicle_down(air, air) == ""
+
+
+def test_mission_parameters_per_firmware():
+    from followme_nodes.launch_mavlink import mission_autopilot_params
+    from followme_sim.mission import Mission
+
+    m = Mission()
+    assert mission_autopilot_params(m, master=True) == {"LOIT_SPEED": 500.0}
+    assert mission_autopilot_params(m, master=False) == {"WPNAV_SPEED": 1000.0, "WPNAV_ACCEL": 250.0,
+                                                         "WPNAV_SPEED_UP": 250.0, "WPNAV_SPEED_DN": 150.0}
+    old = Mission(firmware="arducopter-3.5", speed_mps=8.0)
+    assert mission_autopilot_params(old, master=True) == {"WPNAV_LOIT_SPEED": 500.0}
+    assert mission_autopilot_params(old, master=False)["WPNAV_SPEED"] == 800.0
+    assert mission_autopilot_params(old, master=False)["WPNAV_ACCEL"] == 100.0
+
+
+def test_origin_argument():
+    import argparse
+
+    from followme_nodes.cli.fly import parse_origin
+
+    assert parse_origin("-35.363261,149.165230,584") == (-35.363261, 149.16523, 584.0)
+    for bad in ("1,2", "a,b,c", "95,0,0", "0,0,nan"):
+        with pytest.raises(argparse.ArgumentTypeError):
+            parse_origin(bad)
