@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from mavlink_fakes import LOITER, STABILIZE, FakeAutopilot, commands, logs, sent, statuses
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from followme_nodes.mavlink.params import ParamSync
 from followme_nodes.mavlink.stamps import SampleStamps
-from mavlink_fakes import LOITER, STABILIZE, FakeAutopilot, commands, logs, sent, statuses
 
 SET_MODE = mav2.MAV_CMD_DO_SET_MODE
 ARM = mav2.MAV_CMD_COMPONENT_ARM_DISARM
@@ -162,9 +162,8 @@ def test_master_arms_in_loiter_and_each_prearm_reason_is_said_once():
 
 
 def test_master_machine_lands_the_swarm_when_its_vehicle_comes_down():
-    from followme_core.protocol import (MasterConfig, MasterMachine, MasterState, Send, VehicleLanded,
-                                        VehicleState)
-    from followme_msgs_py.messages import Land
+    from followme_core.messages import Land
+    from followme_core.protocol import MasterConfig, MasterMachine, MasterState, Send, VehicleLanded, VehicleState
 
     m = MasterMachine(MasterConfig(expected_slaves=0))
     assert m.handle(VehicleLanded(now=0.0, reason="disarmed")) == []   # not flying yet: nothing to land
@@ -176,8 +175,8 @@ def test_master_machine_lands_the_swarm_when_its_vehicle_comes_down():
 
 
 def test_vehicle_down_reasons():
+    from followme_msgs_py.vehicle_io import VehicleStatus
     from followme_nodes.master_node import vehicle_down
-    from followme_nodes.vehicle_io import VehicleStatus
 
     air = VehicleStatus(mode="LOITER", armed=True, landed=False)
     assert vehicle_down(air, VehicleStatus(mode="LOITER", armed=True, landed=True)) == "touched down"

@@ -49,13 +49,13 @@ import pathlib
 import subprocess
 import tempfile
 import time
-from typing import Any, Callable, Optional, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
+from followme_msgs_py.env import ensure_localhost_discovery
+from followme_msgs_py.ros_runtime import load_params_file, overrides, params_for
 from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
-
-from .env import ensure_localhost_discovery
-from .executors import load_params_file, overrides, params_for
 
 LAND_TIMEOUT_S = 240.0     # sim s after the pilot's time is up for every slave to land
 SETUP_ALLOWANCE_S = 300.0  # sim s for hello / take-off / slots before the pilot starts
@@ -123,11 +123,11 @@ class MasterRemote:
         self.loiter, self.land = COPTER_MODES["LOITER"], COPTER_MODES["LAND"]
         self.failed = ""
         self.phase = "waiting"
-        self.started_at: Optional[float] = None   # the pilot's t = 0 (the master armed in LOITER)
-        self.ended_at: Optional[float] = None
+        self.started_at: float | None = None   # the pilot's t = 0 (the master armed in LOITER)
+        self.ended_at: float | None = None
         self.overrides_sent = 0
         self._next_cmd = -math.inf
-        self._last_rc: Optional[tuple] = None
+        self._last_rc: tuple | None = None
         self._last_rc_t = -math.inf
         self._deadline = math.inf
 
@@ -212,7 +212,7 @@ def _bridge_host(context: Any) -> Any:
     return Node("mavlink_bridges", context=context, parameter_overrides=overrides({"use_sim_time": True}))
 
 
-def _bridge_values(params: dict, k: int, url: str, mission: Optional[Mission]) -> dict[str, Any]:
+def _bridge_values(params: dict, k: int, url: str, mission: Mission | None) -> dict[str, Any]:
     """Bridge k's parameters; ``mission`` None: no origin yet (it comes from the vehicles)."""
     from .mavlink.bridge_node import PARAMETERS
 
@@ -246,7 +246,7 @@ def _spin_until(executor: Any, cond: Callable[[], bool], timeout_s: float) -> bo
     return True
 
 
-def locate_swarm(bridges: Sequence[Any], executor: Any, origin: Optional[Sequence[float]],
+def locate_swarm(bridges: Sequence[Any], executor: Any, origin: Sequence[float] | None,
                  timeout_s: float) -> tuple[tuple[float, float, float], list[float]]:
     """Stages 1 and 2 (see the module doc): wait until every autopilot answers and knows where it
     is; the mission origin (``origin`` or the master's home / first good fix) and each vehicle's
@@ -283,13 +283,23 @@ def set_mission_params(bridges: Sequence[Any], executor: Any, mission: Mission, 
 def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[str] = (), processes: bool = False,
                 rtf: float = 0.0, progress: bool = True, params_file: str | None = None,
                 wall_timeout_s: float | None = None, clock_period: float = 0.1, probe: Any = None,
-                origin: Optional[Sequence[float]] = None, ready_timeout_s: float = READY_TIMEOUT_S) -> FlightResult:
+                origin: Sequence[float] | None = None, ready_timeout_s: float = READY_TIMEOUT_S) -> FlightResult:
     """Fly ``mission`` with MAVLink vehicles (see the module doc), record ``bag``, return the result.
 
     ``origin`` (WGS84 deg, deg, m): the mission origin; None: from the vehicles (the master's
     home), or the simulator's own origin when the simulator serves the vehicles."""
-    from .launch import (_Monitor, bag_topics, destroy_nodes, errors_from_bag, master_params, monitor_outcome,
-                         slave_params, spawn_protocol_nodes, spin_to_end, stop_children)
+    from .launch import (
+        _Monitor,
+        bag_topics,
+        destroy_nodes,
+        errors_from_bag,
+        master_params,
+        monitor_outcome,
+        slave_params,
+        spawn_protocol_nodes,
+        spin_to_end,
+        stop_children,
+    )
     from .mavlink.connection import ConnectionError_, parse_url
 
     n = mission.uavs
@@ -317,9 +327,9 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
     from rclpy.clock import Clock, ClockType
     from rclpy.task import Future
 
+    from followme_msgs_py.ros_runtime import make_executor
     from followme_sim.sim_node import SimNode
 
-    from .executors import make_executor
     from .master_node import MasterNode
     from .mavlink.bridge_node import MavlinkBridge, config_from_parameters
     from .recorder_node import RecorderNode
@@ -380,7 +390,10 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         bnode = _bridge_host(ctx)
         nodes.append(bnode)
         executor.add_node(bnode)
-        sim_clock = (lambda: bnode.get_clock().now().nanoseconds * 1e-9)
+
+        def sim_clock() -> float:
+            return bnode.get_clock().now().nanoseconds * 1e-9
+
         link_clock = sim_clock if simulated else time.monotonic  # simulated autopilots: sim time
         for k, url in enumerate(connect):
             vals = _bridge_values(params, k, url, mission if simulated or origin is not None else None)
@@ -410,7 +423,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
             pilot = make_pilot(mission, MissionFrame(*mission.origin))
             duration = float(mission.duration_s if mission.duration_s is not None else pilot.duration_s)
-            from .executors import log_text
+            from followme_msgs_py.ros_runtime import log_text
 
             lg = bnode.get_logger()
             remote = MasterRemote(bridges[0], pilot, duration, sim_clock, lambda level, text: log_text(lg, level, text))
@@ -469,7 +482,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         def now_sim() -> float:
             return sim.world.time if sim is not None else clock_now["t"]
 
-        def pilot_ended() -> Optional[float]:
+        def pilot_ended() -> float | None:
             if remote is not None:
                 return remote.ended_at
             return sim.pilot_ended_at if sim is not None and sim.pilot_enabled else None
@@ -520,7 +533,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         collisions = list(sim.collisions) if sim is not None else []
         final_states, counters = monitor_outcome(monitor)
         vehicle_status = {k: dict(b.last_status or {}) for k, b in enumerate(bridges)}
-        autopilot_speed: dict[int, Optional[float]] = {}
+        autopilot_speed: dict[int, float | None] = {}
         bridge_stats = {k: dict(b.core.stats) for k, b in enumerate(bridges)}
         if remote is not None:
             notes.append(f"pilot: {remote.overrides_sent} RC_CHANNELS_OVERRIDE sent to the master")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
@@ -26,7 +26,7 @@ class _Job:
     state: str = "set"          # set -> read -> ok | mismatch | no_answer
     next_t: float = -math.inf
     attempts_left: int = 0
-    got: Optional[float] = None
+    got: float | None = None
     resets: int = 0             # a read-back that differs is set once more (a lost PARAM_SET)
 
 

@@ -10,8 +10,6 @@ stamps stay strictly increasing through every re-anchoring.
 """
 from __future__ import annotations
 
-from typing import Optional
-
 MIN_STEP_S = 1e-6
 
 
@@ -20,13 +18,13 @@ class SampleStamps:
 
     def __init__(self, max_lag_s: float = 0.3) -> None:
         self.max_lag_s = float(max_lag_s)
-        self.offset: Optional[float] = None
-        self.last_boot: Optional[float] = None
-        self.last_stamp: Optional[float] = None
+        self.offset: float | None = None
+        self.last_boot: float | None = None
+        self.last_stamp: float | None = None
         self.repeats = 0
         self.reanchored = 0
 
-    def stamp(self, boot_s: float, ros_now: float) -> Optional[float]:
+    def stamp(self, boot_s: float, ros_now: float) -> float | None:
         """The ROS stamp of a sample taken at ``boot_s`` and read at ``ros_now``; None for a repeat."""
         if self.last_boot is not None and boot_s == self.last_boot:
             self.repeats += 1
