@@ -7,9 +7,10 @@ it only reads ``odom`` and ``vehicle_status``.
 Topics (relative, so a namespace and remaps place them):
 
 * sub ``odom`` (nav_msgs/Odometry, raw CDR) → VehicleReady (first one) and VehicleState;
-* sub ``vehicle_status`` (String JSON) → OperatorLand when the vehicle enters LAND mode (the pilot
-  lands: on a real swarm the pilot's LAND switch; in simulation the sim node switches the master
-  to LAND when the pilot trace ends) — parameter ``land_on_vehicle_land``;
+* sub ``vehicle_status`` (String JSON) → VehicleLanded when the vehicle comes down: it enters LAND
+  or RTL (the pilot's switch; in simulation the sim node switches the master to LAND when the
+  pilot trace ends), touches down after flying, or disarms (the pilot landed with the sticks);
+  the master machine then lands the swarm — parameter ``land_on_vehicle_land``;
 * sub ``protocol_rx`` (UInt8MultiArray) → Received once its tag verifies with the swarm key
   (``key_file``) and it is fresh (stamp within ``max_age``, sequence inside the anti-replay window,
   current epoch); refused frames are counted by reason and dropped (``insecure:=true``: no tags);
@@ -39,6 +40,7 @@ from followme_core.protocol import (
     Send,
     StateChanged,
     Tick,
+    VehicleLanded,
 )
 from followme_core.protocol.admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
 from followme_msgs_py import qos, topics
@@ -77,8 +79,8 @@ class MasterNode(Node):
         custom = declare(self, "custom_offsets", [0.0], "custom formation: flat [x0, y0, x1, y1, ...] body offsets, m")
         tick = declare(self, "tick_period", 0.05, "how often time is passed to the state machine (Tick), s")
         self._land_on_vehicle = declare(self, "land_on_vehicle_land", True,
-                                        "send Land when the master's vehicle enters LAND mode "
-                                        "(pilot lands / trace end)")
+                                        "land the swarm when the master's vehicle comes down: LAND or RTL mode, "
+                                        "touch-down after flying, or disarm")
         key_file = declare(self, "key_file", "", "swarm key file (followme keys new FILE; mode 0600)")
         insecure = declare(self, "insecure", False, "no authentication: frames neither signed nor verified")
         max_age = declare(self, "max_age", DEFAULT_MAX_AGE_S,
@@ -162,8 +164,10 @@ class MasterNode(Node):
             return
         prev = self._status
         self._status = st
-        if self._land_on_vehicle and st.mode == "LAND" and (prev is None or prev.mode != "LAND"):
-            self._handle(OperatorLand(now=self._now()))
+        if self._land_on_vehicle:
+            reason = vehicle_down(prev, st)
+            if reason:
+                self._handle(VehicleLanded(now=self._now(), reason=reason))
 
     @property
     def counters(self) -> dict:
@@ -188,6 +192,19 @@ class MasterNode(Node):
     def _refuse(self, reason: str) -> None:
         self.refused[reason] += 1
         self.dropped_frames += 1
+
+
+def vehicle_down(prev: VehicleStatus | None, st: VehicleStatus) -> str:
+    """Why two successive vehicle statuses mean the vehicle came down ('' if they do not)."""
+    if st.mode in ("LAND", "RTL") and (prev is None or prev.mode != st.mode):
+        return f"{st.mode} mode"
+    if prev is None:
+        return ""
+    if prev.armed and not st.armed:
+        return "disarmed"
+    if not prev.landed and st.landed:
+        return "touched down"
+    return ""
 
 
 def _carrier_type():
