@@ -29,9 +29,11 @@ class VehicleReady(Event):
 
 @dataclass(frozen=True)
 class Received(Event):
-    """A protocol message arrived (already decoded)."""
+    """A protocol message arrived (already decoded).  ``epoch``: the sender's boot id from a
+    verified tag (:mod:`followme_msgs_py.auth`); None when the link is not authenticated."""
 
     msg: Message
+    epoch: int | None = None
 
 
 @dataclass(frozen=True)
@@ -131,6 +133,16 @@ class LandNow(Action):
 @dataclass(frozen=True)
 class ReturnToLaunch(Action):
     """Return to launch and land."""
+
+
+@dataclass(frozen=True)
+class LimitPilot(Action):
+    """Bound what the pilot can ask of the master's vehicle (master): ``params`` are the
+    ArduCopter parameters (firmware units) that impose ``limits`` (a
+    :class:`~followme_core.governor.PilotLimits`)."""
+
+    limits: Any
+    params: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import sys
 
@@ -21,13 +22,18 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--uavs", type=int, default=d.uavs, help="UAVs including the master (default %(default)s)")
     g.add_argument("--distance", type=float, default=d.distance_m, help="formation distance d, m (default %(default)s)")
     g.add_argument("--period", type=float, default=d.period_s, help="Coordinates period, s (default %(default)s)")
-    g.add_argument("--controller", default=d.controller, help="follower control law: paper or predictive")
+    g.add_argument("--controller", default=d.controller,
+                   help="follower control law: paper, predictive or formation (recommended)")
+    g.add_argument("--governor", action="store_true",
+                   help="bound the master's pilot (speed, yaw rate, acceleration) to what the formation can follow")
     g.add_argument("--lead-time", type=float, default=d.lead_time_s,
                    help="predictive controller: extra prediction horizon, s (default %(default)s)")
     g.add_argument("--loss", default=d.loss, help="radio model: unrestricted, fixed_range or wifi_5ghz")
     g.add_argument("--extra-latency", type=float, default=d.extra_latency_s, help="extra radio latency, s")
     g.add_argument("--seed", type=int, default=d.seed, help="random seed (default %(default)s)")
-    g.add_argument("--duration", type=float, default=None, help="flight duration, s (default: the whole trace)")
+    g.add_argument("--duration", type=float, default=None,
+                   help="flight length, s of sim time from the start on the ground to the pilot's landing command "
+                        "(set-up and take-off included; the landing comes after; default: the whole trace)")
     g.add_argument("--trace", default=None, help="pilot trace: FollowMeRealFlight.txt, .mcap, .tlog or .bin "
                                                  "(default: the shipped bags/pilot_trace.mcap)")
     g.add_argument("--pilot", default=d.pilot, choices=PILOTS, help="how the master is flown (default %(default)s)")
@@ -50,6 +56,7 @@ def mission_from_args(args: argparse.Namespace) -> Mission:
     try:
         return Mission(formation=args.formation, custom_formation=args.custom_formation, uavs=args.uavs,
                        distance_m=args.distance, period_s=args.period, controller=args.controller,
+                       governor=bool(getattr(args, "governor", False)),
                        lead_time_s=args.lead_time, loss=args.loss,
                        extra_latency_s=args.extra_latency, seed=args.seed, duration_s=args.duration,
                        trace=str(pathlib.Path(args.trace).resolve()) if args.trace else None, pilot=args.pilot,
@@ -79,6 +86,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="ROS engine, in-process: put each K followers (their vehicle interfaces and one "
                         "slave_group node) in their own Context on DDS domain ROS_DOMAIN_ID+1+block; "
                         "0 = everything on one domain (default: 50 above 200 UAVs, else 0)")
+    g.add_argument("--key", metavar="FILE", help="swarm key file (followme keys new FILE; default: an ephemeral "
+                                                 "key of this flight)")
+    g.add_argument("--insecure", action="store_true",
+                   help="no authentication: frames neither signed nor verified (the paper's protocol)")
+    g.add_argument("--config", metavar="MISSION.yaml",
+                   help="the whole mission (formation, UAVs, law, radio, pilot, vehicles) from one YAML file; "
+                        "flags given here win (format: followme fly --print-config)")
+    g.add_argument("--print-config", action="store_true",
+                   help="print the mission file of the current flags (and --config) and exit without flying")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g.add_argument("--live", nargs="?", type=int, const=8765, default=None, metavar="PORT",
@@ -95,25 +111,96 @@ def load_mission_from_bag(path: str) -> Mission:
     return Mission.from_dict(data.get("mission", data))
 
 
+# Run flags the batch engine has no use for (it flies the simulator in this process, with no DDS):
+# (flag, attribute, value when not given).
+BATCH_IGNORES = (("--vehicles mavlink", "vehicles", "sim"), ("--connect", "connect", []),
+                 ("--processes", "processes", False), ("--rtf", "rtf", 0.0), ("--params-file", "params_file", None),
+                 ("--vehicle-blocks", "vehicle_blocks", None))
+
+
+def given_mission_flags(args: argparse.Namespace) -> list[str]:
+    """The mission flags whose value differs from their default (``--from-bag`` cannot use them)."""
+    probe = argparse.ArgumentParser(add_help=False)
+    add_mission_arguments(probe)
+    return ["--" + a.dest.replace("_", "-") for a in probe._actions
+            if hasattr(args, a.dest) and getattr(args, a.dest) != a.default]
+
+
+def refuse_flags_that_would_do_nothing(args: argparse.Namespace, mission: Mission) -> None:
+    """Every flag given is honoured by the chosen engine, or the run is refused (UserError: one line, exit 2)."""
+    if args.from_bag:
+        given = given_mission_flags(args)
+        if given:
+            raise UserError(f"--from-bag repeats the recorded mission: {', '.join(given)} would be ignored")
+    if args.engine == "batch":
+        given = [flag for flag, attr, unset in BATCH_IGNORES if getattr(args, attr) != unset]
+        if given:
+            raise UserError(f"the batch engine flies the simulator in one process: {', '.join(given)} "
+                            "needs --engine ros")
+        return
+    if mission.telemetry_hz is not None:
+        raise UserError("the ROS engine reads vehicle state at every odometry message: --telemetry-hz "
+                        "needs --engine batch")
+    if args.connect and args.vehicles != "mavlink":
+        raise UserError("--connect needs --vehicles mavlink")
+    if args.vehicle_blocks is not None and (args.processes or args.vehicles == "mavlink"):
+        raise UserError("--vehicle-blocks needs simulated vehicles in one process (no --processes, "
+                        "no --vehicles mavlink)")
+
+
+def config_defaults(path: str, parser: argparse.ArgumentParser) -> dict:
+    """--config: the mission file's values, as defaults of this parser's flags."""
+    from .mission_config import load
+
+    return load(path, parser)
+
+
 def run(args: argparse.Namespace) -> int:
+    if args.print_config:
+        from .mission_config import dump
+
+        mission_from_args(args)  # an impossible mission is refused here too
+        print(dump(args), end="")
+        return 0
     mission = load_mission_from_bag(args.from_bag) if args.from_bag else mission_from_args(args)
     bag = pathlib.Path(args.bag)
     if bag.parent and not bag.parent.exists():
         raise UserError(f"the bag's folder {bag.parent} does not exist")
     if args.vehicle_blocks is not None and args.vehicle_blocks < 0:
         raise UserError(f"--vehicle-blocks must be 0 or more followers, got {args.vehicle_blocks}")
+    refuse_flags_that_would_do_nothing(args, mission)
+    if args.insecure and args.key:
+        raise UserError("--insecure and --key exclude each other")
+    if args.insecure:
+        print("followme fly: INSECURE: protocol frames are neither signed nor verified", file=sys.stderr)
+    key = None
+    if args.key:
+        from followme_msgs_py.auth import load_key
+
+        key = load_key(args.key)  # KeyFileError: one line, exit 2
     check_live(args)
     if args.engine == "batch":
         from followme_sim.batch import run_batch
 
-        result = run_batch(mission, bag, progress=not args.no_progress)
+        result = run_batch(mission, bag, progress=not args.no_progress, key=key, insecure=args.insecure)
     else:
         from ..launch import run_ros
+        from .node_logs import problems, this_process_log, to_files
 
-        with live_flight(args, mission.uavs) as (probe, rtf):
+        logs = pathlib.Path(os.environ.get("ROS_LOG_DIR") or pathlib.Path.home() / ".ros" / "log")
+        with to_files(logs), live_flight(args, mission.uavs) as (probe, rtf):
+            # node log lines go to a file: the console keeps the progress bar and the result
             result = run_ros(mission, bag, processes=args.processes, rtf=rtf, progress=not args.no_progress,
                              params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
-                             block_size=args.vehicle_blocks, probe=probe)
-    print(json.dumps(result.summary(), indent=2) if args.json else result.table(), file=sys.stdout)
-    print(f"bag: {bag.resolve()}")
+                             block_size=args.vehicle_blocks, probe=probe, key_file=args.key,
+                             insecure=args.insecure)
+        log = this_process_log(logs)
+        if log is not None:
+            bad = problems(log)
+            print(f"node logs: {log}" + (f" ({bad} warnings or errors)" if bad else ""), file=sys.stderr)
+    if args.json:  # stdout holds the JSON document only
+        print(json.dumps(result.summary(), indent=2))
+    else:
+        print(result.table())
+        print(f"bag: {bag.resolve()}")
     return 0 if result.ok else 1
