@@ -51,7 +51,7 @@ def bag_topics(n: int) -> list[str]:
     for i in range(n):
         names = [T.ODOM, T.FIX, T.FM_STATE, T.PROTOCOL_TX, T.PROTOCOL_RX] + ([T.SETPOINT] if i else [])
         out += [f"{T.uav_topic(i, x)}:{T.TYPES[x]}" for x in names]
-    out += [f"{T.CLOCK}:{T.TYPES[T.CLOCK]}", f"{T.ORIGIN}:{T.TYPES[T.ORIGIN]}"]
+    out += [f"{x}:{T.TYPES[x]}" for x in (T.CLOCK, T.ORIGIN, T.TF, T.TF_STATIC)]
     return out
 
 
@@ -255,7 +255,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
             probe: Any = None, slave_group: bool | None = None, block_size: int | None = None,
             block_domain: int | None = None, key_file: str | os.PathLike | None = None,
-            insecure: bool = False, node_host: Any = None) -> FlightResult:
+            insecure: bool = False, origin: Sequence[float] | None = None,
+            node_host: Any = None) -> FlightResult:
     """Fly ``mission`` through the ROS graph, record ``bag``, return the FlightResult.
 
     ``probe``: optional callable(context) → node added to the executor (benchmarks, tests).
@@ -284,7 +285,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
 
         return run_mavlink(mission, bag, connect=connect, processes=processes, rtf=rtf, progress=progress,
                            params_file=params_file, wall_timeout_s=wall_timeout_s, clock_period=clock_period,
-                           probe=probe)
+                           probe=probe, origin=origin)
+    if origin is not None:   # the simulated swarm flies where it is told
+        mission = mission.with_(origin=tuple(float(x) for x in origin))
     if vehicles != "sim":
         from .cli import UserError
 
@@ -373,7 +376,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         # in-process, every fm_state go straight into the bag: no recorder subscription per vehicle
         # (each DDS endpoint costs bring-up time in proportion to the endpoints already there)
         per_uav = (T.ODOM, T.FIX, T.PROTOCOL_RX, T.PROTOCOL_TX, T.SETPOINT) + (() if processes else (T.FM_STATE,))
-        tapped = [T.uav_topic(i, x) for i in range(n) for x in per_uav]
+        tapped = [T.uav_topic(i, x) for i in range(n) for x in per_uav] + [T.TF, T.TF_STATIC]
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), tapped=tapped, **node_kw)
         sim.tap = recorder.write_tapped
         from followme_sim.batch import mission_record
@@ -445,7 +448,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=round(pilot_len + 60.0), unit="sim s", desc=f"ROS flight ({n} UAVs)", leave=False)
+            total = pilot_len if mission.duration_s is not None else pilot_len + 60.0  # (+ set-up)
+            bar = tqdm(total=round(total), unit="sim s", desc=f"ROS flight ({n} UAVs)", leave=False)
         from rclpy.clock import Clock, ClockType
         from rclpy.task import Future
 
@@ -493,6 +497,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             executor.spin_until_future_complete(drained, timeout_sec=drain_s + 10.0)
         monitor.poll()
         sim_time = sim.world.time
+        land_command = sim.pilot_ended_at
         collisions = list(sim.collisions)
         final_states, counters = monitor_outcome(monitor)
         from followme_msgs_py.drops import write_counters
@@ -515,7 +520,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         notes.append(f"no σ/ε: {exc}")
     return FlightResult(mission=mission, bag=bag, engine="ros" + ("-processes" if processes else ""),
                         sim_time_s=sim_time, wall_time_s=wall, final_states=final_states, counters=counters,
-                        collisions=collisions, errors=errors, follow_window_s=window, notes=notes)
+                        collisions=collisions, errors=errors, follow_window_s=window, notes=notes,
+                        land_command_s=land_command)
 
 
 def errors_from_bag(bag: str | os.PathLike):

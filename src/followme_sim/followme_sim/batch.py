@@ -18,6 +18,7 @@ import numpy as np
 
 from followme_core.control import make_control_law
 from followme_core.formations import FormationKind, load_custom_offsets, make_formation
+from followme_core.governor import GovernorConfig, SlaveLimits
 from followme_core.messages import Coordinates
 from followme_core.metrics import flight_errors
 from followme_core.protocol import (
@@ -25,6 +26,7 @@ from followme_core.protocol import (
     GoTo,
     Hold,
     LandNow,
+    LimitPilot,
     Log,
     MasterConfig,
     MasterMachine,
@@ -75,6 +77,17 @@ def mission_record(mission: Mission, engine: str) -> dict:
             "controller": mission.controller, "loss": mission.loss, "seed": mission.seed}
 
 
+def governor_config(mission: Mission) -> GovernorConfig:
+    """The governor's inputs for a mission: the slaves' WPNAV_SPEED / WPNAV_ACCEL (profile or
+    ``speed_mps``) and the master's LOIT_SPEED."""
+    from .vehicle import load_profile
+
+    prof = load_profile(mission.firmware)
+    speed = mission.speed_mps if mission.speed_mps is not None else prof.p("WPNAV_SPEED") / 100.0
+    loit = (mission.loit_speed_cms if mission.loit_speed_cms is not None else prof.p("LOIT_SPEED")) / 100.0
+    return GovernorConfig(slave=SlaveLimits(speed, prof.p("WPNAV_ACCEL") / 100.0), max_speed_mps=loit)
+
+
 class BatchEngine:
     """One flight.  ``run()`` returns a :class:`FlightResult` and leaves the bag closed."""
 
@@ -84,15 +97,18 @@ class BatchEngine:
         carry no tag and are not verified (the paper's protocol, bit for bit)."""
         self.mission = m = mission
         self.world = World(m)
+        self.land_command_s: float | None = None
         offsets = custom_offsets(m)
         self.master = MasterMachine(MasterConfig(
             uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
             expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True,
             follow_altitude_m=m.follow_altitude_m,
-            origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else ()))
-        law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller == "predictive" else {}))
+            origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else (),
+            send_motion=m.controller == "formation", governor=governor_config(m) if m.governor else None))
+        law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller != "paper" else {}))
         self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
-                                                abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action),
+                                                abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action,
+                                                resend_period_s=getattr(law, "resend_period_s", None)),
                                     law=law) for i in range(1, m.uavs)]
         self.machines = [self.master, *self.slaves]
         self.key = None if insecure else (key or ephemeral_key())
@@ -146,6 +162,9 @@ class BatchEngine:
                 w.land(uav)
             elif isinstance(a, ReturnToLaunch):
                 w.rtl(uav)
+            elif isinstance(a, LimitPilot):
+                w.limit_pilot(uav, a.params)
+                self.logs.append(f"{now:8.2f} uav{uav}: pilot limits {a.params}")
             elif isinstance(a, (Log, MissingSlaves)):
                 self.logs.append(f"{now:8.2f} uav{uav}: {a}")
         machine = self.machines[uav]
@@ -219,7 +238,8 @@ class BatchEngine:
         for i, machine in enumerate(self.machines):
             self._do(i, machine.handle(self._vehicle_state(i, 0.0)), 0.0)
             self._do(i, machine.handle(VehicleReady(0.0)), 0.0)
-        pilot_len = m.duration_s if m.duration_s is not None else w.pilot.duration_s
+        trace_len = w.pilot.duration_s
+        pilot_len = m.duration_s if m.duration_s is not None else trace_len  # progress bar's total
         hard_stop = pilot_len + 600.0
         next_watch = 0.0
         next_telemetry = 0.0
@@ -241,7 +261,7 @@ class BatchEngine:
                 if self._watch:
                     t_next = min(t_next, next_watch)
                 if w.pilot.start_time is not None and not land_sent:
-                    t_next = min(t_next, w.pilot.start_time + pilot_len)
+                    t_next = min(t_next, m.pilot_end_s(w.pilot.start_time, trace_len))
                 w.advance_to(t_next, rec)
                 now = w.time
                 if m.stop_on_collision and w.collisions.events:
@@ -258,19 +278,21 @@ class BatchEngine:
                 for k in np.flatnonzero(self.deadline <= now + 1e-9).tolist():
                     self._do(k, self.machines[k].handle(Tick(now)), now)
                 started = w.pilot.start_time
+                if bar is not None and not land_sent:
+                    shown = now if m.duration_s is not None else (now - started if started is not None else 0.0)
+                    bar.update(max(0.0, min(shown, pilot_len) - bar.n))  # tqdm throttles redraws
                 if started is not None and not land_sent:
-                    flown = now - started
-                    if bar is not None:
-                        bar.update(max(0.0, min(flown, pilot_len) - bar.n))  # tqdm throttles redraws
-                    if flown >= pilot_len:
+                    end = m.pilot_end_s(started, trace_len)
+                    if now + 1e-9 >= end:
                         land_sent = True
+                        self.land_command_s = now
                         self._do(0, self.master.handle(OperatorLand(now)), now)
                         if not bool(w.model.landed[0]):
                             w.land(0)  # the pilot lands the master at the end of the flight
                 if land_sent and self.master.state.value == "finished" and all(
                         s.state.value in ("landed", "fault") or s.master_id is None for s in self.slaves):
                     break  # slaves that never joined (out of range at discovery) stay on the ground
-                if now > hard_stop or (land_sent and now - started - pilot_len > LANDING_GRACE_S):
+                if now > hard_stop or (land_sent and now - m.pilot_end_s(started, trace_len) > LANDING_GRACE_S):
                     self.logs.append(f"{now:8.2f} timed out before every slave landed")
                     break
         finally:
@@ -305,7 +327,8 @@ class BatchEngine:
                               final_states={i: mch.state.value for i, mch in enumerate(self.machines)},
                               counters={i: c for i, c in self.counters().items() if i},
                               collisions=list(w.collisions.events), errors=errors, follow_window_s=window,
-                              notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line])
+                              notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line],
+                              land_command_s=self.land_command_s)
         if self.recorder:
             import json
 

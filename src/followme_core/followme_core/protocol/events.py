@@ -75,6 +75,14 @@ class OperatorProceed(Event):
 
 
 @dataclass(frozen=True)
+class VehicleLanded(Event):
+    """The master's own vehicle came down or is coming down (it touched down, disarmed, or
+    entered LAND/RTL): the pilot has ended the flight.  ``reason`` says which."""
+
+    reason: str = ""
+
+
+@dataclass(frozen=True)
 class VehicleFault(Event):
     """The vehicle link or autopilot failed (e.g. heartbeat lost); ``reason`` says what."""
 
@@ -133,6 +141,16 @@ class LandNow(Action):
 @dataclass(frozen=True)
 class ReturnToLaunch(Action):
     """Return to launch and land."""
+
+
+@dataclass(frozen=True)
+class LimitPilot(Action):
+    """Bound what the pilot can ask of the master's vehicle (master): ``params`` are the
+    ArduCopter parameters (firmware units) that impose ``limits`` (a
+    :class:`~followme_core.governor.PilotLimits`)."""
+
+    limits: Any
+    params: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
