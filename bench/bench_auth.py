@@ -5,30 +5,28 @@ the sender's ``encode`` (plain codec) vs ``Signer.encode`` (tag), the receiver's
 ``Verifier.open`` (tag checked, no cache) and vs ``open`` + ``Admission.check`` (the whole
 acceptance), for a Coordinates (the 10 Hz..1 Hz broadcast) and a TakeOff of 8 slaves.
 
-Whole flight: the batch engine, 9 UAVs, 120 s of the trace, wall time from ``run_batch`` called to
-return with the bag closed, ``--insecure`` vs an ephemeral key, alternating, 3 runs each.
+Whole flight: ``followme fly --engine batch`` (9 UAVs, 120 s of the trace), timed as a whole
+process, authenticated (an ephemeral key) and ``--insecure``, ``--repeat`` runs each: the real-time
+factor of each.
 
-Run: ``.venv/bin/python -m bench.bench_auth [--rounds 5] [--n 20000] [--flights 3]``; writes
+Run: ``.venv/bin/python -m bench.bench_auth [--rounds 5] [--n 20000] [--repeat 3]``; writes
 ``bench/results/auth.json``.
 """
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
-import tempfile
+import sys
 import time
 
+from bench._common import Figure, commit, flight_figure, machine, write_results
 from followme_core.messages import Coordinates, TakeOff
 from followme_core.protocol.admission import Admission
 from followme_msgs_py.auth import Signer, Verifier, ephemeral_key
 from followme_msgs_py.codec import decode, encode
 
-from .run_all import machine
-
-HERE = os.path.dirname(os.path.abspath(__file__))
-RESULTS = os.path.join(HERE, "results", "auth.json")
+FLY = ["fly", "--engine", "batch", "--uavs", "9", "--duration", "120", "--no-progress"]
 
 
 def _messages(kind: str, n: int) -> list:
@@ -56,7 +54,9 @@ def per_message(n: int, rounds: int) -> dict:
         plain = [encode(m) for m in msgs]
         signed = [signer.encode(m) for m in msgs]
         runs: dict[str, list[float]] = {k: [] for k in ("encode", "sign", "decode", "verify", "verify+admit")}
+        loads = []
         for _ in range(rounds):
+            load0 = os.getloadavg()[0]
             runs["encode"].append(_per_message_us(encode, msgs))
             runs["sign"].append(_per_message_us(signer.encode, msgs))
             runs["decode"].append(_per_message_us(decode, plain))
@@ -70,52 +70,46 @@ def per_message(n: int, rounds: int) -> dict:
                 return adm.check(o.msg.sender, o.msg.seq, o.msg.stamp, o.epoch, o.msg.stamp)
 
             runs["verify+admit"].append(_per_message_us(accept, signed))
-        med = {k: round(statistics.median(v), 3) for k, v in runs.items()}
-        out[kind] = {"frame_bytes": {"plain": len(plain[0]), "signed": len(signed[0])},
-                     "median_us": med, "runs_us": {k: [round(x, 3) for x in v] for k, v in runs.items()},
-                     "added_us": {"sender": round(med["sign"] - med["encode"], 3),
-                                  "receiver": round(med["verify+admit"] - med["decode"], 3)}}
+            loads.append([round(load0, 2), round(os.getloadavg()[0], 2)])
+        out[kind] = {"frame_bytes": {"plain": len(plain[0]), "signed": len(signed[0])}, "runs_us": runs,
+                     "loads": loads}
     return out
 
 
-def flights(k: int) -> dict:
-    from followme_sim.batch import run_batch
-    from followme_sim.mission import Mission
-
-    m = Mission(uavs=9, duration_s=120.0)
-    runs: dict[str, list[float]] = {"insecure": [], "authenticated": []}
-    sigma: dict[str, float] = {}
-    with tempfile.TemporaryDirectory() as d:
-        run_batch(m, os.path.join(d, "warm.mcap"))  # compile / cache warm-up, not timed
-        for _ in range(k):
-            for name in runs:
-                t0 = time.perf_counter()
-                r = run_batch(m, os.path.join(d, f"{name}.mcap"), insecure=name == "insecure")
-                runs[name].append(round(time.perf_counter() - t0, 3))
-                sigma[name] = round(r.errors.sigma_overall.mean, 4)
-    med = {n: statistics.median(v) for n, v in runs.items()}
-    return {"mission": "batch engine, 9 UAVs, matrix 75 m, 120 s of the trace", "wall_s_runs": runs,
-            "wall_s_median": med, "overhead_ratio": round(med["authenticated"] / med["insecure"], 3),
-            "sigma_mean_m": sigma}
+def _fig(name: str, values: list[float], loads: list, detail: dict) -> dict:
+    return Figure(name=name, unit="µs", median=round(statistics.median(values), 3), runs=[round(v, 3) for v in values],
+                  loads=loads, higher_is_better=False, command="python -m bench.bench_auth", detail=detail).as_dict()
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--n", type=int, default=20000)
-    ap.add_argument("--flights", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args(argv)
-    before = machine()
-    doc = {"benchmark": "auth", "machine": before, "per_message": per_message(a.n, a.rounds),
-           "flight": flights(a.flights)}
-    doc["machine"]["loadavg_after"] = [round(x, 2) for x in os.getloadavg()]
-    os.makedirs(os.path.dirname(RESULTS), exist_ok=True)
-    with open(RESULTS, "w") as f:
-        json.dump(doc, f, indent=1)
-    print(json.dumps({k: v["median_us"] for k, v in doc["per_message"].items()}, indent=1))
-    print(json.dumps(doc["flight"]["wall_s_median"]), doc["flight"]["overhead_ratio"])
+    doc = {"benchmark": "authentication", "commit": commit(), "machine_before": machine(),
+           "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "figures": []}
+    pm = per_message(a.n, a.rounds)
+    for kind, d in pm.items():
+        r = d["runs_us"]
+        detail = {"frame_bytes": d["frame_bytes"], "runs_us": {k: [round(x, 3) for x in v] for k, v in r.items()}}
+        doc["figures"].append(_fig(f"sign, added per {kind} sent", [s - e for s, e in zip(r["sign"], r["encode"])],
+                                   d["loads"], detail))
+        doc["figures"].append(_fig(f"verify + admit, added per {kind} received",
+                                   [v - e for v, e in zip(r["verify+admit"], r["decode"])], d["loads"], detail))
+    for label, extra in (("authenticated", []), ("insecure", ["--insecure"])):
+        fig = flight_figure(9, FLY + extra, None, a.repeat)
+        fig["name"] = f"RTF, batch engine, N = 9, 120 s, {label}"
+        doc["figures"].append(fig)
+    doc["machine_after"] = machine()
+    for f in doc["figures"]:
+        print(f"{f['name']}: median {f['median']} {f['unit']}, runs {f['runs']}", flush=True)
+    print(f"wrote {write_results('auth', doc)}")
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(main())
+
+
+

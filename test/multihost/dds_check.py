@@ -4,7 +4,8 @@ Hosts a, b (the swarm: each other's peers) and c (an outsider on the same bridge
 configuration, multicast discovery).  A pinger on a publishes ``ping`` (seq, send time); a ponger
 echoes it on ``pong``; the pinger measures the round trip.  Prints one JSON line:
 
-* ``b``: discovery time (s: the pinger's publisher created, the ponger already up → matched),
+* ``b``: discovery time (s: the pinger's participant starting, the ponger already up → its
+  publisher matched with the ponger's subscription),
   round trips (s) between a and b;
 * ``c``: pings received by an outsider on the same bridge with the default configuration
   (multicast discovery): 0 means the swarm sends no multicast and answers no one else;
@@ -25,6 +26,7 @@ PINGER = r'''
 import rclpy, struct, sys, time
 from std_msgs.msg import UInt8MultiArray
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+t0 = time.monotonic()
 rclpy.init(); n = rclpy.create_node("pinger")
 q = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 pub = n.create_publisher(UInt8MultiArray, "ping", q)
@@ -32,7 +34,6 @@ rtt = []
 def pong(m):
     seq, t = struct.unpack("<Id", bytes(m.data)); rtt.append(time.perf_counter() - t)
 n.create_subscription(UInt8MultiArray, "pong", pong, q)
-t0 = time.monotonic()
 while pub.get_subscription_count() < 1 and time.monotonic() - t0 < 20: rclpy.spin_once(n, timeout_sec=0.001)
 print("DISC", time.monotonic() - t0, flush=True)
 t_end = time.monotonic() + float(sys.argv[1]); k = 0; last = 0.0
