@@ -87,3 +87,62 @@ def dead_after(monkeypatch, engine: str, uav: int, t_dead: float) -> None:
         return original_handle(self, event)
 
     monkeypatch.setattr(Cls, "_handle", _handle)
+
+
+def operator_proceeds_on_report(monkeypatch, engine: str) -> list[tuple[float, tuple[int, ...]]]:
+    """The operator's answer to the master's report of missing slaves: *proceed* (go on without
+    them), at once.  Returns the reports, (sim time, slave ids), as they come."""
+    from followme_core.protocol import MissingSlaves, OperatorProceed
+
+    reports: list[tuple[float, tuple[int, ...]]] = []
+    if engine == "batch":
+        from followme_sim.batch import BatchEngine
+
+        original = BatchEngine._do
+
+        def _do(self, u, actions, now):
+            original(self, u, actions, now)
+            if u == 0 and any(isinstance(a, MissingSlaves) for a in actions):
+                reports.extend((now, a.ids) for a in actions if isinstance(a, MissingSlaves))
+                original(self, 0, self.master.handle(OperatorProceed(now)), now)
+
+        monkeypatch.setattr(BatchEngine, "_do", _do)
+        return reports
+    from followme_nodes.master_node import MasterNode
+
+    original_handle = MasterNode._handle
+
+    def _handle(self, event):
+        before = len(reports)
+        actions = self.machine.handle(event)
+        reports.extend((event.now, a.ids) for a in actions if isinstance(a, MissingSlaves))
+        self.machine.handle = lambda _e, acts=actions: acts  # replay them through the node's dispatch
+        try:
+            original_handle(self, event)
+        finally:
+            del self.machine.handle
+        if len(reports) > before:
+            original_handle(self, OperatorProceed(now=event.now))
+
+    monkeypatch.setattr(MasterNode, "_handle", _handle)
+    return reports
+
+
+def dies_before_joining(monkeypatch, uav: int) -> None:
+    """Slave ``uav`` dies when the master's TakeOff reaches it: it said Hello, it never answers
+    Ready (its state machine stops there, in either engine)."""
+    from followme_core.messages import TakeOff
+    from followme_core.protocol import Received, SlaveMachine
+
+    original = SlaveMachine.handle
+    dead = {"now": False}
+
+    def handle(self, event):
+        if self.config.uav_id == uav:
+            if isinstance(event, Received) and isinstance(event.msg, TakeOff):
+                dead["now"] = True
+            if dead["now"]:
+                return []
+        return original(self, event)
+
+    monkeypatch.setattr(SlaveMachine, "handle", handle)

@@ -18,7 +18,7 @@ import pytest
 from followme_sim.mission import Mission
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
-from faults import dead_after, radio_fault  # noqa: E402
+from faults import dead_after, dies_before_joining, operator_proceeds_on_report, radio_fault  # noqa: E402
 
 pytestmark = [pytest.mark.slow]
 ENGINES = ["batch", pytest.param("ros", marks=pytest.mark.ros)]
@@ -142,6 +142,26 @@ def test_one_slave_dies_the_others_fly_on(engine, tmp_path, monkeypatch):
     assert np.linalg.norm(pos[after, :2] - pos[after][0, :2], axis=1).max() < 3.0
     assert [s for t, s in st[dead] if t >= FAULT_AT_S] == []  # nothing came out of it after it died
     assert r.errors.per_uav_epsilon[dead - 1].mean > 3 * clean.errors.per_uav_epsilon[dead - 1].mean
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_slave_dead_at_setup_is_reported_and_the_others_fly(engine, tmp_path, monkeypatch):
+    """A slave that said Hello and died before it was Ready: the master reports it missing (after
+    its slave timeout), the operator proceeds, and the swarm flies without it."""
+    dead = 3
+    reports = operator_proceeds_on_report(monkeypatch, engine)
+    dies_before_joining(monkeypatch, dead)
+    bag = tmp_path / "dead_at_setup.mcap"
+    r = fly(engine, BASE.with_(duration_s=120.0), bag)  # the report comes after the 60 s slave timeout
+    assert [ids for _t, ids in reports] == [(dead,)], reports
+    st = states(bag)
+    assert r.final_states[dead] == "hello" and "taking_off" not in [s for _t, s in st[dead]]
+    for uid in range(1, BASE.uavs):
+        if uid != dead:
+            assert first(st[uid], "following") is not None and r.final_states[uid] == "landed", (uid, st[uid])
+    assert not r.collisions
+    t, pos = track(bag, dead)
+    assert pos[:, 2].max() < 1.0  # it never took off
 
 
 @pytest.mark.parametrize("engine", ENGINES)
