@@ -4,7 +4,7 @@ Each of ``--kills`` runs (test/security/recorder_kill.py): a recorder node proce
 100 Hz heartbeat that carries its wall send time; after a random 0.5..4 s of recording it is
 SIGKILLed; the file is recovered with ``followme bag recover``; the loss is the kill time minus the
 send time of the last heartbeat in the recovered bag.  Goal: at most 1 s every time (the writer
-flushes a chunk once its first message is 1 s old, checked every 0.25 s, and on every full chunk).
+records a chunk once its first message is 0.5 s old, checked every 0.125 s, and every full chunk).
 
 Run: ``.venv/bin/python -m bench.bench_recover [--kills 20]``; writes ``bench/results/recover.json``.
 """

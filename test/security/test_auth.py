@@ -259,3 +259,21 @@ def test_land_from_an_authentic_master_lands():
 def test_swarm_key_must_be_32_bytes():
     with pytest.raises(KeyFileError):
         SwarmKey(b"short")
+
+
+def test_simulated_flight_signs_with_its_own_key_and_insecure_says_so(tmp_path):
+    from followme_msgs_py.bag import BagReader
+    from followme_msgs_py.carrier import carrier_payload
+
+    tags = {}
+    for flag in ("", "--insecure"):
+        bag = tmp_path / f"f{flag.strip('-')}.mcap"
+        r = _followme("fly", "--engine", "batch", "--uavs", "3", "--duration", "5", "--no-progress", "--bag",
+                      str(bag), *([flag] if flag else []), cwd=tmp_path)
+        assert r.returncode in (0, 1), r.stderr
+        assert ("INSECURE" in r.stderr) == bool(flag), r.stderr
+        with BagReader(bag) as reader:
+            frames = [carrier_payload(d) for _t, _ts, d in reader.raw_messages(r"/uav[0-9]+/protocol_tx")]
+        assert len(frames) > 5
+        tags[flag] = {len(decode_frame(f)[1]) for f in frames}
+    assert tags == {"": {TAG_BYTES}, "--insecure": {0}}

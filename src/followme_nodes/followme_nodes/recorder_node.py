@@ -71,7 +71,9 @@ class RecorderNode(Node):
         period = declare(self, "discovery_period", 0.5, "how often the graph is searched for new topics, wall s")
         self._mission_json = declare(self, "mission", "", "Mission JSON written as the bag's mission record")
         self._engine = declare(self, "engine", "ros", "engine name stored with the mission record")
-        self.writer = writer if writer is not None else BagWriter(bag)
+        chunk_age = declare(self, "max_chunk_age", 0.5, "write a chunk once its first message is this old, wall s "
+                                                       "(a SIGKILL loses at most about 1.25 × this)")
+        self.writer = writer if writer is not None else BagWriter(bag, max_chunk_age_s=float(chunk_age))
         self._regex = [re.compile(r) for r in regex if r]
         self._subs: dict[str, object] = {}
         self.counts: dict[str, int] = {}
