@@ -33,6 +33,7 @@ from .events import (
     Send,
     Tick,
     VehicleFault,
+    VehicleLanded,
     VehicleReady,
     VehicleState,
 )
@@ -230,6 +231,13 @@ class MasterMachine(MachineBase):
                 self._goto(MasterState.TAKING_OFF, now, out)
         elif isinstance(event, OperatorLand):
             if self.state not in (MasterState.START, MasterState.LANDING, MasterState.FINISHED):
+                self._goto(MasterState.LANDING, now, out)
+                self._next_land = now
+                self._tick(now, out)
+        elif isinstance(event, VehicleLanded):
+            # the pilot brought the master down once it had started flying: the swarm lands too
+            if self.state in (MasterState.TAKING_OFF, MasterState.FOLLOW_ME):
+                out.append(Log(f"master vehicle down ({event.reason}): landing the swarm", "warn"))
                 self._goto(MasterState.LANDING, now, out)
                 self._next_land = now
                 self._tick(now, out)

@@ -82,6 +82,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--params-file", help="ros2 param YAML applied to the nodes")
     g.add_argument("--vehicles", choices=("sim", "mavlink"), default="sim", help="simulated or MAVLink vehicles")
     g.add_argument("--connect", action="append", default=[], help="MAVLink URL per vehicle (first = master)")
+    g.add_argument("--origin", type=parse_origin, default=None, metavar="LAT,LON,ALT",
+                   help="mission origin, WGS84 deg, deg, m (default: MAVLink vehicles: the master's home; "
+                        "simulated vehicles: the trace's first fix)")
     g.add_argument("--vehicle-blocks", type=int, default=None, metavar="K",
                    help="ROS engine, in-process: put each K followers (their vehicle interfaces and one "
                         "slave_group node) in their own Context on DDS domain ROS_DOMAIN_ID+1+block; "
@@ -101,6 +104,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="serve the flight live to Foxglove on ws://127.0.0.1:PORT (default 8765; ROS engine; "
                         "real time unless --rtf)")
     add_live_arguments(g)
+
+
+def parse_origin(text: str) -> tuple[float, float, float]:
+    """``LAT,LON,ALT`` (deg, deg, m) for --origin."""
+    import math
+
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT in degrees, degrees, metres, got {text!r}") from None
+    if not (all(map(math.isfinite, (lat, lon, alt))) and abs(lat) <= 90 and abs(lon) <= 180):
+        raise argparse.ArgumentTypeError(f"origin {text!r} is not a place on Earth")
+    return lat, lon, alt
 
 
 def load_mission_from_bag(path: str) -> Mission:
@@ -182,6 +198,8 @@ def run(args: argparse.Namespace) -> int:
     if args.engine == "batch":
         from followme_sim.batch import run_batch
 
+        if args.origin is not None:
+            mission = mission.with_(origin=args.origin)
         result = run_batch(mission, bag, progress=not args.no_progress, key=key, insecure=args.insecure)
     else:
         from ..launch import run_ros
@@ -193,7 +211,7 @@ def run(args: argparse.Namespace) -> int:
             result = run_ros(mission, bag, processes=args.processes, rtf=rtf, progress=not args.no_progress,
                              params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
                              block_size=args.vehicle_blocks, probe=probe, key_file=args.key,
-                             insecure=args.insecure)
+                             insecure=args.insecure, origin=args.origin)
         log = this_process_log(logs)
         if log is not None:
             bad = problems(log)
