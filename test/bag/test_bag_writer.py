@@ -199,8 +199,9 @@ def test_reader_errors(tmp_path):
             list(r.messages(["/nope"]))
 
 
-def test_full_size_swarm_bag_speed(tmp_path):
-    """49 UAVs x 684 s x 10 Hz odometry: batch write, then the vectorised read well under 5 s."""
+def test_full_size_swarm_bag_round_trip(tmp_path):
+    """49 UAVs x 684 s x 10 Hz odometry: one batch write, then the vectorised read gives it all back.
+    (Its speed is a benchmark's business: bench/bench_analysis.py.)"""
     n, v = 6840, 49
     t = np.arange(n, dtype=np.int64) * 100_000_000
     tt = t / 1e9
@@ -208,19 +209,14 @@ def test_full_size_swarm_bag_speed(tmp_path):
                     for i in range(v)])
     topics = [f"/uav_{i:02d}/odom" for i in range(v)]
     p = tmp_path / "swarm.mcap"
-    t0 = time.perf_counter()
     with BagWriter(p, mission={"name": "swarm"}) as w:
         w.write_odometry_batch(topics, t, pos, heading=np.zeros((v, n)))
-    t_write = time.perf_counter() - t0
-    t0 = time.perf_counter()
     with BagReader(p) as r:
         a = r.odometry_arrays(r"/uav_\d+/odom")
-    t_read = time.perf_counter() - t0
     assert len(a) == v and all(len(x) == n for x in a.values())
     np.testing.assert_array_equal(a["/uav_17/odom"].y, pos[17, :, 1])
+    np.testing.assert_array_equal(a["/uav_17/odom"].t_ns, t)
     np.testing.assert_allclose(a["/uav_17/odom"].heading, 0.0, atol=1e-9)
-    assert t_read < 5.0, t_read
-    assert t_write < 15.0, t_write
 
 
 def test_metadata_yaml_fast_path_equals_reference_dump(tmp_path):

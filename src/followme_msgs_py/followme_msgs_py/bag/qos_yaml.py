@@ -81,6 +81,12 @@ def parse_qos_yaml(text: str) -> list[dict[str, Any]]:
     return copy.deepcopy(_parse_qos_cached(text))
 
 
+def check_qos_yaml(text: str) -> None:
+    """Raise BagError when ``text`` is not a valid ``offered_qos_profiles`` string (no copy made:
+    a writer checks each of a big swarm's thousands of channels)."""
+    _parse_qos_cached(text)
+
+
 @functools.lru_cache(maxsize=256)
 def _parse_qos_cached(text: str) -> list[dict[str, Any]]:
     # a 1000-UAV bag has 6000 channels but a handful of distinct QoS texts

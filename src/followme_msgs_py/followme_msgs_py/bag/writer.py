@@ -36,7 +36,7 @@ import zstandard
 from . import _records as R
 from .cdr import encode_odometry_group, heading_to_quaternion, odometry_size, same_length_groups
 from .errors import BagError
-from .qos_yaml import SafeDumper, SafeLoader, default_qos_yaml, dump_qos, parse_qos_yaml, qos_dict_from_profile
+from .qos_yaml import SafeDumper, SafeLoader, check_qos_yaml, default_qos_yaml, dump_qos, qos_dict_from_profile
 from .schemas import get_message, message_definition, msgtype_of, normalize_type, type_hash
 
 LIBRARY = "followme_msgs_py.bag 0.1.0 (rosbag2_storage_mcap layout)"
@@ -195,7 +195,7 @@ class BagWriter:
             if qos_yaml is None:
                 qos = default_qos_yaml()
             elif isinstance(qos_yaml, str):
-                parse_qos_yaml(qos_yaml)
+                check_qos_yaml(qos_yaml)
                 qos = qos_yaml
             else:
                 qos = dump_qos([qos_dict_from_profile(qos_yaml)])
