@@ -26,6 +26,8 @@ from bench._common import commit, flight_figure, machine, write_results
 from followme_sim.mission import Mission
 
 GOALS = {9: 1000.0, 1000: 50.0}
+NOTES = ["A fresh process spends about 2 s before the flight starts (interpreter, imports, numba loading its "
+         "compiled kernels from the cache): docs/batch-engine.md breaks the time down."]
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
@@ -75,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="results file (default bench/results/batch.json)")
     a = ap.parse_args(argv)
     doc = {"benchmark": "batch engine", "commit": commit(), "machine_before": machine(),
-           "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "figures": [], "profiles": []}
+           "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "figures": [], "profiles": [], "notes": NOTES}
     for n in [int(x) for x in a.sizes.split(",") if x]:
         fig = flight_figure(n, fly_args(n, a.duration), None if a.duration else GOALS.get(n), a.repeat)
         doc["figures"].append(fig)

@@ -83,7 +83,7 @@ def _machine(doc: dict) -> str:
 def section(name: str, doc: dict) -> list[str]:
     """One short table for a benchmark's figures: goal, median, met, runs, load (1-min average)."""
     lines = [f"## {name}", "", docstring(f"bench_{name}").split("\n\n")[0].replace("\n", " "), "",
-             f"Machine: {_machine(doc)}; measured {doc.get('started', '?')} at commit {doc.get('commit') or '?'}. "
+             f"Machine: {_machine(doc)}; measured {doc.get('started', '?').replace('T', ' ')}. "
              f"Reproduce: `.venv/bin/python -m bench.bench_{name}`; every run in `bench/results/{name}.json`.", "",
              "| figure | goal | median | met | runs | load |", "|---|---|---|---|---|---|"]
     for f in doc["figures"]:
@@ -91,7 +91,8 @@ def section(name: str, doc: dict) -> list[str]:
             ("≥ " if f.get("higher_is_better", True) else "≤ ") + _value(f["goal"], f["unit"])
         lines.append(f"| {f['name']} | {goal} | {_value(f['median'], f['unit'])} | {_met(f)} | "
                      f"{', '.join(_num(r) for r in f['runs'])} | {_load(f['loads'])} |")
-    return lines + [""]
+    notes = doc.get("notes") or []
+    return lines + ([""] + [f"- {n}" for n in notes] if notes else []) + [""]
 
 
 def build_report() -> str:
