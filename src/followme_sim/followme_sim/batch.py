@@ -18,6 +18,7 @@ import numpy as np
 
 from followme_core.control import make_control_law
 from followme_core.formations import FormationKind, load_custom_offsets, make_formation
+from followme_core.governor import GovernorConfig, SlaveLimits
 from followme_core.messages import Coordinates
 from followme_core.metrics import flight_errors
 from followme_core.protocol import (
@@ -25,6 +26,7 @@ from followme_core.protocol import (
     GoTo,
     Hold,
     LandNow,
+    LimitPilot,
     Log,
     MasterConfig,
     MasterMachine,
@@ -42,7 +44,10 @@ from followme_core.protocol import (
     VehicleState,
     receive_coordinates,
 )
-from followme_msgs_py.codec import decode, encode
+from followme_core.protocol.admission import Admission
+from followme_msgs_py.auth import Refused, Signer, SwarmKey, Verifier, ephemeral_key
+from followme_msgs_py.codec import encode
+from followme_msgs_py.drops import write_counters
 
 from . import __version__
 from .mission import Mission
@@ -72,23 +77,45 @@ def mission_record(mission: Mission, engine: str) -> dict:
             "controller": mission.controller, "loss": mission.loss, "seed": mission.seed}
 
 
+def governor_config(mission: Mission) -> GovernorConfig:
+    """The governor's inputs for a mission: the slaves' WPNAV_SPEED / WPNAV_ACCEL (profile or
+    ``speed_mps``) and the master's LOIT_SPEED."""
+    from .vehicle import load_profile
+
+    prof = load_profile(mission.firmware)
+    speed = mission.speed_mps if mission.speed_mps is not None else prof.p("WPNAV_SPEED") / 100.0
+    loit = (mission.loit_speed_cms if mission.loit_speed_cms is not None else prof.p("LOIT_SPEED")) / 100.0
+    return GovernorConfig(slave=SlaveLimits(speed, prof.p("WPNAV_ACCEL") / 100.0), max_speed_mps=loit)
+
+
 class BatchEngine:
     """One flight.  ``run()`` returns a :class:`FlightResult` and leaves the bag closed."""
 
-    def __init__(self, mission: Mission, bag: str | pathlib.Path | None) -> None:
+    def __init__(self, mission: Mission, bag: str | pathlib.Path | None, *, key: SwarmKey | None = None,
+                 insecure: bool = False) -> None:
+        """``key``: the swarm key (default: an ephemeral one for this flight); ``insecure``: frames
+        carry no tag and are not verified (the paper's protocol, bit for bit)."""
         self.mission = m = mission
         self.world = World(m)
+        self.land_command_s: float | None = None
         offsets = custom_offsets(m)
         self.master = MasterMachine(MasterConfig(
             uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
             expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True,
             follow_altitude_m=m.follow_altitude_m,
-            origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else ()))
-        law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller == "predictive" else {}))
+            origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else (),
+            send_motion=m.controller == "formation", governor=governor_config(m) if m.governor else None))
+        law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller != "paper" else {}))
         self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
-                                                abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action),
+                                                abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action,
+                                                resend_period_s=getattr(law, "resend_period_s", None)),
                                     law=law) for i in range(1, m.uavs)]
         self.machines = [self.master, *self.slaves]
+        self.key = None if insecure else (key or ephemeral_key())
+        self._encoders = ([encode] * m.uavs if self.key is None
+                          else [Signer(self.key).encode for _ in range(m.uavs)])  # one boot id per UAV
+        self.verifier = Verifier(self.key, cache=0)  # each frame is opened once for all its receivers
+        self.master_admission = Admission(counters={})
         self.deadline = np.full(m.uavs, np.inf)
         self.recorder = FlightRecorder(pathlib.Path(bag), m.uavs, m.record_rate_hz, self.world.frame) if bag else None
         self.states: dict[int, list[tuple[float, str]]] = {i: [(0.0, "start")] for i in range(m.uavs)}
@@ -101,7 +128,7 @@ class BatchEngine:
         w, rec = self.world, self.recorder
         for a in actions:
             if isinstance(a, Send):
-                frame = encode(a.msg)
+                frame = self._encoders[uav](a.msg)
                 receivers = None if uav == 0 else np.array([0])  # uplink is addressed to the master
                 w.transmit(uav, frame, receivers)
                 if rec:
@@ -135,6 +162,9 @@ class BatchEngine:
                 w.land(uav)
             elif isinstance(a, ReturnToLaunch):
                 w.rtl(uav)
+            elif isinstance(a, LimitPilot):
+                w.limit_pilot(uav, a.params)
+                self.logs.append(f"{now:8.2f} uav{uav}: pilot limits {a.params}")
             elif isinstance(a, (Log, MissingSlaves)):
                 self.logs.append(f"{now:8.2f} uav{uav}: {a}")
         machine = self.machines[uav]
@@ -154,18 +184,24 @@ class BatchEngine:
 
     def _deliver_frame(self, now: float, frame: bytes, receivers: list[int]) -> None:
         rec = self.recorder
-        msg = decode(frame)
         if rec:
             rec.protocol_many(now, receivers, "rx", rec.carrier(frame))
+        try:
+            opened = self.verifier.open(frame)
+        except Refused:
+            return  # counted by the verifier
+        msg, epoch = opened.msg, opened.epoch
+        if 0 in receivers and not self._master_admits(msg, epoch, now):
+            receivers = [rx for rx in receivers if rx]
         if not isinstance(msg, Coordinates):
             for rx in receivers:
-                self._do(rx, self.machines[rx].handle(Received(now, msg)), now)
+                self._do(rx, self.machines[rx].handle(Received(now, msg, epoch)), now)
             return
         slaves = [rx for rx in receivers if rx]
         for rx in receivers:
             if not rx:
-                self._do(rx, self.master.handle(Received(now, msg)), now)
-        res = receive_coordinates([self.machines[rx] for rx in slaves], msg, now)
+                self._do(rx, self.master.handle(Received(now, msg, epoch)), now)
+        res = receive_coordinates([self.machines[rx] for rx in slaves], msg, now, epoch)
         if res.following:
             ids = [slaves[k] for k in res.following]
             idx = np.asarray(ids)
@@ -176,6 +212,17 @@ class BatchEngine:
             self.deadline[idx] = [machines[uav].next_deadline() for uav in ids]
         for k, actions in res.others.items():
             self._do(slaves[k], actions, now)
+
+    def _master_admits(self, msg, epoch: int | None, now: float) -> bool:
+        """The master's freshness check of an authenticated uplink frame (the slaves' is in their machine)."""
+        return epoch is None or self.master_admission.check(msg.sender, msg.seq, msg.stamp, epoch, now) is None
+
+    def counters(self) -> dict[int, dict[str, int]]:
+        """Each UAV's counters: the slaves' machines, and for the master (0) its machine's, its
+        freshness refusals and the tag refusals of the shared medium (every frame is opened once)."""
+        out = {0: dict(self.master.counters, **self.verifier.counters, **self.master_admission.counters)}
+        out.update((i, dict(s.counters)) for i, s in enumerate(self.slaves, start=1))
+        return out
 
     # --- main loop -------------------------------------------------------------------------
     def run(self, progress: bool = False) -> FlightResult:
@@ -191,7 +238,8 @@ class BatchEngine:
         for i, machine in enumerate(self.machines):
             self._do(i, machine.handle(self._vehicle_state(i, 0.0)), 0.0)
             self._do(i, machine.handle(VehicleReady(0.0)), 0.0)
-        pilot_len = m.duration_s if m.duration_s is not None else w.pilot.duration_s
+        trace_len = w.pilot.duration_s
+        pilot_len = m.duration_s if m.duration_s is not None else trace_len  # progress bar's total
         hard_stop = pilot_len + 600.0
         next_watch = 0.0
         next_telemetry = 0.0
@@ -213,7 +261,7 @@ class BatchEngine:
                 if self._watch:
                     t_next = min(t_next, next_watch)
                 if w.pilot.start_time is not None and not land_sent:
-                    t_next = min(t_next, w.pilot.start_time + pilot_len)
+                    t_next = min(t_next, m.pilot_end_s(w.pilot.start_time, trace_len))
                 w.advance_to(t_next, rec)
                 now = w.time
                 if m.stop_on_collision and w.collisions.events:
@@ -230,19 +278,21 @@ class BatchEngine:
                 for k in np.flatnonzero(self.deadline <= now + 1e-9).tolist():
                     self._do(k, self.machines[k].handle(Tick(now)), now)
                 started = w.pilot.start_time
+                if bar is not None and not land_sent:
+                    shown = now if m.duration_s is not None else (now - started if started is not None else 0.0)
+                    bar.update(max(0.0, min(shown, pilot_len) - bar.n))  # tqdm throttles redraws
                 if started is not None and not land_sent:
-                    flown = now - started
-                    if bar is not None:
-                        bar.update(max(0.0, min(flown, pilot_len) - bar.n))  # tqdm throttles redraws
-                    if flown >= pilot_len:
+                    end = m.pilot_end_s(started, trace_len)
+                    if now + 1e-9 >= end:
                         land_sent = True
+                        self.land_command_s = now
                         self._do(0, self.master.handle(OperatorLand(now)), now)
                         if not bool(w.model.landed[0]):
                             w.land(0)  # the pilot lands the master at the end of the flight
                 if land_sent and self.master.state.value == "finished" and all(
                         s.state.value in ("landed", "fault") or s.master_id is None for s in self.slaves):
                     break  # slaves that never joined (out of range at discovery) stay on the ground
-                if now > hard_stop or (land_sent and now - started - pilot_len > LANDING_GRACE_S):
+                if now > hard_stop or (land_sent and now - m.pilot_end_s(started, trace_len) > LANDING_GRACE_S):
                     self.logs.append(f"{now:8.2f} timed out before every slave landed")
                     break
         finally:
@@ -275,12 +325,14 @@ class BatchEngine:
         result = FlightResult(mission=m, bag=self.recorder.path if self.recorder else None, engine="batch",
                               sim_time_s=w.time, wall_time_s=wall,
                               final_states={i: mch.state.value for i, mch in enumerate(self.machines)},
-                              counters={i: dict(s.counters) for i, s in enumerate(self.slaves, start=1)},
+                              counters={i: c for i, c in self.counters().items() if i},
                               collisions=list(w.collisions.events), errors=errors, follow_window_s=window,
-                              notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line])
+                              notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line],
+                              land_command_s=self.land_command_s)
         if self.recorder:
             import json
 
+            write_counters(self.recorder.writer, int(round(w.time * 1e9)), self.counters())
             self.recorder.close({"summary": json.dumps(result.summary())})
         return result
 
@@ -308,6 +360,8 @@ def _progress(enabled: bool, total: float):
                 bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]")
 
 
-def run_batch(mission: Mission, bag: str | pathlib.Path | None, progress: bool = False) -> FlightResult:
-    """Fly ``mission`` with the batch engine, writing ``bag`` (None: no bag, no σ/ε)."""
-    return BatchEngine(mission, bag).run(progress=progress)
+def run_batch(mission: Mission, bag: str | pathlib.Path | None, progress: bool = False, *,
+              key: SwarmKey | None = None, insecure: bool = False) -> FlightResult:
+    """Fly ``mission`` with the batch engine, writing ``bag`` (None: no bag, no σ/ε).  ``key``:
+    the swarm key (default: an ephemeral one); ``insecure``: no authentication."""
+    return BatchEngine(mission, bag, key=key, insecure=insecure).run(progress=progress)

@@ -29,9 +29,11 @@ class VehicleReady(Event):
 
 @dataclass(frozen=True)
 class Received(Event):
-    """A protocol message arrived (already decoded)."""
+    """A protocol message arrived (already decoded).  ``epoch``: the sender's boot id from a
+    verified tag (:mod:`followme_msgs_py.auth`); None when the link is not authenticated."""
 
     msg: Message
+    epoch: int | None = None
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,14 @@ class OperatorLand(Event):
 @dataclass(frozen=True)
 class OperatorProceed(Event):
     """Go on without the slaves reported missing during setup (master)."""
+
+
+@dataclass(frozen=True)
+class VehicleLanded(Event):
+    """The master's own vehicle came down or is coming down (it touched down, disarmed, or
+    entered LAND/RTL): the pilot has ended the flight.  ``reason`` says which."""
+
+    reason: str = ""
 
 
 @dataclass(frozen=True)
@@ -131,6 +141,16 @@ class LandNow(Action):
 @dataclass(frozen=True)
 class ReturnToLaunch(Action):
     """Return to launch and land."""
+
+
+@dataclass(frozen=True)
+class LimitPilot(Action):
+    """Bound what the pilot can ask of the master's vehicle (master): ``params`` are the
+    ArduCopter parameters (firmware units) that impose ``limits`` (a
+    :class:`~followme_core.governor.PilotLimits`)."""
+
+    limits: Any
+    params: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
