@@ -50,6 +50,10 @@ def test_ros_engine_refuses_flags_that_its_other_flags_make_void(tmp_path, capsy
     assert needs in _refused(tmp_path, capsys, ["--engine", "ros", *argv])
 
 
+def test_live_host_needs_live(tmp_path, capsys):
+    assert "--live-host needs --live" in _refused(tmp_path, capsys, ["--engine", "batch", "--live-host", "0.0.0.0"])
+
+
 def test_from_bag_refuses_mission_flags(tmp_path, capsys):
     source = tmp_path / "source.mcap"
     assert main(["fly", "--engine", "batch", "--no-progress", "--uavs", "3", "--duration", "5",

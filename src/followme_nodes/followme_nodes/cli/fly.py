@@ -148,6 +148,8 @@ def refuse_flags_that_would_do_nothing(args: argparse.Namespace, mission: Missio
         given = given_mission_flags(args)
         if given:
             raise UserError(f"--from-bag repeats the recorded mission: {', '.join(given)} would be ignored")
+    if getattr(args, "live", None) is None and getattr(args, "live_host", "127.0.0.1") != "127.0.0.1":
+        raise UserError("--live-host needs --live")
     if args.engine == "batch":
         given = [flag for flag, attr, unset in BATCH_IGNORES if getattr(args, attr) != unset]
         if given:
