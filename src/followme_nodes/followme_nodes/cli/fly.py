@@ -71,7 +71,7 @@ def mission_from_args(args: argparse.Namespace) -> Mission:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fly", help="fly a whole FollowMe mission and record it",
                        description="Fly a FollowMe mission (sim, master, N-1 slaves, recorder) and exit 0 when "
-                                   "every slave has landed.")
+                                   "every slave has landed and the master has finished (1 otherwise).")
     add_mission_arguments(p)
     g = p.add_argument_group("run")
     g.add_argument("--engine", choices=("ros", "batch"), default="ros", help="ROS graph or in-process batch engine")
