@@ -179,7 +179,7 @@ class FormationLaw:
     accel_horizon_s: float = 1.0
     max_extrapolation_s: float = 3.0
     lead_time_s: float = 0.0
-    free_bearing_rad: float = 0.5
+    free_bearing_rad: float = 0.3
     guard_fraction: float = 0.5
     guard_horizon_s: float = 5.0
     resend_period_s: float = 0.1

@@ -32,33 +32,40 @@ class SlaveLimits:
 
 @dataclass(frozen=True)
 class PilotLimits:
-    """Bounds on the master's pilot: speed m/s, yaw rate rad/s, acceleration m/s²."""
+    """Bounds on the master's pilot: speed m/s, yaw rate rad/s, acceleration m/s², yaw
+    acceleration rad/s²."""
 
     speed_mps: float
     yaw_rate: float
     accel_mps2: float
+    yaw_accel: float
 
     def ardupilot_params(self) -> dict[str, float]:
         """The ArduCopter parameters that impose these limits in LOITER: LOIT_SPEED (cm/s),
         PILOT_Y_RATE (deg/s), LOIT_ACC_MAX and LOIT_BRK_ACCEL (cm/s²), LOIT_ANG_MAX (centidegrees:
-        the lean that sets LOITER's acceleration and its drag deceleration)."""
+        the lean that sets LOITER's acceleration and its drag deceleration), ATC_ACCEL_Y_MAX
+        (centidegrees/s²: how fast the yaw rate the pilot asks for is reached)."""
         return {"LOIT_SPEED": round(100.0 * self.speed_mps, 1),
                 "PILOT_Y_RATE": round(math.degrees(self.yaw_rate), 3),
                 "LOIT_ACC_MAX": round(100.0 * self.accel_mps2, 1),
                 "LOIT_BRK_ACCEL": round(100.0 * self.accel_mps2, 1),
-                "LOIT_ANG_MAX": round(100.0 * math.degrees(math.atan(self.accel_mps2 / GRAVITY)), 1)}
+                "LOIT_ANG_MAX": round(100.0 * math.degrees(math.atan(self.accel_mps2 / GRAVITY)), 1),
+                "ATC_ACCEL_Y_MAX": round(100.0 * math.degrees(self.yaw_accel), 1)}
 
 
 @dataclass(frozen=True)
 class GovernorConfig:
     """``margin``: the share of the slaves' limits the formation may use (the rest closes
     errors); ``speed_share``: the share of the speed budget left to the master's own speed (the
-    rest is for turning); ``max_speed_mps``: the master's own speed limit (its LOIT_SPEED)."""
+    rest is for turning); ``max_speed_mps``: the master's own speed limit (its LOIT_SPEED);
+    ``yaw_accel_share``: the share of the acceleration budget the outer slot may spend on the
+    onset and end of a turn (yaw acceleration × radius)."""
 
     slave: SlaveLimits = SlaveLimits()
     margin: float = 0.8
     speed_share: float = 0.5
     max_speed_mps: float = 5.0
+    yaw_accel_share: float = 0.5
 
     def __post_init__(self) -> None:
         if not (0.0 < self.margin <= 1.0 and 0.0 < self.speed_share < 1.0):
@@ -75,9 +82,11 @@ def pilot_limits(offsets: ArrayLike, config: GovernorConfig = GovernorConfig()) 
     a_budget = config.margin * config.slave.accel_mps2
     speed = min(config.max_speed_mps, config.speed_share * v_budget)
     if radius <= 0.0:
-        return PilotLimits(speed_mps=speed, yaw_rate=math.radians(202.5), accel_mps2=a_budget)
+        return PilotLimits(speed_mps=speed, yaw_rate=math.radians(202.5), accel_mps2=a_budget,
+                           yaw_accel=math.radians(270.0))
     yaw_rate = (v_budget - speed) / radius
     # centripetal acceleration of the outer slot in a steady turn: ω·(|v| + ω R)
     if yaw_rate * (speed + yaw_rate * radius) > a_budget:
         yaw_rate = (-speed + math.sqrt(speed * speed + 4.0 * radius * a_budget)) / (2.0 * radius)
-    return PilotLimits(speed_mps=speed, yaw_rate=yaw_rate, accel_mps2=a_budget)
+    return PilotLimits(speed_mps=speed, yaw_rate=yaw_rate, accel_mps2=a_budget,
+                       yaw_accel=config.yaw_accel_share * a_budget / radius)

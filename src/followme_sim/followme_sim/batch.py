@@ -43,6 +43,7 @@ from followme_core.protocol import (
     VehicleReady,
     VehicleState,
     receive_coordinates,
+    resend_setpoints,
 )
 from followme_msgs_py.codec import decode, encode
 
@@ -195,6 +196,25 @@ class BatchEngine:
         for k, actions in res.others.items():
             self._do(slaves[k], actions, now)
 
+    def _tick_due(self, now: float) -> None:
+        """Tick every machine whose deadline is due; followers that only re-evaluate their law
+        are served by one vectorised call per leader state."""
+        due = np.flatnonzero(self.deadline <= now + 1e-9).tolist()
+        slaves = [k for k in due if k]
+        if len(slaves) > 1:
+            groups, rest = resend_setpoints([self.machines[k] for k in slaves], now)
+            rec = self.recorder
+            for ks, batch in groups:
+                ids = [slaves[j] for j in ks]
+                idx = np.asarray(ids)
+                self.world.goto_many(idx, batch)
+                if rec:
+                    rec.setpoints(now, ids, batch)
+                self.deadline[idx] = [self.machines[uav].next_deadline() for uav in ids]
+            due = ([0] if due and due[0] == 0 else []) + [slaves[j] for j in rest]
+        for k in due:
+            self._do(k, self.machines[k].handle(Tick(now)), now)
+
     # --- main loop -------------------------------------------------------------------------
     def run(self, progress: bool = False) -> FlightResult:
         with _no_cyclic_gc():
@@ -245,8 +265,7 @@ class BatchEngine:
                     next_watch = now + VEHICLE_STATE_PERIOD_S
                     for k in sorted(self._watch):
                         self._do(k, self.machines[k].handle(self._vehicle_state(k, now)), now)
-                for k in np.flatnonzero(self.deadline <= now + 1e-9).tolist():
-                    self._do(k, self.machines[k].handle(Tick(now)), now)
+                self._tick_due(now)
                 started = w.pilot.start_time
                 if started is not None and not land_sent:
                     flown = now - started

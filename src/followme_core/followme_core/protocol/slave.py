@@ -344,3 +344,29 @@ def receive_coordinates(slaves: list[SlaveMachine], msg: Coordinates, now: float
         batch = law.setpoints(leader, offsets, now)
     return FollowBatch(following, batch, others)
 
+
+
+def resend_setpoints(slaves: list[SlaveMachine], now: float) -> tuple[list[tuple[list[int], SetpointBatch]], list[int]]:
+    """Each slave's ``handle(Tick(now))`` where that Tick only re-evaluates the control law
+    (following, link alive, re-evaluation due), for many slaves at once.
+
+    Returns the groups (indices into ``slaves`` that share one leader state and one law, and
+    their setpoints from one vectorised call: the j-th slave's action is ``GoTo(batch.row(j))``)
+    and the indices left for the ordinary :meth:`SlaveMachine.handle`.  Machines end in the
+    state the one-by-one Ticks leave them in."""
+    groups: dict[tuple[int, int], list[int]] = {}
+    rest: list[int] = []
+    for k, s in enumerate(slaves):
+        c = s.config
+        if (s.state is SlaveState.FOLLOWING and s.leader is not None and s.offset is not None
+                and not now - s._last_coord_rx > c.link_timeout_s and now >= s._next_resend):
+            groups.setdefault((id(s.leader), id(s.law)), []).append(k)
+            s._next_resend = now + (c.resend_period_s or np.inf)
+        else:
+            rest.append(k)
+    out = []
+    for ks in groups.values():
+        first = slaves[ks[0]]
+        offsets = np.stack([slaves[k].offset for k in ks])
+        out.append((ks, first.law.setpoints(first.leader, offsets, now)))
+    return out, rest
