@@ -45,3 +45,73 @@ def test_unknown_law():
     with pytest.raises(ValueError, match="unknown control law"):
         make_control_law("pid")
     assert make_control_law("paper").name == "paper"
+
+
+# --- the formation law ---------------------------------------------------------------------------
+from followme_core.control import FormationLaw  # noqa: E402
+
+
+def _leader(**kw):
+    base = dict(position=np.array([0.0, 0.0, 20.0]), heading=0.0, velocity=np.zeros(3), stamp=0.0)
+    base.update(kw)
+    return LeaderState(**base)
+
+
+def test_formation_law_extrapolates_acceleration_for_a_bounded_horizon():
+    law = FormationLaw(accel_horizon_s=1.0)
+    lead = _leader(velocity=np.array([2.0, 0.0, 0.0]), acceleration=np.array([1.0, 0.0, 0.0]))
+    sp = law.setpoint(lead, np.array([0.0, 10.0]), now=0.5)
+    # x = v t + a t²/2 at 0.5 s; velocity v + a t
+    assert sp.position[0] == pytest.approx(2.0 * 0.5 + 0.5 * 0.25)
+    assert sp.velocity[0] == pytest.approx(2.5)
+    later = FormationLaw(accel_horizon_s=1.0).setpoint(lead, np.array([0.0, 10.0]), now=2.0)
+    assert later.velocity[0] == pytest.approx(3.0)  # the acceleration stops after 1 s
+    assert later.position[0] == pytest.approx(2.0 * 2.0 + 1.0 * (1.0 * 2.0 - 0.5))
+
+
+def test_formation_law_never_asks_more_speed_than_the_vehicle_has():
+    law = FormationLaw(speed_limit_mps=9.5)
+    offsets = np.array([[75.0, 75.0], [-75.0, -75.0], [0.0, 75.0]])
+    lead = _leader(velocity=np.array([0.0, 5.0, 0.0]), yaw_rate=math.radians(5.0))
+    batch = law.setpoints(lead, offsets, now=0.0)
+    assert np.all(np.hypot(batch.velocity[:, 0], batch.velocity[:, 1]) <= 9.5 + 1e-9)
+    pred = PredictiveLaw().setpoints(lead, offsets, now=0.0)
+    assert np.hypot(*pred.velocity[1, :2]) > 12.0  # what the previous law asked of the rear corner
+
+
+def test_a_heading_step_moves_the_slot_round_the_master_not_across():
+    law = FormationLaw(resend_period_s=0.1)
+    off = np.array([0.0, 75.0])  # ahead of the master
+    law.setpoint(_leader(heading=0.0), off, now=0.0)
+    # the master's heading flips by 180°: the slot jumps behind the master
+    closest = np.inf
+    t = 0.0
+    for _ in range(200):
+        t += 0.1
+        sp = law.setpoint(_leader(heading=math.pi, stamp=t), off, now=t)
+        closest = min(closest, float(np.hypot(*sp.position[:2])))
+    assert closest > 70.0  # every target on the circle of the slot's radius
+    assert sp.position[:2] == pytest.approx([0.0, -75.0], abs=1e-6)  # and it gets there
+
+
+def test_separation_guard_keeps_targets_off_the_masters_predicted_path():
+    law = FormationLaw(guard_fraction=0.5, guard_horizon_s=5.0)
+    # a slot 20 m ahead, the master flying at it at 10 m/s: its path crosses the slot
+    lead = _leader(velocity=np.array([0.0, 10.0, 0.0]))
+    sp = law.setpoint(lead, np.array([0.0, 20.0]), now=0.0)
+    seg = np.array([[0.0, 0.0], [0.0, 50.0]])
+    s = np.clip(sp.position[1] / 50.0, 0, 1)
+    dist = np.hypot(sp.position[0] - seg[0, 0], sp.position[1] - s * 50.0)
+    assert dist >= 0.5 * 20.0 - 1e-9
+    unguarded = FormationLaw(guard_fraction=0.0).setpoint(lead, np.array([0.0, 20.0]), now=0.0)
+    assert abs(unguarded.position[0]) < 1e-9  # without the guard the target sits on the path
+
+
+def test_formation_law_batch_rows_equal_single_calls():
+    offsets = np.array([[75.0, 0.0], [0.0, -75.0], [-75.0, 75.0]])
+    lead = _leader(velocity=np.array([1.0, 2.0, 0.0]), yaw_rate=0.02, acceleration=np.array([0.3, 0.0, 0.0]))
+    batch = FormationLaw().setpoints(lead, offsets, now=0.7)
+    for i, off in enumerate(offsets):
+        one = FormationLaw().setpoint(lead, off, now=0.7)
+        assert batch.row(i).position == pytest.approx(one.position)
+        assert batch.row(i).velocity == pytest.approx(one.velocity)

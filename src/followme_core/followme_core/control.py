@@ -274,7 +274,10 @@ class FormationLaw:
         need = self.guard_fraction * radius
         push = dist < need
         if push.any():
-            unit = away[push] / np.maximum(dist[push], 1e-9)[:, None]
+            # off the path; a target on it goes to the right of the master's travel
+            right = np.array([seg[1], -seg[0]]) / max(np.sqrt(L2), 1e-9)
+            on_path = dist[push] < 1e-6
+            unit = np.where(on_path[:, None], right, away[push] / np.maximum(dist[push], 1e-9)[:, None])
             target[push, :2] = closest[push] + unit * need[push, None]
 
 

@@ -9,7 +9,7 @@ Why robust: on real firmware a heading difference across a yaw reset or a late s
 yaw-rate spike that sent the corner slaves at 12 m/s.  Here a sample whose heading moved further
 than the airframe can yaw (``max_yaw_rate`` × Δt + ``step_tolerance_rad``) is a step: the heading
 is re-seeded and the rate keeps its previous value; a reported rate that disagrees with how the
-heading moved (by more than ``step_tolerance_rad`` over Δt) gives way to the heading's own rate.
+heading moved (by more than ``rate_tolerance`` rad/s) gives way to the heading's own rate.
 """
 from __future__ import annotations
 
@@ -34,6 +34,7 @@ class LeaderFilter:
     max_yaw_rate: float = math.radians(202.5)
     max_accel: float = 8.0
     step_tolerance_rad: float = math.radians(10.0)
+    rate_tolerance: float = 0.5
     min_dt_s: float = 0.04
     acceleration: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     yaw_rate: float = 0.0
@@ -48,8 +49,7 @@ class LeaderFilter:
         v = np.asarray(velocity, float)
         if self._t is None:
             self._t, self._v, self._heading, self._t_heading = t, v.copy(), heading, t
-            self.yaw_rate = self._plausible(yaw_rate, 0.0)
-            return
+            return  # the first rate is only trusted once the heading confirms it
         dt = t - self._t
         if dt >= self.min_dt_s:
             alpha = 1.0 - math.exp(-dt / self.tau_s)
@@ -75,7 +75,7 @@ class LeaderFilter:
             return
         from_heading = moved / dt
         rate = self._plausible(yaw_rate, from_heading)
-        if abs(rate - from_heading) * dt > self.step_tolerance_rad:
+        if abs(rate - from_heading) > self.rate_tolerance:
             rate = from_heading  # the reported rate disagrees with how the heading moved
         alpha = 1.0 - math.exp(-dt / self.tau_s)
         self.yaw_rate += alpha * (rate - self.yaw_rate)
