@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.bench_batch import _commit
+from bench._common import commit as _commit
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results", "formation.json")
@@ -83,7 +83,9 @@ def fly(m, pair_distance: bool = True) -> dict:
         tracks = eng.recorder.tracks()
     e = r.errors
     out: dict[str, Any] = {"ok": r.ok, "collisions": len(r.collisions), "sim_s": round(r.sim_time_s, 1),
-                           "wall_s": round(r.wall_time_s, 2)}
+                           "wall_s": round(r.wall_time_s, 2),
+                           "coordinates_sent": eng.master.counters["coordinates_sent"],
+                           "coordinates_early": eng.master.counters["coordinates_early"]}
     if e is None:
         out["note"] = "; ".join(r.notes)
         return out
@@ -91,7 +93,10 @@ def fly(m, pair_distance: bool = True) -> dict:
                sigma_max=e.series_sigma.max)
     t0, t1 = r.follow_window_s
     if pair_distance:
-        sel = (tracks.t >= t0) & (tracks.t <= t1)
+        sel = np.flatnonzero((tracks.t >= t0) & (tracks.t <= t1))
+        if m.uavs > 100:  # n² distances a sample: every 10th record sample of a large swarm
+            sel = sel[::10]
+            out["closest_pair_sampled_every_s"] = round(10.0 / m.record_rate_hz, 2)
         pos = tracks.pos[sel]
         out["closest_pair_m"] = closest_pair(pos, pos[:, :, 2] > 2.0)
     pilot = eng.world.pilot
@@ -103,14 +108,118 @@ def fly(m, pair_distance: bool = True) -> dict:
     return {k: (round(v, 3) if isinstance(v, float) else v) for k, v in out.items()}
 
 
+LAWS = {"predictive": dict(controller="predictive"), "formation": dict(controller="formation"),
+        "formation+governor": dict(controller="formation", governor=True)}
+
+
+def cases(groups: set[str]) -> list[tuple[str, str, dict]]:
+    """(group, law, mission changes) of every flight of the benchmark."""
+    out: list[tuple[str, str, dict]] = []
+    if "real" in groups:
+        for period in (0.25, 0.5, 1.0, 2.0):
+            for law, kw in LAWS.items():
+                out.append(("real", law, dict(kw, period_s=period)))
+    if "turns" in groups:
+        out.append(("turns", "paper", dict(controller="paper", pilot="turns")))
+        out.append(("turns", "predictive+governor", dict(controller="predictive", governor=True, pilot="turns")))
+        for law, kw in LAWS.items():
+            out.append(("turns", law, dict(kw, pilot="turns")))
+    if "grid" in groups:
+        # the paper grids' geometries (sweeps/*.yaml, arducopter-4.7), flown with the recommended law
+        geometries = ([("matrix", 9, 75.0, p) for p in (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)]
+                      + [("linear", n, 75.0, 1.0) for n in (3, 5, 7, 9, 11, 13, 15)]
+                      + [("matrix", 9, d, 1.0) for d in (25.0, 50.0, 100.0, 125.0, 150.0, 160.0, 225.0)]
+                      + [("matrix", n, 75.0, 1.0) for n in (25, 49)]
+                      + [(f, 9, 50.0, 1.0) for f in ("linear", "matrix", "circle")])
+        for formation, n, d, period in geometries:
+            out.append(("grid", "formation+governor", dict(LAWS["formation+governor"], formation=formation, uavs=n,
+                                                           distance_m=d, period_s=period, telemetry_hz=4.0,
+                                                           speed_mps=10.0)))
+    if "dense" in groups:
+        for law in ("predictive", "formation+governor"):
+            out.append(("dense", law, dict(LAWS[law], uavs=1000, distance_m=20.0)))
+    return out
+
+
+def goals(results: list[dict]) -> list[dict]:
+    """Each goal of the benchmark, its measured value and whether it is met."""
+    def find(group, law, **kw):
+        for r in results:
+            if r["group"] == group and r["law"] == law and all(r["mission"].get(k) == v for k, v in kw.items()):
+                return r
+        return None
+
+    out = []
+
+    def goal(text, value, ok):
+        out.append({"goal": text, "value": value, "met": bool(ok) if value is not None else None})
+
+    for law in ("formation", "formation+governor"):
+        r1, r2 = find("real", law, period_s=1.0), find("real", law, period_s=2.0)
+        if r1:
+            goal(f"{law}, real trace, T = 1 s: eps mean <= 0.2 m", r1["eps_mean"], r1["eps_mean"] <= 0.2)
+            goal(f"{law}, real trace, T = 1 s: eps max <= 2 m", r1["eps_max"], r1["eps_max"] <= 2.0)
+            goal(f"{law}, real trace, T = 1 s: sigma max <= 1 m", r1["sigma_max"], r1["sigma_max"] <= 1.0)
+        if r2:
+            goal(f"{law}, real trace, T = 2 s: eps mean <= 0.5 m", r2["eps_mean"], r2["eps_mean"] <= 0.5)
+        series = [find("real", law, period_s=p) for p in (0.25, 0.5, 1.0, 2.0)]
+        if all(series):
+            means = [r["eps_mean"] for r in series]
+            goal(f"{law}, real trace: eps mean falls as the rate rises (T = 2, 1, 0.5, 0.25 s)", means[::-1],
+                 all(a <= b for a, b in zip(means, means[1:])))
+    on, off = find("turns", "formation+governor"), find("turns", "formation")
+    if on:
+        goal("turning pilot, governor on: eps mean <= 1 m", on["eps_mean"], on["eps_mean"] <= 1.0)
+        goal("turning pilot, governor on: eps max <= 5 m", on["eps_max"], on["eps_max"] <= 5.0)
+    if off:
+        goal("turning pilot, governor off: eps mean <= 6 m", off["eps_mean"], off["eps_mean"] <= 6.0)
+        goal("turning pilot, governor off: worst slave under 2 m within 8 s of each turn's end",
+             off.get("recovery_max_s"), (off.get("recovery_max_s") or math.inf) <= 8.0)
+    for law in ("formation", "formation+governor"):
+        r = find("turns", law)
+        if r:
+            goal(f"turning pilot, {law}: no two vehicles closer than d/2 (37.5 m)", r["closest_pair_m"],
+                 r["closest_pair_m"] >= 37.5)
+    grid = [r for r in results if r["group"] == "grid"]
+    if grid:
+        worst = min(grid, key=lambda r: r["closest_pair_m"] / (r["mission"]["distance_m"] / 2))
+        ratio = worst["closest_pair_m"] / (worst["mission"]["distance_m"] / 2)
+        goal(f"paper grids ({len(grid)} flights), formation+governor: closest pair / (d/2) >= 1",
+             round(ratio, 3), ratio >= 1.0)
+    dense = find("dense", "formation+governor")
+    if dense:
+        goal("1000 UAVs, 20 m matrix, formation+governor: 0 collisions (< 5 m)", dense["collisions"],
+             dense["collisions"] == 0)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default="real,turns,grid,dense", help="comma list of groups (default: all)")
     ap.add_argument("--out", default=RESULTS)
     a = ap.parse_args(argv)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    groups = {g for g in a.only.split(",") if g}
+    old: list[dict] = []
+    if os.path.exists(a.out):
+        with open(a.out) as f:
+            old = [r for r in json.load(f).get("results", []) if r["group"] not in groups]
     doc = {"benchmark": "formation keeping", "started": time.strftime("%Y-%m-%dT%H:%M:%S"), "commit": _commit(),
-           "reproduce": ".venv/bin/python -m bench.bench_formation", "cases": []}
+           "reproduce": ".venv/bin/python -m bench.bench_formation [--only real,turns,grid,dense]",
+           "defaults": mission().to_dict(), "results": old}
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
+    for group, law, kw in cases(groups):
+        m = mission(**kw)
+        figures = fly(m)
+        changed = {k: v for k, v in m.to_dict().items() if v != doc["defaults"].get(k)}
+        doc["results"].append({"group": group, "law": law, "mission": dict(changed, distance_m=m.distance_m),
+                               **figures})
+        print(json.dumps(doc["results"][-1]), flush=True)
+        doc["goals"] = goals(doc["results"])
+        with open(a.out, "w") as f:  # after every flight: a long run keeps what it has
+            json.dump(doc, f, indent=1)
+    doc["goals"] = goals(doc["results"])
+    doc["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
     with open(a.out, "w") as f:
         json.dump(doc, f, indent=1)
     return 0

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .headings import body_to_map, wrap_2pi
+from .messages import Coordinates
 
 
 @dataclass(frozen=True)
@@ -152,6 +153,27 @@ class PredictiveLaw:
         return SetpointBatch(position=target, yaw=np.full(k, float(wrap_2pi(heading))), velocity=ff)
 
 
+def leader_of(msg: Coordinates) -> LeaderState:
+    """The leader state a Coordinates message carries (ENU m, m/s; compass rad, rad/s)."""
+    return LeaderState(position=np.asarray(msg.position, float), heading=float(msg.heading),
+                       velocity=np.asarray(msg.velocity, float), yaw_rate=float(msg.yaw_rate), stamp=float(msg.stamp),
+                       acceleration=np.zeros(3) if msg.acceleration is None else np.asarray(msg.acceleration, float))
+
+
+def extrapolate_leader(leader: LeaderState, t: float, accel_horizon_s: float = 1.0,
+                       max_extrapolation_s: float = 3.0) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """Where the leader is at time ``t`` (s) from its state at ``leader.stamp``: ENU position (3,)
+    m, ENU velocity (3,) m/s, compass heading rad (unwrapped).  Constant acceleration for at most
+    ``accel_horizon_s``, then constant velocity; constant turn rate; at most
+    ``max_extrapolation_s`` ahead.  The master uses it to know what its slaves predict."""
+    dt = min(max(t - leader.stamp, 0.0), max_extrapolation_s)
+    da = min(dt, accel_horizon_s)
+    acc = np.asarray(leader.acceleration, float)
+    v0 = np.asarray(leader.velocity, float)
+    pos = np.asarray(leader.position, float) + v0 * dt + acc * (da * dt - 0.5 * da * da)
+    return pos, v0 + acc * da, leader.heading + leader.yaw_rate * dt
+
+
 @dataclass
 class FormationLaw:
     """The recommended follower: holds the slot through turns, starts and stops, and never flies
@@ -193,13 +215,7 @@ class FormationLaw:
 
     def _predict(self, leader: LeaderState, now: float) -> tuple[NDArray, NDArray, float]:
         """Leader position (3,), velocity (3,) and compass heading at ``now`` (+ lead time)."""
-        dt = min(max(now - leader.stamp, 0.0) + self.lead_time_s, self.max_extrapolation_s)
-        da = min(dt, self.accel_horizon_s)
-        acc = np.asarray(leader.acceleration, float)
-        vel = np.asarray(leader.velocity, float) + acc * da
-        v0 = np.asarray(leader.velocity, float)
-        pos = np.asarray(leader.position, float) + v0 * dt + acc * (da * dt - 0.5 * da * da)
-        return pos, vel, leader.heading + leader.yaw_rate * dt
+        return extrapolate_leader(leader, now + self.lead_time_s, self.accel_horizon_s, self.max_extrapolation_s)
 
     def _bearings(self, keys: list[bytes], ideal: NDArray, radius: NDArray, vel_xy: NDArray, now: float
                   ) -> tuple[NDArray, NDArray, NDArray]:

@@ -57,6 +57,7 @@ from .result import FlightResult
 from .world import World
 
 VEHICLE_STATE_PERIOD_S = 0.2   # how often watching slaves hear their own vehicle's state
+EARLY_UPDATE_M = 0.5           # formation law: the master updates early once its slaves' extrapolation is this far off
 LANDING_GRACE_S = 180.0        # after the pilot ends, how long the swarm may take to land
 MAX_ADVANCE_S = 0.1            # while the master climbs, its state is read at least this often
 MAX_SEGMENT_S = 5.0            # the loop comes back at least this often (progress, time limits)
@@ -105,7 +106,9 @@ class BatchEngine:
             expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True,
             follow_altitude_m=m.follow_altitude_m,
             origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else (),
-            send_motion=m.controller == "formation", governor=governor_config(m) if m.governor else None))
+            send_motion=m.controller == "formation",
+            update_threshold_m=EARLY_UPDATE_M if m.controller == "formation" else None,
+            governor=governor_config(m) if m.governor else None))
         law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller != "paper" else {}))
         self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
                                                 abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action,

@@ -13,9 +13,10 @@ from enum import Enum
 
 import numpy as np
 
+from ..control import extrapolate_leader, leader_of
 from ..formations import FormationKind, make_formation
 from ..governor import GovernorConfig, pilot_limits
-from ..headings import wrap_2pi
+from ..headings import wrap_2pi, wrap_pi
 from ..leader import LeaderFilter
 from ..messages import Coordinates, Hello, Land, Message, Ready, TakeOff
 from .events import (
@@ -80,6 +81,10 @@ class MasterConfig:
     custom_offsets: tuple[tuple[float, float], ...] = ()
     send_motion: bool = False  # Coordinates carry filtered acceleration and yaw rate (LeaderFilter)
     governor: GovernorConfig | None = None  # at setup, bound the pilot to what the formation can follow
+    # send Coordinates at once (at most every min_update_gap_s) when the slaves' extrapolation of the
+    # last one is this far off at the outer slot (m); None: only every period_s (the paper)
+    update_threshold_m: float | None = None
+    min_update_gap_s: float = 0.2
 
     def __post_init__(self) -> None:
         FormationKind.parse(self.formation)
@@ -104,7 +109,8 @@ class MasterMachine(MachineBase):
     ready: set[int] = field(default_factory=set)
     dropped: set[int] = field(default_factory=set)
     counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
-        ("received", "unknown_sender", "duplicate", "foreign_master", "unexpected", "coordinates_sent"), 0))
+        ("received", "unknown_sender", "duplicate", "foreign_master", "unexpected", "coordinates_sent",
+         "coordinates_early"), 0))
     _seq: int = 0
     _last_rx_seq: dict[int, int] = field(default_factory=dict)
     _vehicle: VehicleState | None = None
@@ -116,6 +122,8 @@ class MasterMachine(MachineBase):
     _takeoff_msg: TakeOff | None = None
     _waiting_since: float = 0.0
     motion: LeaderFilter = field(default_factory=LeaderFilter)
+    _last_sent: Coordinates | None = None
+    _outer_radius_m: float = 0.0
 
     # --- helpers ---------------------------------------------------------------------------
     @property
@@ -154,12 +162,27 @@ class MasterMachine(MachineBase):
                        formation=int(kind), distance=c.distance_m, altitude=c.altitude_m,
                        slave_ids=self.slave_ids, custom_offsets=offsets)
 
-    def _govern(self, out: list[Action]) -> None:
+    def _update_early(self, now: float, out: list[Action]) -> None:
+        """Dead reckoning: the slaves extrapolate the last Coordinates; once that is
+        ``update_threshold_m`` off at the outer slot (position, heading × radius, and the
+        velocity error over half a second), send the next one now and restart the period."""
+        c, last, v = self.config, self._last_sent, self._vehicle
+        if last is None or v is None or now - last.stamp < c.min_update_gap_s:
+            return
+        pos, vel, heading = extrapolate_leader(leader_of(last), now)
+        off = (float(np.hypot(*(np.asarray(v.position[:2]) - pos[:2])))
+               + self._outer_radius_m * abs(float(wrap_pi(float(v.heading) - heading)))
+               + 0.5 * float(np.hypot(*(np.asarray(v.velocity[:2]) - vel[:2]))))
+        if off > c.update_threshold_m:
+            self._last_sent = self._coordinates(now)
+            out.append(Send(self._last_sent))
+            self.counters["coordinates_sent"] += 1
+            self.counters["coordinates_early"] += 1
+            self._next_coords = now + c.period_s
+
+    def _govern(self, offsets: np.ndarray, out: list[Action]) -> None:
         """The turn and speed governor: the pilot limits for this formation of these slaves."""
         c = self.config
-        kind = FormationKind.parse(c.formation)
-        custom = np.asarray(c.custom_offsets) if kind is FormationKind.CUSTOM else None
-        offsets = make_formation(kind, max(len(self.slave_ids), 1), c.distance_m, custom_offsets=custom).offsets
         limits = pilot_limits(offsets, c.governor)
         out.append(LimitPilot(limits, limits.ardupilot_params()))
         out.append(Log(f"governor: pilot limited to {limits.speed_mps:.2f} m/s, "
@@ -173,8 +196,12 @@ class MasterMachine(MachineBase):
         self.slave_ids = tuple(sorted(self.discovered))
         self._takeoff_msg = self._build_takeoff(now)
         self._next_takeoff = now
+        kind = FormationKind.parse(c.formation)
+        custom = np.asarray(c.custom_offsets) if kind is FormationKind.CUSTOM else None
+        offsets = make_formation(kind, max(len(self.slave_ids), 1), c.distance_m, custom_offsets=custom).offsets
+        self._outer_radius_m = float(np.hypot(offsets[:, 0], offsets[:, 1]).max())
         if c.governor is not None:
-            self._govern(out)
+            self._govern(offsets, out)
         out.append(Log(f"setup: {len(self.slave_ids)} slaves {list(self.slave_ids)}"))
         self._goto(MasterState.WAIT_TAKEOFF, now, out)
         self._tick(now, out)
@@ -211,6 +238,8 @@ class MasterMachine(MachineBase):
             self._vehicle = event
             if self.config.send_motion:
                 self.motion.update(event.now, event.velocity, float(event.heading), float(event.yaw_rate))
+            if self.state is MasterState.FOLLOW_ME and self.config.update_threshold_m is not None:
+                self._update_early(now, out)
             if self.state is MasterState.TAKING_OFF and event.position[2] >= self.follow_altitude:
                 self._goto(MasterState.FOLLOW_ME, now, out)
                 self._next_coords = now
@@ -309,7 +338,8 @@ class MasterMachine(MachineBase):
                     out.append(MissingSlaves(missing))
         elif st is MasterState.FOLLOW_ME:
             if now >= self._next_coords - 1e-9 and self._vehicle is not None:
-                out.append(Send(self._coordinates(now)))
+                self._last_sent = self._coordinates(now)
+                out.append(Send(self._last_sent))
                 self.counters["coordinates_sent"] += 1
                 # keep the cadence without drift, but never burst to catch up
                 self._next_coords = max(self._next_coords + c.period_s, now + 0.5 * c.period_s)

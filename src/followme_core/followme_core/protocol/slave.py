@@ -20,7 +20,7 @@ from enum import Enum
 
 import numpy as np
 
-from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch
+from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch, leader_of
 from ..formations import FormationKind, make_formation
 from ..messages import Coordinates, Hello, Land, Message, Ready, TakeOff
 from .admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
@@ -324,13 +324,6 @@ class SlaveMachine(MachineBase):
             else:
                 self._aborted = True
                 out.append(Log("link lost too long: holding until Coordinates return", "error"))
-
-
-def leader_of(msg: Coordinates) -> LeaderState:
-    """The leader state a Coordinates message carries (ENU m, m/s; compass rad, rad/s)."""
-    return LeaderState(position=np.asarray(msg.position, float), heading=float(msg.heading),
-                       velocity=np.asarray(msg.velocity, float), yaw_rate=float(msg.yaw_rate), stamp=float(msg.stamp),
-                       acceleration=np.zeros(3) if msg.acceleration is None else np.asarray(msg.acceleration, float))
 
 
 @dataclass
