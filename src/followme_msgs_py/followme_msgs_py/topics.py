@@ -19,6 +19,7 @@ cmd/arm            std_msgs/msg/Bool                       arm (true) / disarm (
 cmd/takeoff        std_msgs/msg/Float64                    take off to this altitude (m above origin)
 cmd/land           std_msgs/msg/Empty                      land in place
 cmd/mode           std_msgs/msg/String                     GUIDED, LOITER, BRAKE, RTL, LAND
+cmd/params         std_msgs/msg/String                     JSON {ArduCopter name: value}, firmware units (PARAM_SET)
 rc                 sensor_msgs/msg/Joy                     pilot sticks (axes −1..1; buttons = PWM µs)
 vehicle_status     std_msgs/msg/String                     JSON: mode, armed, landed, link_ok
 =================  =====================================  ===========================================
@@ -41,6 +42,7 @@ CMD_ARM = "cmd/arm"
 CMD_TAKEOFF = "cmd/takeoff"
 CMD_LAND = "cmd/land"
 CMD_MODE = "cmd/mode"
+CMD_PARAMS = "cmd/params"
 RC = "rc"
 VEHICLE_STATUS = "vehicle_status"
 PROTOCOL_TX = "protocol_tx"

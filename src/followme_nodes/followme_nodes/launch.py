@@ -62,6 +62,16 @@ def master_params(mission: Mission) -> dict[str, Any]:
         "expected_slaves": int(mission.n_slaves), "discovery_timeout": float(mission.discovery_timeout_s),
         "origin": [float(x) for x in mission.origin],
         "use_sim_time": True}
+    if mission.controller == "formation":
+        from followme_sim.batch import EARLY_UPDATE_M
+
+        p.update(send_motion=True, early_update=float(EARLY_UPDATE_M))
+    if mission.governor:
+        from followme_sim.batch import governor_config
+
+        g = governor_config(mission)
+        p.update(governor=True, governor_slave_speed=g.slave.speed_mps, governor_slave_accel=g.slave.accel_mps2,
+                 governor_max_speed=g.max_speed_mps)
     if mission.custom_formation:
         from followme_core.formations import load_custom_offsets
 

@@ -27,7 +27,9 @@ import json
 from rclpy.node import Node
 from std_msgs.msg import Empty, String
 
+from followme_core.governor import GovernorConfig, SlaveLimits
 from followme_core.protocol import (
+    LimitPilot,
     Log,
     MasterConfig,
     MasterMachine,
@@ -78,6 +80,14 @@ class MasterNode(Node):
         origin = declare(self, "origin", [0.0, 0.0, 0.0], "mission origin WGS84 [lat deg, lon deg, alt m]")
         custom = declare(self, "custom_offsets", [0.0], "custom formation: flat [x0, y0, x1, y1, ...] body offsets, m")
         tick = declare(self, "tick_period", 0.05, "how often time is passed to the state machine (Tick), s")
+        send_motion = declare(self, "send_motion", False,
+                              "Coordinates carry the filtered acceleration and yaw rate (formation law)")
+        early = declare(self, "early_update", -1.0,
+                        "send Coordinates early once the slaves' extrapolation is this far off, m (< 0: never)")
+        governor = declare(self, "governor", False, "bound the pilot to what the formation can follow (cmd/params)")
+        gov_speed = declare(self, "governor_slave_speed", 10.0, "governor: the slaves' speed (WPNAV_SPEED), m/s")
+        gov_accel = declare(self, "governor_slave_accel", 2.5, "governor: the slaves' acceleration (WPNAV_ACCEL), m/s²")
+        gov_max = declare(self, "governor_max_speed", 5.0, "governor: the master's own speed limit (LOIT_SPEED), m/s")
         self._land_on_vehicle = declare(self, "land_on_vehicle_land", True,
                                         "land the swarm when the master's vehicle comes down: LAND or RTL mode, "
                                         "touch-down after flying, or disarm")
@@ -100,8 +110,12 @@ class MasterNode(Node):
             expected_slaves=None if expected < 0 else int(expected), auto_setup=expected >= 0,
             discovery_timeout_s=None if discovery <= 0 else float(discovery),
             auto_start=bool(auto_start), follow_altitude_m=None if follow_alt < 0 else float(follow_alt),
-            origin=tuple(float(x) for x in origin), custom_offsets=offsets)
+            origin=tuple(float(x) for x in origin), custom_offsets=offsets, send_motion=bool(send_motion),
+            update_threshold_m=None if early < 0 else float(early),
+            governor=GovernorConfig(slave=SlaveLimits(float(gov_speed), float(gov_accel)),
+                                    max_speed_mps=float(gov_max)) if governor else None)
         self.machine = MasterMachine(self.config)
+        self._params_pub = self.create_publisher(String, topics.CMD_PARAMS, qos.COMMAND_QOS)
         self._fm_state_topic = self.resolve_topic_name(topics.FM_STATE)
         self.dropped_frames = 0
         self._status: VehicleStatus | None = None
@@ -148,6 +162,8 @@ class MasterNode(Node):
                 self.get_logger().warning(f"slaves not answering: {list(a.ids)}")
             elif isinstance(a, Log):
                 log_text(self.get_logger(), a.level, a.text)
+            elif isinstance(a, LimitPilot):  # the governor's bounds, for the vehicle interface to set
+                self._params_pub.publish(String(data=json.dumps(a.params)))
             else:  # the master never flies its vehicle
                 self.get_logger().debug(f"ignoring vehicle action {a}")
 

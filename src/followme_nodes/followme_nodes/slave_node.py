@@ -57,8 +57,9 @@ def declare_slave_parameters(node) -> dict[str, Any]:
     """Declare every follower parameter but ``uav_id`` on ``node`` (with descriptions); their values."""
     d = SlaveConfig(uav_id=1)
     return {
-        "controller": declare(node, "controller", "paper", "follower control law: paper or predictive"),
-        "lead_time": declare(node, "lead_time", 0.0, "predictive law: extra prediction horizon, s"),
+        "controller": declare(node, "controller", "paper",
+                              "follower control law: paper, predictive or formation (recommended)"),
+        "lead_time": declare(node, "lead_time", 0.0, "predictive and formation laws: extra prediction horizon, s"),
         "hello_period": declare(node, "hello_period", d.hello_period_s, "Hello repeat period, s"),
         "ready_period": declare(node, "ready_period", d.ready_period_s, "Ready repeat period, s"),
         "link_timeout": declare(node, "link_timeout", d.link_timeout_s,
@@ -70,7 +71,7 @@ def declare_slave_parameters(node) -> dict[str, Any]:
                                       "altitude reach tolerance, m"),
         "resend_period": declare(node, "resend_period", 0.0,
                                  "re-evaluate the control law between Coordinates this often, s "
-                                 "(0: only on Coordinates)"),
+                                 "(0: the law's own period, none for paper and predictive)"),
         "tick_period": declare(node, "tick_period", 0.1, "how often time is passed to the state machine (Tick), s"),
         "counters_period": declare(node, "counters_period", 1.0, "how often ~/counters is republished, s"),
         "key_file": declare(node, "key_file", "", "swarm key file (followme keys new FILE; mode 0600)"),
@@ -85,15 +86,17 @@ def declare_slave_parameters(node) -> dict[str, Any]:
 def make_slave_machine(uav_id: int, v: dict[str, Any]) -> SlaveMachine:
     """The core machine of follower ``uav_id`` from the parameter values of :func:`declare_slave_parameters`."""
     controller = str(v["controller"])
-    law_kwargs = {"lead_time_s": float(v["lead_time"])} if controller == "predictive" else {}
+    law_kwargs = {"lead_time_s": float(v["lead_time"])} if controller != "paper" else {}
+    law = make_control_law(controller, **law_kwargs)
     config = SlaveConfig(uav_id=int(uav_id), hello_period_s=float(v["hello_period"]),
                          ready_period_s=float(v["ready_period"]), link_timeout_s=float(v["link_timeout"]),
                          abort_timeout_s=float(v["abort_timeout"]), abort_action=str(v["abort_action"]),
                          slot_tolerance_m=float(v["slot_tolerance"]),
                          altitude_tolerance_m=float(v["altitude_tolerance"]),
-                         resend_period_s=float(v["resend_period"]) or None, max_age_s=float(v["max_age"]),
+                         resend_period_s=float(v["resend_period"]) or getattr(law, "resend_period_s", None),
+                         max_age_s=float(v["max_age"]),
                          replay_window=int(v["replay_window"]))
-    return SlaveMachine(config, law=make_control_law(controller, **law_kwargs))
+    return SlaveMachine(config, law=law)
 
 
 def make_verifier(values: dict[str, Any]) -> Verifier:

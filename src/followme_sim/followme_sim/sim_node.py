@@ -173,6 +173,7 @@ class SimNode(Node):
         # /tf and /tf_static of every vehicle (DDS only where tf2_msgs is installed; the bag via tap)
         self._tf_pubs = tf.tf_publishers(self) if self.vehicle_interface else None
         self.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), self._on_master_state, qos.FM_STATE_QOS)
+        self.create_subscription(String, topics.uav_topic(0, topics.CMD_PARAMS), self._on_params, qos.COMMAND_QOS)
         # A zero-period wall timer in both modes: every message already queued is handled between two
         # calls.  (Finite-period timers next to many sim-time timers stalled the EventsExecutor here.)
         self._timer = self.create_timer(0.0, self._on_timer, clock=_wall_clock())
@@ -360,6 +361,15 @@ class SimNode(Node):
             self.world.takeoff(i, float(msg.data))
         else:  # arm and takeoff travel on different topics: take off once armed
             self._pending_takeoff[i] = float(msg.data)
+
+    def _on_params(self, msg) -> None:
+        """The master's autopilot parameters (the governor's LOITER bounds), as PARAM_SET."""
+        try:
+            params = {str(k): float(v) for k, v in json.loads(msg.data).items()}
+        except (ValueError, TypeError, AttributeError):
+            self.get_logger().warning(f"uav0: cmd/params is not a JSON object of numbers: {msg.data[:80]!r}")
+            return
+        self.world.limit_pilot(0, params)
 
     def _on_mode(self, i: int, msg) -> None:
         name = msg.data.strip().upper()
