@@ -91,6 +91,7 @@ class MavlinkBridge:
             node.create_subscription(Empty, t(topics.CMD_LAND), lambda m: self._run(self.core.land), COMMAND_QOS),
             node.create_subscription(String, t(topics.CMD_MODE), lambda m: self._run(self.core.set_mode, m.data),
                                      COMMAND_QOS),
+            node.create_subscription(String, t(topics.CMD_PARAMS), self._on_params, COMMAND_QOS),
         ]
         if cfg.origin is None:
             self._subs.append(node.create_subscription(NavSatFix, topics.ORIGIN, self._on_origin, ORIGIN_QOS))
@@ -105,6 +106,15 @@ class MavlinkBridge:
         self._tf_pubs = tf.tf_publishers(node)
         self._tf_static_sent = False
         self.tap: Callable[[str, int, bytes], None] | None = None
+
+    def _on_params(self, msg: Any) -> None:
+        """cmd/params: a JSON object {ArduCopter name: value} (the governor's bounds) → PARAM_SET."""
+        try:
+            values = {str(k): float(v) for k, v in json.loads(msg.data).items()}
+        except (ValueError, TypeError, AttributeError):
+            self.node.get_logger().warning(f"cmd/params is not a JSON object of numbers: {str(msg.data)[:80]!r}")
+            return
+        self._run(self.core.set_params, values)
 
     # ------------------------------------------------------------------ plumbing
     def _run(self, fn: Callable, *args: Any) -> None:
