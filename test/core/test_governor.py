@@ -45,7 +45,10 @@ def test_ardupilot_parameters_are_in_firmware_units():
     assert p["LOIT_SPEED"] == pytest.approx(100 * lim.speed_mps, abs=0.1)
     assert p["PILOT_Y_RATE"] == pytest.approx(math.degrees(lim.yaw_rate), abs=1e-3)
     assert p["ATC_ACCEL_Y_MAX"] == pytest.approx(100 * math.degrees(lim.yaw_accel), abs=0.1)
-    assert math.tan(math.radians(p["LOIT_ANG_MAX"] / 100)) * 9.80665 == pytest.approx(lim.accel_mps2, rel=1e-3)
+    # LOITER's drag at full speed (from the lean) plus its brake stay within the acceleration
+    drag = math.tan(math.radians(p["LOIT_ANG_MAX"] / 100)) * 9.80665
+    assert drag + p["LOIT_BRK_ACCEL"] / 100 == pytest.approx(lim.accel_mps2, rel=1e-3)
+    assert p["LOIT_ACC_MAX"] / 100 <= lim.accel_mps2
 
 
 @pytest.mark.parametrize("kw", [dict(margin=0.0), dict(margin=1.5), dict(speed_share=1.0),

@@ -40,16 +40,20 @@ class PilotLimits:
     accel_mps2: float
     yaw_accel: float
 
-    def ardupilot_params(self) -> dict[str, float]:
+    def ardupilot_params(self, brake_share: float = 0.4) -> dict[str, float]:
         """The ArduCopter parameters that impose these limits in LOITER: LOIT_SPEED (cm/s),
-        PILOT_Y_RATE (deg/s), LOIT_ACC_MAX and LOIT_BRK_ACCEL (cm/s²), LOIT_ANG_MAX (centidegrees:
-        the lean that sets LOITER's acceleration and its drag deceleration), ATC_ACCEL_Y_MAX
-        (centidegrees/s²: how fast the yaw rate the pilot asks for is reached)."""
+        PILOT_Y_RATE (deg/s), LOIT_ACC_MAX (cm/s²) and LOIT_ANG_MAX (centidegrees: the lean that
+        sets LOITER's acceleration and, at full speed, as much drag deceleration), LOIT_BRK_ACCEL
+        (cm/s²: the brake that adds to the drag once the sticks are centred), ATC_ACCEL_Y_MAX
+        (centidegrees/s²: how fast the yaw rate the pilot asks for is reached).  The drag takes
+        ``1 - brake_share`` of the acceleration and the brake the rest, so that a stop from full
+        speed decelerates at most at ``accel_mps2``."""
+        drag = (1.0 - brake_share) * self.accel_mps2
         return {"LOIT_SPEED": round(100.0 * self.speed_mps, 1),
                 "PILOT_Y_RATE": round(math.degrees(self.yaw_rate), 3),
-                "LOIT_ACC_MAX": round(100.0 * self.accel_mps2, 1),
-                "LOIT_BRK_ACCEL": round(100.0 * self.accel_mps2, 1),
-                "LOIT_ANG_MAX": round(100.0 * math.degrees(math.atan(self.accel_mps2 / GRAVITY)), 1),
+                "LOIT_ACC_MAX": round(100.0 * drag, 1),
+                "LOIT_BRK_ACCEL": round(100.0 * brake_share * self.accel_mps2, 1),
+                "LOIT_ANG_MAX": round(100.0 * math.degrees(math.atan(drag / GRAVITY)), 1),
                 "ATC_ACCEL_Y_MAX": round(100.0 * math.degrees(self.yaw_accel), 1)}
 
 
