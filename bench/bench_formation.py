@@ -193,11 +193,68 @@ def goals(results: list[dict]) -> list[dict]:
     return out
 
 
+def _fmt(v: Any, digits: int = 2) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return "∞" if math.isinf(v) else f"{v:.{digits}f}"
+    return str(v)
+
+
+def tables(doc: dict) -> str:
+    """The benchmark's results as Markdown tables (docs/formation-control.md)."""
+    res = doc.get("results", [])
+    lines = ["| flight | law | ε̄ (m) | ε max (m) | σ max (m) | closest pair (m) | Coordinates sent (early) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in res:
+        if r["group"] not in ("real", "turns"):
+            continue
+        m = r["mission"]
+        flight = ("real trace" if r["group"] == "real" else "turning pilot") + f", T = {m.get('period_s', 1.0):g} s"
+        lines.append(f"| {flight} | {r['law']} | {_fmt(r.get('eps_mean'))} | {_fmt(r.get('eps_max'))} | "
+                     f"{_fmt(r.get('sigma_max'))} | {_fmt(r.get('closest_pair_m'), 1)} | "
+                     f"{r.get('coordinates_sent')} ({r.get('coordinates_early')}) |")
+    turns = [r for r in res if r["group"] == "turns"]
+    if turns:
+        lines += ["", "| turning pilot, T = 1 s | worst slave back under 2 m after each turn's end (s) |", "|---|---|"]
+        for r in turns:
+            lines.append(f"| {r['law']} | {', '.join(_fmt(x, 1) for x in r.get('recovery_s', []))} |")
+    grid = [r for r in res if r["group"] == "grid"]
+    if grid:
+        lines += ["", "| paper-grid geometry (formation+governor) | T (s) | ε̄ (m) | ε max (m) | closest pair (m) "
+                      "| d/2 (m) |", "|---|---|---|---|---|---|"]
+        for r in grid:
+            m = r["mission"]
+            geo = f"{m.get('formation', 'matrix')}, {m.get('uavs', 9)} UAVs, d = {m['distance_m']:g} m"
+            lines.append(f"| {geo} | {m.get('period_s', 1.0):g} | {_fmt(r.get('eps_mean'))} | "
+                         f"{_fmt(r.get('eps_max'))} | {_fmt(r.get('closest_pair_m'), 1)} | {m['distance_m'] / 2:g} |")
+    dense = [r for r in res if r["group"] == "dense"]
+    if dense:
+        lines += ["", "| 1000 UAVs, 20 m matrix | ε̄ (m) | ε max (m) | collisions < 5 m | closest pair (m) |",
+                  "|---|---|---|---|---|"]
+        for r in dense:
+            lines.append(f"| {r['law']} | {_fmt(r.get('eps_mean'))} | {_fmt(r.get('eps_max'))} | "
+                         f"{r.get('collisions')} | {_fmt(r.get('closest_pair_m'), 1)} |")
+    goals_ = doc.get("goals", [])
+    if goals_:
+        lines += ["", "| goal | measured | met |", "|---|---|---|"]
+        for g in goals_:
+            v = g["value"]
+            shown = ", ".join(_fmt(x) for x in v) if isinstance(v, list) else _fmt(v)
+            lines.append(f"| {g['goal']} | {shown} | {'yes' if g['met'] else 'no' if g['met'] is not None else '–'} |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default="real,turns,grid,dense", help="comma list of groups (default: all)")
     ap.add_argument("--out", default=RESULTS)
+    ap.add_argument("--tables", action="store_true", help="print the results file as Markdown tables and exit")
     a = ap.parse_args(argv)
+    if a.tables:
+        with open(a.out) as f:
+            print(tables(json.load(f)))
+        return 0
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     groups = {g for g in a.only.split(",") if g}
     old: list[dict] = []
