@@ -89,7 +89,7 @@ def test_fly_3_uavs_trace_replayed_as_rc_override(tmp_path):
     base = free_base_port(n)
     params = tmp_path / "p.yaml"
     params.write_text("sim:\n  ros__parameters:\n    mavlink: true\n")
-    m = Mission(uavs=n, formation="linear", duration_s=45.0, seed=2, start_layout="grid",
+    m = Mission(uavs=n, formation="linear", duration_s=65.0, seed=2, start_layout="grid",
                 trace=str(default_trace_path()))
     bag = tmp_path / "mav.mcap"
     urls = [f"tcp:127.0.0.1:{base + 10 * k}" for k in range(n)]
@@ -114,7 +114,7 @@ def test_fly_against_followme_sim_sim_mavlink(tmp_path, monkeypatch):
 
     n = 3
     base = free_base_port(n)
-    m = Mission(uavs=n, formation="linear", duration_s=40.0, seed=5)
+    m = Mission(uavs=n, formation="linear", duration_s=60.0, seed=5)
     env = dict(os.environ)
     ensure_localhost_discovery(env)
     import yaml
@@ -183,7 +183,7 @@ def test_fly_sitl_like_swarm_radio_from_the_launcher(tmp_path):
 
     n, speedup = 3, 8.0
     base = free_base_port(n)
-    m = Mission(uavs=n, formation="linear", duration_s=40.0, seed=7, start_layout="grid",
+    m = Mission(uavs=n, formation="linear", duration_s=100.0, seed=7, start_layout="grid",
                 trace=str(default_trace_path()))
     script = tmp_path / "fake_sitl.py"
     script.write_text(FAKE_SITL)

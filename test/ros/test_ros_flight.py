@@ -51,7 +51,7 @@ def assert_sane_flight(result, bag, n):
 def test_matrix_flight_9_uavs_in_process(tmp_path):
     from followme_nodes.launch import run_ros
 
-    m = Mission(uavs=9, formation="matrix", duration_s=60.0, pilot="sticks", seed=3)
+    m = Mission(uavs=9, formation="matrix", duration_s=70.0, pilot="sticks", seed=3)
     bag = tmp_path / "ros9.mcap"
     r = run_ros(m, bag, progress=False, wall_timeout_s=150)
     assert_sane_flight(r, bag, 9)
@@ -73,7 +73,7 @@ def test_matrix_flight_9_uavs_in_process(tmp_path):
 def test_flight_one_process_per_drone(tmp_path):
     from followme_nodes.launch import run_ros
 
-    m = Mission(uavs=5, formation="matrix", duration_s=45.0, seed=4)
+    m = Mission(uavs=5, formation="matrix", duration_s=70.0, seed=4)
     bag = tmp_path / "procs.mcap"
     r = run_ros(m, bag, processes=True, rtf=20.0, progress=False, wall_timeout_s=150)
     assert r.engine == "ros-processes"

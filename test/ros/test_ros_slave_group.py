@@ -16,7 +16,7 @@ def test_slave_group_flight_records_every_follower(tmp_path):
     from followme_msgs_py.bag import BagReader
     from followme_nodes.launch import run_ros
 
-    m = Mission(uavs=6, formation="matrix", duration_s=45.0, loss="unrestricted", seed=5)
+    m = Mission(uavs=6, formation="matrix", duration_s=55.0, loss="unrestricted", seed=5)
     bag = tmp_path / "group.mcap"
     r = run_ros(m, bag, progress=False, wall_timeout_s=150, slave_group=True)
     assert_sane_flight(r, bag, 6)
@@ -97,7 +97,7 @@ def test_vehicle_blocks_on_their_own_domains(tmp_path):
         seen["nodes"] = nodes
         return nodes
 
-    m = Mission(uavs=6, formation="matrix", duration_s=40.0, loss="unrestricted", seed=6)
+    m = Mission(uavs=6, formation="matrix", duration_s=50.0, loss="unrestricted", seed=6)
     bag = tmp_path / "blocks.mcap"
     # domains 200+: clear of the test workers' 40..119
     r = run_ros(m, bag, progress=False, wall_timeout_s=150, block_size=2, block_domain=200 + (m.seed % 4) * 8,

@@ -152,16 +152,23 @@ class Campaign:
         self.table.append(row_from_summary(run, summary, rc, bag))
         return summary is not None
 
+    @staticmethod
+    def _longest_first(todo: Sequence[Run]) -> list[Run]:
+        """Longest first (UAVs / step x flight), so the last runs to finish are short ones."""
+        cost = {r.id: r.mission().uavs / r.mission().dt_s * (r.mission().duration_s or 700.0) for r in todo}
+        return sorted(todo, key=lambda r: -cost[r.id])
+
+    def _bar(self, skipped: int):
+        if not self.progress:
+            return None
+        return tqdm(total=len(self.runs), initial=skipped, unit="run", desc=self.title[:30], dynamic_ncols=True)
+
     def run(self) -> CampaignReport:
         (self.out / "runs").mkdir(parents=True, exist_ok=True)
         todo, skipped = self.pending()
         report = CampaignReport(total=len(self.runs), skipped=skipped)
-        # longest first (UAVs / step), so the last runs to finish are short ones
-        cost = {r.id: r.mission().uavs / r.mission().dt_s * (r.mission().duration_s or 700.0) for r in todo}
-        queue = sorted(todo, key=lambda r: -cost[r.id])
-        bar = None
-        if self.progress:
-            bar = tqdm(total=len(self.runs), initial=skipped, unit="run", desc=self.title[:30], dynamic_ncols=True)
+        queue = self._longest_first(todo)
+        bar = self._bar(skipped)
         running: dict[int, tuple[Run, subprocess.Popen]] = {}  # slot -> run
         old = {s: signal.getsignal(s) for s in (signal.SIGTERM, signal.SIGHUP)}
 

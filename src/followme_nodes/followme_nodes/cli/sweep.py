@@ -40,7 +40,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="any other `followme fly` option for every run, e.g. --set altitude=30 (repeatable)")
     r = p.add_argument_group("run")
     r.add_argument("--out", help="output folder (default: the YAML's 'out', else sweeps/<grid name>)")
-    r.add_argument("--jobs", "-j", type=int, default=None, help="parallel runs (default: the number of cores)")
+    r.add_argument("--jobs", "-j", type=int, default=None,
+                   help="parallel runs (default: the number of cores); with --executor dask and no --scheduler, "
+                        "the local cluster's workers")
+    r.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="local: subprocesses of this host; dask: tasks on a Dask distributed cluster "
+                        "(docs/cluster.md)")
+    r.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="--executor dask: the scheduler, e.g. tcp://10.0.0.5:8786 (default: $DASK_SCHEDULER_ADDRESS, "
+                        "else a local cluster of --jobs workers on 127.0.0.1); OUT must be shared with the workers")
     r.add_argument("--engine", choices=("batch", "ros"), default=None, help="engine of every run (default batch)")
     r.add_argument("--print-commands", action="store_true",
                    help="print one `followme fly` command per pending run (for a cluster scheduler) and exit")
@@ -122,7 +130,16 @@ def run(args: argparse.Namespace) -> int:
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
     grid, runs, out = build(args)
-    campaign = Campaign(runs, out, jobs=args.jobs, title=f"{grid.name}", progress=not args.no_progress)
+    if args.scheduler and args.executor != "dask":
+        raise UserError("--scheduler goes with --executor dask")
+    if args.executor == "dask":
+        from ..sweep_dask import DaskCampaign
+
+        scheduler = args.scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+        campaign = DaskCampaign(runs, out, jobs=args.jobs, scheduler=scheduler, title=f"{grid.name}",
+                                progress=not args.no_progress)
+    else:
+        campaign = Campaign(runs, out, jobs=args.jobs, title=f"{grid.name}", progress=not args.no_progress)
     if args.print_commands:
         todo = runs if args.all else campaign.pending()[0]
         (out / "runs").mkdir(parents=True, exist_ok=True)  # fly wants the bag's folder to exist
