@@ -22,6 +22,9 @@ COMMANDS = {
     "replay": "replay",
     "bag": "bag",
     "sweep": "sweep",
+    "keys": "keys",
+    "export": "export",
+    "view": "view",
 }
 
 

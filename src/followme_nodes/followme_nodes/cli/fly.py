@@ -10,6 +10,7 @@ import sys
 from followme_sim.mission import FIRMWARES, PILOTS, Mission, MissionError
 
 from . import UserError
+from .view import add_live_arguments, check_live, live_flight
 
 
 def add_mission_arguments(p: argparse.ArgumentParser) -> None:
@@ -21,7 +22,10 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--uavs", type=int, default=d.uavs, help="UAVs including the master (default %(default)s)")
     g.add_argument("--distance", type=float, default=d.distance_m, help="formation distance d, m (default %(default)s)")
     g.add_argument("--period", type=float, default=d.period_s, help="Coordinates period, s (default %(default)s)")
-    g.add_argument("--controller", default=d.controller, help="follower control law: paper or predictive")
+    g.add_argument("--controller", default=d.controller,
+                   help="follower control law: paper, predictive or formation (recommended)")
+    g.add_argument("--governor", action="store_true",
+                   help="bound the master's pilot (speed, yaw rate, acceleration) to what the formation can follow")
     g.add_argument("--lead-time", type=float, default=d.lead_time_s,
                    help="predictive controller: extra prediction horizon, s (default %(default)s)")
     g.add_argument("--loss", default=d.loss, help="radio model: unrestricted, fixed_range or wifi_5ghz")
@@ -52,6 +56,7 @@ def mission_from_args(args: argparse.Namespace) -> Mission:
     try:
         return Mission(formation=args.formation, custom_formation=args.custom_formation, uavs=args.uavs,
                        distance_m=args.distance, period_s=args.period, controller=args.controller,
+                       governor=bool(getattr(args, "governor", False)),
                        lead_time_s=args.lead_time, loss=args.loss,
                        extra_latency_s=args.extra_latency, seed=args.seed, duration_s=args.duration,
                        trace=str(pathlib.Path(args.trace).resolve()) if args.trace else None, pilot=args.pilot,
@@ -77,10 +82,17 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--params-file", help="ros2 param YAML applied to the nodes")
     g.add_argument("--vehicles", choices=("sim", "mavlink"), default="sim", help="simulated or MAVLink vehicles")
     g.add_argument("--connect", action="append", default=[], help="MAVLink URL per vehicle (first = master)")
+    g.add_argument("--origin", type=parse_origin, default=None, metavar="LAT,LON,ALT",
+                   help="mission origin, WGS84 deg, deg, m (default: MAVLink vehicles: the master's home; "
+                        "simulated vehicles: the trace's first fix)")
     g.add_argument("--vehicle-blocks", type=int, default=None, metavar="K",
                    help="ROS engine, in-process: put each K followers (their vehicle interfaces and one "
                         "slave_group node) in their own Context on DDS domain ROS_DOMAIN_ID+1+block; "
                         "0 = everything on one domain (default: 50 above 200 UAVs, else 0)")
+    g.add_argument("--key", metavar="FILE", help="swarm key file (followme keys new FILE; default: an ephemeral "
+                                                 "key of this flight)")
+    g.add_argument("--insecure", action="store_true",
+                   help="no authentication: frames neither signed nor verified (the paper's protocol)")
     g.add_argument("--config", metavar="MISSION.yaml",
                    help="the whole mission (formation, UAVs, law, radio, pilot, vehicles) from one YAML file; "
                         "flags given here win (format: followme fly --print-config)")
@@ -88,6 +100,23 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="print the mission file of the current flags (and --config) and exit without flying")
     g.add_argument("--json", action="store_true", help="print the summary as JSON")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g.add_argument("--live", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                   help="serve the flight live to Foxglove on ws://127.0.0.1:PORT (default 8765; ROS engine; "
+                        "real time unless --rtf)")
+    add_live_arguments(g)
+
+
+def parse_origin(text: str) -> tuple[float, float, float]:
+    """``LAT,LON,ALT`` (deg, deg, m) for --origin."""
+    import math
+
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected LAT,LON,ALT in degrees, degrees, metres, got {text!r}") from None
+    if not (all(map(math.isfinite, (lat, lon, alt))) and abs(lat) <= 90 and abs(lon) <= 180):
+        raise argparse.ArgumentTypeError(f"origin {text!r} is not a place on Earth")
+    return lat, lon, alt
 
 
 def load_mission_from_bag(path: str) -> Mission:
@@ -96,6 +125,43 @@ def load_mission_from_bag(path: str) -> Mission:
     with BagReader(path) as reader:
         data = reader.mission
     return Mission.from_dict(data.get("mission", data))
+
+
+# Run flags the batch engine has no use for (it flies the simulator in this process, with no DDS):
+# (flag, attribute, value when not given).
+BATCH_IGNORES = (("--vehicles mavlink", "vehicles", "sim"), ("--connect", "connect", []),
+                 ("--processes", "processes", False), ("--rtf", "rtf", 0.0), ("--params-file", "params_file", None),
+                 ("--vehicle-blocks", "vehicle_blocks", None))
+
+
+def given_mission_flags(args: argparse.Namespace) -> list[str]:
+    """The mission flags whose value differs from their default (``--from-bag`` cannot use them)."""
+    probe = argparse.ArgumentParser(add_help=False)
+    add_mission_arguments(probe)
+    return ["--" + a.dest.replace("_", "-") for a in probe._actions
+            if hasattr(args, a.dest) and getattr(args, a.dest) != a.default]
+
+
+def refuse_flags_that_would_do_nothing(args: argparse.Namespace, mission: Mission) -> None:
+    """Every flag given is honoured by the chosen engine, or the run is refused (UserError: one line, exit 2)."""
+    if args.from_bag:
+        given = given_mission_flags(args)
+        if given:
+            raise UserError(f"--from-bag repeats the recorded mission: {', '.join(given)} would be ignored")
+    if args.engine == "batch":
+        given = [flag for flag, attr, unset in BATCH_IGNORES if getattr(args, attr) != unset]
+        if given:
+            raise UserError(f"the batch engine flies the simulator in one process: {', '.join(given)} "
+                            "needs --engine ros")
+        return
+    if mission.telemetry_hz is not None:
+        raise UserError("the ROS engine reads vehicle state at every odometry message: --telemetry-hz "
+                        "needs --engine batch")
+    if args.connect and args.vehicles != "mavlink":
+        raise UserError("--connect needs --vehicles mavlink")
+    if args.vehicle_blocks is not None and (args.processes or args.vehicles == "mavlink"):
+        raise UserError("--vehicle-blocks needs simulated vehicles in one process (no --processes, "
+                        "no --vehicles mavlink)")
 
 
 def config_defaults(path: str, parser: argparse.ArgumentParser) -> dict:
@@ -118,19 +184,34 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"the bag's folder {bag.parent} does not exist")
     if args.vehicle_blocks is not None and args.vehicle_blocks < 0:
         raise UserError(f"--vehicle-blocks must be 0 or more followers, got {args.vehicle_blocks}")
+    refuse_flags_that_would_do_nothing(args, mission)
+    if args.insecure and args.key:
+        raise UserError("--insecure and --key exclude each other")
+    if args.insecure:
+        print("followme fly: INSECURE: protocol frames are neither signed nor verified", file=sys.stderr)
+    key = None
+    if args.key:
+        from followme_msgs_py.auth import load_key
+
+        key = load_key(args.key)  # KeyFileError: one line, exit 2
+    check_live(args)
     if args.engine == "batch":
         from followme_sim.batch import run_batch
 
-        result = run_batch(mission, bag, progress=not args.no_progress)
+        if args.origin is not None:
+            mission = mission.with_(origin=args.origin)
+        result = run_batch(mission, bag, progress=not args.no_progress, key=key, insecure=args.insecure)
     else:
         from ..launch import run_ros
         from .node_logs import problems, this_process_log, to_files
 
         logs = pathlib.Path(os.environ.get("ROS_LOG_DIR") or pathlib.Path.home() / ".ros" / "log")
-        with to_files(logs):  # node log lines to a file: the console keeps the progress bar and the result
-            result = run_ros(mission, bag, processes=args.processes, rtf=args.rtf, progress=not args.no_progress,
+        with to_files(logs), live_flight(args, mission.uavs) as (probe, rtf):
+            # node log lines go to a file: the console keeps the progress bar and the result
+            result = run_ros(mission, bag, processes=args.processes, rtf=rtf, progress=not args.no_progress,
                              params_file=args.params_file, vehicles=args.vehicles, connect=args.connect,
-                             block_size=args.vehicle_blocks)
+                             block_size=args.vehicle_blocks, probe=probe, key_file=args.key,
+                             insecure=args.insecure, origin=args.origin)
         log = this_process_log(logs)
         if log is not None:
             bad = problems(log)
