@@ -76,3 +76,12 @@ def test_unreachable_scheduler_is_one_line(tmp_path, capsys):
 def test_scheduler_needs_the_dask_executor(tmp_path, capsys):
     assert main(["sweep", "--uavs", "3", "--scheduler", "tcp://127.0.0.1:1", "--out", str(tmp_path)]) == 2
     assert "--scheduler goes with --executor dask" in capsys.readouterr().err
+
+
+def test_flights_on_one_host_get_distinct_ros_domains():
+    from followme_nodes.sweep_dask import host_domain
+
+    with host_domain(200) as a, host_domain(200) as b:
+        assert a != b and {a, b} <= set(range(200, 240))
+    with host_domain(200) as c:
+        assert c == 200  # released with the flight

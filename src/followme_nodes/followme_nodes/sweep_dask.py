@@ -13,31 +13,51 @@ worker processes, bound to 127.0.0.1, is started for the sweep and closed after 
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
-from collections.abc import Sequence
+import tempfile
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 from followme_sim.sweep import Run, bag_path
 
 from .sweep_runner import Campaign, CampaignReport, followme_command
 
-WORKER_DOMAIN_SLOTS = 40  # ROS engine runs: a DDS domain per worker on a host, from ros_domain_base
+DOMAIN_SLOTS = 40  # ROS engine runs on one host: at most this many at a time, each on its own DDS domain
+
+
+@contextlib.contextmanager
+def host_domain(base: int) -> Iterator[int]:
+    """A ROS domain no other flight of this host's sweeps holds (an flock per domain in the temp dir)."""
+    import fcntl
+
+    for domain in range(base, base + DOMAIN_SLOTS):
+        f = open(os.path.join(tempfile.gettempdir(), f"followme-sweep-domain-{domain}.lock"), "w")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        try:
+            yield domain
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+            f.close()
+        return
+    raise RuntimeError(f"every ROS domain {base}..{base + DOMAIN_SLOTS - 1} of this host is taken by a flight")
 
 
 def fly_on_worker(fly_args: list[str], env: dict[str, str], out_file: str, err_file: str,
                   domain_base: int, ros: bool) -> int:
     """Run one ``followme fly`` on this Dask worker; stdout/stderr into the run's files; its exit code."""
     env = {**os.environ, **env}
-    if ros:  # concurrent ROS graphs on one host must not hear each other: one domain per worker
-        from distributed import get_worker
-
-        name = get_worker().name
-        index = name if isinstance(name, int) else sum(str(name).encode()) % WORKER_DOMAIN_SLOTS
-        env["ROS_DOMAIN_ID"] = str(domain_base + index % WORKER_DOMAIN_SLOTS)
-    with open(out_file, "w") as out, open(err_file, "w") as err:
-        return subprocess.call([*followme_command(), *fly_args], stdout=out, stderr=err, stdin=subprocess.DEVNULL,
-                               env=env, start_new_session=True)
+    with contextlib.ExitStack() as stack:
+        if ros:  # concurrent ROS graphs on one host must not hear each other
+            env["ROS_DOMAIN_ID"] = str(stack.enter_context(host_domain(domain_base)))
+        with open(out_file, "w") as out, open(err_file, "w") as err:
+            return subprocess.call([*followme_command(), *fly_args], stdout=out, stderr=err,
+                                   stdin=subprocess.DEVNULL, env=env, start_new_session=True)
 
 
 def local_cluster(workers: int) -> Any:

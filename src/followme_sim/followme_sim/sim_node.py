@@ -15,6 +15,8 @@ Per vehicle ``/uav{i}`` (i = 0 master, 1..N−1 slaves):
   once; :mod:`followme_msgs_py.tf`),
   ``fix`` (WGS84 via MissionFrame), ``vehicle_status`` (JSON mode/armed/landed/link_ok),
   ``protocol_rx`` (what the radio delivered to i);
+* services ``arm``, ``takeoff``, ``land``, ``mode/<name>`` (std_srvs; followme_msgs_py.command_services),
+  up to ``COMMAND_SERVICES_UP_TO`` vehicles;
 * sub ``setpoint``, ``cmd/arm``, ``cmd/takeoff``, ``cmd/land``, ``cmd/mode`` and ``protocol_tx``:
   every frame i transmits goes through ``World.transmit`` (loss and delay of the channel model for
   the current positions; the master (0) broadcasts, a slave's uplink is addressed to the master) and
@@ -60,6 +62,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from followme_msgs_py import qos, tf, topics
 from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_string, encode_uint8_multiarray
 from followme_msgs_py.carrier import carrier_payload
+from followme_msgs_py.command_services import VehicleCommands, create_command_services
 from followme_msgs_py.ros_runtime import declare, node_main, overrides
 from followme_msgs_py.vehicle_io import odometry_cdr_batch, parse_odometry_cdr, parse_setpoint_cdr
 
@@ -69,6 +72,9 @@ from .vehicle import Mode
 from .world import World
 
 MODE_NAMES = {int(m): m.name for m in Mode}
+# command services (arm, takeoff, land, mode/*) per vehicle up to this swarm size: 8 services are 16
+# DDS endpoints a vehicle, and bring-up grows with the endpoints already in the graph
+COMMAND_SERVICES_UP_TO = 50
 
 
 class SimNode(Node):
@@ -118,6 +124,7 @@ class SimNode(Node):
         self._last_status = np.full((3, n), -1, np.int64)  # (mode, armed, landed) last sent
         self._pending_takeoff: dict[int, float] = {}
         self.collisions = []
+        self._services: list = []
         self.pilot_started_at: float | None = None
         self.pilot_ended_at: float | None = None
         self.finished = False
@@ -170,6 +177,8 @@ class SimNode(Node):
             nd.create_subscription(Empty, f"{u}/{topics.CMD_LAND}", lambda _m, i=i: w.land(i), qos.COMMAND_QOS)
             nd.create_subscription(String, f"{u}/{topics.CMD_MODE}", lambda msg, i=i: self._on_mode(i, msg),
                                    qos.COMMAND_QOS)
+            if n <= COMMAND_SERVICES_UP_TO:
+                self._services += create_command_services(nd, i, self._commands(i))
         # /tf and /tf_static of every vehicle (DDS only where tf2_msgs is installed; the bag via tap)
         self._tf_pubs = tf.tf_publishers(self) if self.vehicle_interface else None
         self.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), self._on_master_state, qos.FM_STATE_QOS)
@@ -362,7 +371,12 @@ class SimNode(Node):
             self._pending_takeoff[i] = float(msg.data)
 
     def _on_mode(self, i: int, msg) -> None:
-        name = msg.data.strip().upper()
+        refused = self._set_mode(i, msg.data)
+        if refused:
+            self.get_logger().warning(f"uav{i}: {refused}")
+
+    def _set_mode(self, i: int, text: str) -> str | None:
+        name = text.strip().upper()
         w = self.world
         if name == "BRAKE":
             w.hold(i)
@@ -373,7 +387,31 @@ class SimNode(Node):
         elif name in Mode.__members__:
             w.model.set_mode(i, Mode[name])
         else:
-            self.get_logger().warning(f"uav{i}: unknown mode {msg.data!r}")
+            return f"unknown mode {text!r}"
+        return None
+
+    def _commands(self, i: int) -> VehicleCommands:
+        """Vehicle i's command services (followme_msgs_py.command_services)."""
+        w = self.world
+
+        def arm(on: bool) -> str | None:
+            if not on:
+                w.model.disarm(i)
+                return None
+            w.arm(i)
+            return None if w.model.armed[i] else "the vehicle refused to arm"
+
+        def takeoff() -> str | None:
+            if not w.model.armed[i]:
+                return "not armed: call arm first"
+            w.takeoff(i, float(self.mission.altitude_m))
+            return None
+
+        def land() -> str | None:
+            w.land(i)
+            return None
+
+        return VehicleCommands(arm=arm, takeoff=takeoff, land=land, mode=lambda name: self._set_mode(i, name))
 
     def _on_odom(self, i: int, data: bytes) -> None:
         try:

@@ -23,6 +23,7 @@ from collections.abc import Callable
 from typing import Any
 
 from followme_msgs_py import tf, topics
+from followme_msgs_py.command_services import VehicleCommands, create_command_services
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
 from followme_msgs_py.ros_runtime import log_text
 
@@ -60,7 +61,8 @@ class MavlinkBridge:
     """
 
     def __init__(self, node: Any, cfg: BridgeConfig, link: str | MavlinkLink, poll_period_s: float = 0.01,
-                 clock: Callable[[], float] = time.monotonic, source_system: int = 255) -> None:
+                 clock: Callable[[], float] = time.monotonic, source_system: int = 255,
+                 takeoff_altitude_m: float = 20.0) -> None:
         from geometry_msgs.msg import Quaternion  # noqa: F401  (import check early)
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import Joy, NavSatFix
@@ -92,6 +94,10 @@ class MavlinkBridge:
             node.create_subscription(String, t(topics.CMD_MODE), lambda m: self._run(self.core.set_mode, m.data),
                                      COMMAND_QOS),
         ]
+        self._subs += create_command_services(node, uid, VehicleCommands(
+            arm=lambda on: self._run(self.core.arm, on), land=lambda: self._run(self.core.land),
+            takeoff=lambda: self._run(self.core.takeoff, float(takeoff_altitude_m)),
+            mode=lambda name: self._run(self.core.set_mode, name)))  # None: sent (vehicle_status tells)
         if cfg.origin is None:
             self._subs.append(node.create_subscription(NavSatFix, topics.ORIGIN, self._on_origin, ORIGIN_QOS))
         from rclpy.clock import Clock, ClockType
