@@ -6,7 +6,8 @@ at a time: ``--jobs 2`` (local subprocesses) or ``--executor dask --jobs 2`` (a 
 single-threaded workers on 127.0.0.1, started and closed by the sweep).  With K and 2K runs, the
 slope (T(2K) − T(K)) / K is the wall time each extra run costs and the intercept the fixed cost;
 the per-run overhead of Dask is its slope minus the local one, its fixed overhead the intercept
-difference (cluster start-up and shut-down).  Median of 3 of each, every run listed with the load.
+difference (cluster start-up and shut-down), also timed alone (a process that starts the 2-worker
+cluster, runs one trivial task and closes it).  Median of 3 of each, every run listed with the load.
 
     .venv/bin/python -m bench.bench_cluster [--runs K] [--times 3]
 """
@@ -46,6 +47,28 @@ def measure(k: int, executor: str, times: int) -> dict:
             "wall_s": walls, "load_before_after": [[r.load_before, r.load_after] for r in runs]}
 
 
+CLUSTER_ONLY = ("import time\n"
+                "if __name__ == '__main__':\n"
+                "    t0 = time.perf_counter()\n"
+                "    from distributed import Client\n"
+                "    from followme_nodes.sweep_dask import local_cluster\n"
+                "    with local_cluster(2) as cluster, Client(cluster) as client:\n"
+                "        client.wait_for_workers(2)\n"
+                "        assert client.submit(abs, -1).result() == 1\n")
+
+
+def cluster_start_stop(times: int) -> dict:
+    """A whole process that starts the sweep's 2-worker LocalCluster, runs one trivial task, closes it."""
+    with tempfile.TemporaryDirectory() as tmp:
+        script = os.path.join(tmp, "cluster_only.py")
+        with open(script, "w") as f:
+            f.write(CLUSTER_ONLY)
+        runs = repeat(times, lambda: run_process([sys.executable, script]))
+    walls = [round(r.wall_s, 3) for r in runs]
+    return {"median_wall_s": round(statistics.median(walls), 3), "wall_s": walls,
+            "load_before_after": [[r.load_before, r.load_after] for r in runs]}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=4, help="K: the smaller grid's runs (the larger has 2K)")
@@ -60,6 +83,8 @@ def main() -> None:
             m = measure(size, executor, a.times)
             doc["measurements"].append(m)
             print(f"{executor:5} K={size}: median {m['median_wall_s']:.1f} s {m['wall_s']}", flush=True)
+    doc["local_cluster_start_task_close"] = cluster_start_stop(a.times)
+    print(f"LocalCluster start + 1 task + close: {doc['local_cluster_start_task_close']['wall_s']}", flush=True)
     t = {(m["executor"], m["runs_in_grid"]): m["median_wall_s"] for m in doc["measurements"]}
     fit = {}
     for executor in ("local", "dask"):

@@ -65,7 +65,7 @@ def local_cluster(workers: int) -> Any:
     from distributed import LocalCluster
 
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None, silence_logs=40)
+                        dashboard_address=None, worker_dashboard_address=None, silence_logs=40)
 
 
 class DaskCampaign(Campaign):
