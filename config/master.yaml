@@ -1,0 +1,17 @@
+# The master node (followme_nodes master): the leader's FollowMe protocol.
+#   ros2 run followme_nodes master --ros-args -r __ns:=/uav0 --params-file config/master.yaml
+#   followme fly --params-file config/master.yaml ...      (the launcher applies it to /uav0/master)
+/uav0/master:
+  ros__parameters:
+    uav_id: 0                    # this UAV's id (the master is conventionally 0)
+    formation: matrix            # linear, matrix, circle or custom
+    distance: 75.0               # formation distance d between neighbours, m
+    altitude: 20.0               # the slaves' take-off / flight altitude, m above the origin
+    follow_altitude: -1.0        # master altitude (m) at which Follow me starts; < 0: 90 % of altitude
+    period: 1.0                  # Coordinates broadcast period, s
+    expected_slaves: 8           # start the setup once this many slaves said Hello (< 0: wait for ~/setup)
+    discovery_timeout: 60.0      # with expected_slaves: go on with the slaves heard after this long, s
+    auto_start: true             # start Taking off as soon as every slave is Ready
+    land_on_vehicle_land: true   # land the swarm when the master's vehicle comes down
+    origin: [39.725298, -0.733694, 393.62]   # mission origin WGS84 [lat deg, lon deg, alt m]
+    key_file: swarm.key          # swarm key file (followme keys new FILE; mode 0600)
