@@ -15,7 +15,7 @@ endif
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 export PYTHONDONTWRITEBYTECODE := 1
 
-.PHONY: all venv demo lint test bench lock clean
+.PHONY: all venv demo lint test test-sitl bench lock clean
 
 all: test
 
@@ -41,7 +41,12 @@ lint: $(STAMP)
 	$(VENV)/bin/lint-imports --no-cache --config .importlinter
 
 test: lint
-	$(PY) -m pytest -n $(PYTEST_WORKERS) test
+	$(PY) -m pytest -n $(PYTEST_WORKERS) -m "not sitl" test
+
+# Real ArduCopter SITL in the loop (FOLLOWME_SITL, FOLLOWME_SITL_PARM; docs/real-firmware.md):
+# every test starts its SITL instances in a loopback-only network namespace (needs unshare -n).
+test-sitl: $(STAMP)
+	$(PY) -m pytest -n 0 -m sitl test/sitl
 
 bench: $(STAMP)
 	$(PY) -m bench.run_all

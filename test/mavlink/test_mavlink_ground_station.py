@@ -107,7 +107,10 @@ def test_origin_comes_from_the_vehicle_home_and_arming_waits_for_it():
     assert home_req and int(home_req[0].param1) == mav2.MAVLINK_MSG_ID_HOME_POSITION
     f.ready(3.1, -35.363261, 149.165230, 584.0)
     assert f.core.vehicle_location() == pytest.approx((-35.363261, 149.165230, 584.0))
-    assert len(commands(f.tick(3.2), ARM)) == 1
+    acts = f.tick(3.2)
+    assert [int(m.param2) for m in commands(acts, SET_MODE)] == [4] and commands(acts, ARM) == []
+    f.heartbeat(3.3, 4, False)
+    assert len(commands(f.tick(3.4), ARM)) == 1
 
 
 def test_older_firmware_gets_request_data_stream():
@@ -143,7 +146,9 @@ def test_master_arms_in_loiter_and_each_prearm_reason_is_said_once():
     f.heartbeat(0.0, STABILIZE, False)
     f.ready(0.05)
     acts = f.core.arm(0.1, True, "LOITER")
-    assert [int(m.param2) for m in commands(acts, SET_MODE)] == [LOITER] and len(commands(acts, ARM)) == 1
+    assert [int(m.param2) for m in commands(acts, SET_MODE)] == [LOITER] and commands(acts, ARM) == []
+    f.heartbeat(0.15, LOITER, False)
+    assert len(commands(f.tick(0.16), ARM)) == 1
     roll = mav2.MAVLink_statustext_message(mav2.MAV_SEVERITY_CRITICAL, b"Arm: Roll (RC1) is not neutral")
     said = []
     t = 0.2
@@ -191,11 +196,12 @@ def test_mission_parameters_per_firmware():
     from followme_sim.mission import Mission
 
     m = Mission()
-    assert mission_autopilot_params(m, master=True) == {"LOIT_SPEED": 500.0}
+    assert mission_autopilot_params(m, master=True) == {"LOIT_SPEED": 500.0, "FS_GCS_ENABLE": 5.0}
     assert mission_autopilot_params(m, master=False) == {"WPNAV_SPEED": 1000.0, "WPNAV_ACCEL": 250.0,
-                                                         "WPNAV_SPEED_UP": 250.0, "WPNAV_SPEED_DN": 150.0}
+                                                         "WPNAV_SPEED_UP": 250.0, "WPNAV_SPEED_DN": 150.0,
+                                                         "FS_GCS_ENABLE": 5.0}
     old = Mission(firmware="arducopter-3.5", speed_mps=8.0)
-    assert mission_autopilot_params(old, master=True) == {"WPNAV_LOIT_SPEED": 500.0}
+    assert mission_autopilot_params(old, master=True) == {"WPNAV_LOIT_SPEED": 500.0, "FS_GCS_ENABLE": 1.0}
     assert mission_autopilot_params(old, master=False)["WPNAV_SPEED"] == 800.0
     assert mission_autopilot_params(old, master=False)["WPNAV_ACCEL"] == 100.0
 
@@ -209,3 +215,17 @@ def test_origin_argument():
     for bad in ("1,2", "a,b,c", "95,0,0", "0,0,nan"):
         with pytest.raises(argparse.ArgumentTypeError):
             parse_origin(bad)
+
+
+def test_older_firmware_gets_set_mode_messages():
+    f = FakeAutopilot()
+    f.heartbeat(0.0, STABILIZE, False)
+    f.ready(0.05)
+    acts = f.core.takeoff(0.1, 10.0)
+    assert [int(m.param2) for m in commands(acts, SET_MODE)] == [4]
+    acts = f.ack(0.2, SET_MODE, mav2.MAV_RESULT_UNSUPPORTED)       # ArduCopter 3.5
+    msgs = sent(acts, "SET_MODE")
+    assert len(msgs) == 1 and msgs[0].custom_mode == 4 and msgs[0].target_system == 1
+    f.heartbeat(2.5, STABILIZE, False)
+    acts = f.tick(2.6)
+    assert [m.custom_mode for m in sent(acts, "SET_MODE")] == [4] and commands(acts, SET_MODE) == []

@@ -46,8 +46,11 @@ def test_arm_retries_while_prearm_fails_resending_guided_then_takes_off_straight
     f.heartbeat(0.0, STABILIZE, False)
     f.ready(0.05)
     acts = f.core.takeoff(0.1, 10.0)
-    modes = commands(acts, SET_MODE)
-    assert [int(m.param2) for m in modes] == [GUIDED] and commands(acts, ARM)[0].param1 == 1
+    # the mode first, and no arming in the wrong mode (ArduCopter 3.5 would arm in STABILIZE)
+    assert [int(m.param2) for m in commands(acts, SET_MODE)] == [GUIDED] and commands(acts, ARM) == []
+    f.heartbeat(0.12, GUIDED, False)
+    acts = f.tick(0.13)
+    assert len(commands(acts, ARM)) == 1 and commands(acts, ARM)[0].param1 == 1
     gyros = mav2.MAVLink_statustext_message(mav2.MAV_SEVERITY_CRITICAL, b"PreArm: Gyros inconsistent")
     acts = f.feed(gyros, 0.15)
     said = [s for s in logs(acts, "warn") if '"PreArm: Gyros inconsistent"' in s]
@@ -55,8 +58,8 @@ def test_arm_retries_while_prearm_fails_resending_guided_then_takes_off_straight
     acts = f.ack(0.2, ARM, FAILED)
     assert any("arming refused (FAILED)" in s for s in logs(acts))
     assert commands(f.tick(1.0), ARM) == []           # not before arm_retry_s
-    for attempt, t in enumerate((2.1, 4.1), start=2):
-        f.heartbeat(t - 0.05, STABILIZE, False)
+    for attempt, t in enumerate((2.2, 4.2), start=2):
+        f.heartbeat(t - 0.05, GUIDED, False)
         acts = f.tick(t)
         assert len(commands(acts, ARM)) == 1, attempt
         assert [int(m.param2) for m in commands(acts, SET_MODE)] == [GUIDED]   # GUIDED again, every time
@@ -65,12 +68,15 @@ def test_arm_retries_while_prearm_fails_resending_guided_then_takes_off_straight
     acts = f.feed(mav2.MAVLink_statustext_message(mav2.MAV_SEVERITY_CRITICAL, b"PreArm: Compass not healthy"), 4.3)
     assert len([s for s in logs(acts, "warn") if "Compass not healthy" in s]) == 1   # a new reason is said
     assert f.core.stats["arm_rejected"] == 3
-    f.tick(6.1)
-    f.heartbeat(6.15, GUIDED, False)
-    acts = f.ack(6.2, ARM, OK)
+    f.heartbeat(6.1, STABILIZE, False)               # the mode was reset: GUIDED again before arming
+    acts = f.tick(6.2)
+    assert [int(m.param2) for m in commands(acts, SET_MODE)] == [GUIDED] and commands(acts, ARM) == []
+    f.heartbeat(6.25, GUIDED, False)
+    assert len(commands(f.tick(6.26), ARM)) == 1
+    acts = f.ack(6.3, ARM, OK)
     tk = commands(acts, TAKEOFF)
     assert len(tk) == 1 and tk[0].param7 == pytest.approx(10.0)     # straight after the arm ACK
-    acts = f.heartbeat(6.3, GUIDED, True)
+    acts = f.heartbeat(6.4, GUIDED, True)
     assert commands(acts, TAKEOFF) == []                            # not twice
     assert f.core.status()["armed"] and f.core.phase == "taking_off"
     assert commands(f.tick(7.0), ARM) == []                         # arming is over

@@ -74,6 +74,10 @@ ARMING_STICKS = (1500.0, 1500.0, 1000.0, 1500.0)
 FIRMWARE_PARAM_NAMES = {"arducopter-3.5": {"LOIT_SPEED": "WPNAV_LOIT_SPEED"}}
 MASTER_PARAMS = ("LOIT_SPEED",)
 SLAVE_PARAMS = ("WPNAV_SPEED", "WPNAV_ACCEL", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN")
+# What every autopilot does on its own when its ground station (this process: the bridges' heartbeat
+# from system 255 = SYSID_MYGCS) falls silent for FS_GCS_TIMEOUT (5 s): 4.x LAND in place (5), 3.5
+# RTL (1, its only action).  Landing in place keeps the swarm's vehicles from crossing paths.
+FAILSAFE_PARAMS = {"arducopter-4.7": {"FS_GCS_ENABLE": 5.0}, "arducopter-3.5": {"FS_GCS_ENABLE": 1.0}}
 
 
 def _user_error(text: str) -> Exception:
@@ -95,7 +99,8 @@ def mission_autopilot_params(mission: Mission, master: bool) -> dict[str, float]
         override["LOIT_SPEED"] = float(mission.loit_speed_cms)
     prof = load_profile(mission.firmware, override or None)
     names = FIRMWARE_PARAM_NAMES.get(mission.firmware, {})
-    return {names.get(k, k): prof.p(k) for k in (MASTER_PARAMS if master else SLAVE_PARAMS)}
+    out = {names.get(k, k): prof.p(k) for k in (MASTER_PARAMS if master else SLAVE_PARAMS)}
+    return {**out, **FAILSAFE_PARAMS.get(mission.firmware, {})}
 
 
 def replays_sticks(mission: Mission) -> bool:
@@ -478,6 +483,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
             bar = tqdm(total=round(pilot_len + 60.0), unit="sim s", desc=f"MAVLink flight ({n} UAVs)", leave=False)
         done = Future()
         state: dict[str, Any] = {"reason": "", "slaves_landed_at": None}
+        lost: dict[int, float] = {}   # uav id -> sim time its link was lost
 
         def now_sim() -> float:
             return sim.world.time if sim is not None else clock_now["t"]
@@ -501,6 +507,14 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
             limit = (ended + LAND_TIMEOUT_S if ended is not None
                      else (started or 0.0) + pilot_len + SETUP_ALLOWANCE_S + LAND_TIMEOUT_S)
             reason = ""
+            for k, b in enumerate(bridges):   # the ground station reports every vehicle it loses, once
+                st = b.last_status or {}
+                if st and not st.get("link_ok", True) and k not in lost:
+                    lost[k] = t
+                    text = f"uav{k} lost at {t:.1f} s: {st.get('fault') or 'no heartbeat'}"
+                    notes.append(text)
+                    bnode.get_logger().error(text)
+            gone = [i for i in range(1, n) if i in lost and monitor.states.get(i) in ("fault", "landed")]
             if monitor.all_landed():
                 if state["slaves_landed_at"] is None:
                     state["slaves_landed_at"] = t
@@ -508,6 +522,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                     reason = "all slaves landed"
                     if not master_down():
                         notes.append("the master's vehicle had not landed")
+            elif gone and all(monitor.states.get(i) == "landed" or i in gone for i in range(1, n)):
+                reason = f"every slave landed but {', '.join(f'uav{i}' for i in gone)} (lost)"
             elif sim is not None and sim.finished:
                 reason = "simulation stopped (collision or max_time)"
             elif sim is not None and mon_node.count_publishers(topics.CLOCK) > 1:

@@ -38,6 +38,7 @@ from followme_core.protocol import (
     Send,
     StateChanged,
     Tick,
+    VehicleFault,
     VehicleLanded,
 )
 from followme_msgs_py import qos, topics
@@ -149,6 +150,8 @@ class MasterNode(Node):
             return
         prev = self._status
         self._status = st
+        if prev is not None and prev.link_ok and not st.link_ok:
+            self._handle(VehicleFault(now=self._now(), reason="vehicle link lost"))
         if self._land_on_vehicle:
             reason = vehicle_down(prev, st)
             if reason:

@@ -23,7 +23,7 @@ The ArduCopter subset served:
 * parameters: PARAM_SET and PARAM_REQUEST_READ answer PARAM_VALUE from a table that starts as
   the model's firmware profile (ArduCopter names and units).  A value set is stored and read
   back, but the physics keep the values the model was built with (a World applies its
-  mission's parameters itself);
+  mission's parameters itself), and the failsafe parameters (:data:`EXTRA_PARAMS`) do nothing;
 * in: MAV_CMD_COMPONENT_ARM_DISARM, MAV_CMD_NAV_TAKEOFF (GUIDED, armed, altitude above home),
   MAV_CMD_NAV_LAND, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_DO_SET_MODE and SET_MODE,
   SET_POSITION_TARGET_GLOBAL_INT (position, or position + velocity, optional yaw: type masks
@@ -60,6 +60,9 @@ _STREAMABLE = ("HEARTBEAT", "GLOBAL_POSITION_INT", "ATTITUDE", "LOCAL_POSITION_N
 _STREAM_IDS = {int(getattr(mav2, f"MAVLINK_MSG_ID_{n}")): n for n in _STREAMABLE}
 _DEFAULT_INTERVALS = {"HEARTBEAT": 1.0}
 _MAX_OUT_BUFFER = 1 << 20
+# ArduCopter parameters a ground station sets that the vehicle model has no use for (their defaults);
+# the emulator stores them but has no failsafes.
+EXTRA_PARAMS = {"FS_GCS_ENABLE": 0.0, "FS_GCS_TIMEOUT": 5.0, "SYSID_MYGCS": 255.0}
 
 
 @dataclass
@@ -136,7 +139,7 @@ class MavlinkEndpoints:
                 server = self._open(port)
                 enc = mav2.MAVLink(None, srcSystem=sysid, srcComponent=mav2.MAV_COMP_ID_AUTOPILOT1)
                 v = _Vehicle(i, sysid, server.getsockname()[1], enc, server,
-                             params={k: float(x) for k, x in self.model.profile.params.items()})
+                             params={**EXTRA_PARAMS, **{k: float(x) for k, x in self.model.profile.params.items()}})
                 if transport == "udp":
                     v.udp_parser = self._parser(sysid)
                 self.vehicles.append(v)

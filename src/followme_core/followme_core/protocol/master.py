@@ -215,6 +215,9 @@ class MasterMachine(MachineBase):
                 self._tick(now, out)
         elif isinstance(event, VehicleFault):
             out.append(Log(f"master vehicle fault: {event.reason}", "error"))
+            # its last state goes stale: no Coordinates until the vehicle reports again, so the
+            # slaves hold and, past their abort timeout, land (never follow a stale position)
+            self._vehicle = None
         elif isinstance(event, Tick):
             self._tick(now, out)
         return out

@@ -59,6 +59,9 @@ class ArduPilotBridge(BridgeCore):
         return COPTER_MODES.get(str(name).strip().upper())
 
     def set_mode_msg(self, custom_mode: int) -> Any:
+        if self.mode_by_message:   # ArduCopter 3.5 knows no MAV_CMD_DO_SET_MODE
+            return mav2.MAVLink_set_mode_message(self.cfg.target_system, mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                                                 custom_mode)
         return self.command_long(mav2.MAV_CMD_DO_SET_MODE, mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode)
 
     def _send_mode(self, now: float, mode: int) -> None:

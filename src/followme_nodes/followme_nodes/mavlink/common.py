@@ -258,6 +258,8 @@ class BridgeCore:
         self._stream_tries = 0
         self._last_rx: dict[str, float] = {}
         self.legacy_streams = False        # SET_MESSAGE_INTERVAL unsupported: REQUEST_DATA_STREAM
+        self._streams_warned: set[str] = set()
+        self.mode_by_message = False       # MAV_CMD_DO_SET_MODE unsupported: the SET_MODE message
         self._home_req_next = -math.inf
         # readiness (a careful ground station arms only once the autopilot knows where it is)
         self.home: tuple[float, float, float] | None = None   # HOME_POSITION: deg, deg, m AMSL
@@ -489,8 +491,11 @@ class BridgeCore:
         if home != self.home:
             if m.latitude == 0 and m.longitude == 0:
                 return
-            self.log("info" if self.home is None else "warn",
-                     f"home {'moved to' if self.home else 'at'} {home[0]:.7f}, {home[1]:.7f}, {home[2]:.2f} m AMSL")
+            if self.home is not None:
+                # ArduPilot sets home again where it arms: relative_alt is measured from the new one
+                self.cfg.home_alt_m += home[2] - self.home[2]
+            self.log("info", f"home {'moved to' if self.home else 'at'} {home[0]:.7f}, {home[1]:.7f}, "
+                             f"{home[2]:.2f} m AMSL")
             self.home = home
 
     def _on_gps_raw_int(self, m: Any, now: float) -> None:
@@ -561,6 +566,8 @@ class BridgeCore:
             self._on_armed(now)
         if was_armed and not armed:
             self._on_disarmed(now)
+        if self.want_armed and not armed and mode == self.arming_mode and mode != old_mode:
+            self._arm_next = -math.inf   # the mode to arm in is there: arm at the next tick
         self._after_state(old_mode, was_armed, now)
 
     def _on_armed(self, now: float) -> None:
@@ -695,6 +702,15 @@ class BridgeCore:
         cmd, res = int(m.command), int(m.result)
         if res == mav2.MAV_RESULT_IN_PROGRESS:
             return
+        if cmd == mav2.MAV_CMD_DO_SET_MODE and res == mav2.MAV_RESULT_UNSUPPORTED and not self.mode_by_message:
+            self.mode_by_message = True
+            self.log("info", "MAV_CMD_DO_SET_MODE unsupported (older firmware): SET_MODE instead")
+            if self._expected_mode is not None:
+                self.send(self.set_mode_msg(self._expected_mode))
+            p = self._pending.get(cmd)
+            if p is not None:
+                p.msg = self.set_mode_msg(self._expected_mode if self._expected_mode is not None else self.arming_mode)
+            return
         if cmd == mav2.MAV_CMD_COMPONENT_ARM_DISARM:
             self._on_arm_ack(res, now)
             return
@@ -767,7 +783,13 @@ class BridgeCore:
                    and not (self.legacy_streams and n not in LEGACY_STREAM_GROUPS and n != "HEARTBEAT")
                    and now - self._last_rx.get(n, -math.inf) > max(self.cfg.stream_check_s, 2.0 / hz)]
         if missing:
-            self.log("warn", f"streams not arriving ({', '.join(missing)}): requesting again")
+            new = [n for n in missing if n not in self._streams_warned]
+            self._streams_warned.update(missing)
+            text = f"streams not arriving ({', '.join(missing)}): requesting again"
+            if new:
+                self.log("warn", text)
+            else:   # said once per stream; an autopilot still booting is slow to start some
+                self._out.append(Log("debug", f"uav{self.cfg.uav_id}: {text}"))
             self._request_streams(now)
 
     def _retry_pending(self, now: float) -> None:
@@ -800,8 +822,14 @@ class BridgeCore:
                     self.log("info", "waiting for the autopilot's home position, 3D GPS fix and EKF before arming")
             elif now >= self._arm_next and self._ready_to_arm(now):
                 self._arm_next = now + self.cfg.arm_retry_s
-                self._arm_tries += 1
-                self._send_arm_attempt(now)
+                if self.mode != self.arming_mode:
+                    # the mode first: an autopilot that arms in any mode would arm in the wrong one;
+                    # the heartbeat that shows the mode brings the arming forward
+                    self.send(self.set_mode_msg(self.arming_mode))
+                    self._expect_mode(self.arming_mode, now)
+                else:
+                    self._arm_tries += 1
+                    self._send_arm_attempt(now)
 
     def _ready_to_arm(self, now: float) -> bool:
         return True
