@@ -121,10 +121,12 @@ class MasterRemote:
     """
 
     def __init__(self, bridge: Any, pilot: Any, duration_s: float, now: Callable[[], float],
-                 log: Callable[[str, str], None]) -> None:
+                 log: Callable[[str, str], None], ends_at: Callable[[float], float] | None = None) -> None:
         from .mavlink.ardupilot import COPTER_MODES
 
         self.bridge, self.pilot, self.duration_s, self.now, self.log = bridge, pilot, float(duration_s), now, log
+        # when the pilot lands, from the replay's start (default: after duration_s of sticks)
+        self.ends_at = ends_at or (lambda start: start + self.duration_s)
         self.loiter, self.land = COPTER_MODES["LOITER"], COPTER_MODES["LAND"]
         self.failed = ""
         self.phase = "waiting"
@@ -181,8 +183,8 @@ class MasterRemote:
             if core.armed and core.mode == self.loiter:
                 self.phase = "flying"
                 self.started_at = t
-                self.log("info", f"pilot: master armed in LOITER at {t:.1f} s: replaying {self.duration_s:g} s "
-                                 "of sticks")
+                self.log("info", f"pilot: master armed in LOITER at {t:.1f} s: replaying the sticks until "
+                                 f"{self.ends_at(t):.1f} s")
             elif core.phase == "arm_failed":
                 self.failed = f"the master did not arm: {core.fault}"
                 self.log("error", f"pilot: {self.failed}")
@@ -192,7 +194,7 @@ class MasterRemote:
         if self.phase == "flying":
             assert self.started_at is not None
             tp = t - self.started_at
-            if tp >= self.duration_s:
+            if t >= self.ends_at(self.started_at):
                 self.phase = "landing"
                 self.ended_at = t
                 self._release()
@@ -298,6 +300,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         bag_topics,
         destroy_nodes,
         errors_from_bag,
+        link_params,
         master_params,
         monitor_outcome,
         slave_params,
@@ -431,11 +434,17 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
             from followme_msgs_py.ros_runtime import log_text
 
             lg = bnode.get_logger()
-            remote = MasterRemote(bridges[0], pilot, duration, sim_clock, lambda level, text: log_text(lg, level, text))
+            remote = MasterRemote(bridges[0], pilot, duration, sim_clock, lambda level, text: log_text(lg, level, text),
+                                  ends_at=lambda start: mission.pilot_end_s(start, pilot.duration_s))
             bnode.create_timer(0.05, remote.tick)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
                     "use_sim_time": True}
-        recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over))
+        from followme_msgs_py import qos, topics
+
+        recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over),
+                                tapped=[topics.TF, topics.TF_STATIC])
+        for b in bridges:  # the bridges' /tf and /tf_static go straight into the bag
+            b.tap = recorder.write_tapped
         from followme_sim.batch import mission_record
 
         recorder.writer.write_mission(mission_record(mission, "ros"))
@@ -444,8 +453,6 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         monitor.attach()
         from rosgraph_msgs.msg import Clock as ClockMsg
         from std_msgs.msg import String
-
-        from followme_msgs_py import qos, topics
 
         def on_clock(m: Any) -> None:
             clock_now["t"] = m.clock.sec + m.clock.nanosec * 1e-9
@@ -460,13 +467,14 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                     remote.start()
 
         mon_node.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), on_master_state, qos.FM_STATE_QOS)
+        link = link_params(log_dir)  # an ephemeral swarm key of this flight
         if processes:
-            children.extend(spawn_protocol_nodes(mission, params_file, log_dir))
+            children.extend(spawn_protocol_nodes(mission, params_file, log_dir, link))
         else:
-            mp = {**params_for(params, "master", "/uav0"), **master_params(mission)}
+            mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **link}
             nodes.append(MasterNode(context=ctx, parameter_overrides=overrides(mp)))
             for i in range(1, n):
-                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i)}
+                sp = {**params_for(params, "slave", f"/uav{i}"), **slave_params(mission, i), **link}
                 nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sp)))
         if probe is not None:
             nodes.append(probe(ctx))
@@ -546,6 +554,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         while time.monotonic() < t_end:
             executor.spin_once(timeout_sec=0.05)
         sim_time = now_sim()
+        land_command = pilot_ended()
         collisions = list(sim.collisions) if sim is not None else []
         final_states, counters = monitor_outcome(monitor)
         vehicle_status = {k: dict(b.last_status or {}) for k, b in enumerate(bridges)}
@@ -584,7 +593,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         notes.append(f"no σ/ε: {exc}")
     result = FlightResult(mission=mission, bag=bag, engine="ros-mavlink" + ("-processes" if processes else ""),
                           sim_time_s=sim_time, wall_time_s=wall, final_states=final_states, counters=counters,
-                          collisions=collisions, errors=errors, follow_window_s=window, notes=notes)
+                          collisions=collisions, errors=errors, follow_window_s=window, notes=notes,
+                          land_command_s=land_command)
     result.vehicle_status = vehicle_status  # type: ignore[attr-defined]  # last vehicle_status per UAV
     result.bridge_stats = bridge_stats      # type: ignore[attr-defined]
     result.autopilot_speed = autopilot_speed  # type: ignore[attr-defined]  # autopilot s per wall s, per UAV

@@ -17,7 +17,7 @@ from followme_core.formations import FormationKind
 from . import __version__
 
 FIRMWARES = ("arducopter-4.7", "arducopter-3.5")
-PILOTS = ("sticks", "telemetry", "straight", "yaw_turns", "figure_eight", "sudden_stop")
+PILOTS = ("sticks", "turns", "telemetry", "straight", "yaw_turns", "figure_eight", "sudden_stop")
 # The real trace's first GPS fix (UTM 30N 694233.55 E, 4399724.48 N), near Valencia; WGS84 deg, m.
 DEFAULT_ORIGIN = (39.725298, -0.733694, 393.62)
 
@@ -44,11 +44,18 @@ class Mission:
 
     ``uavs`` counts every UAV, master included (the paper's "9 UAVs" = master + 8 slaves).
     ``period_s`` is the Coordinates period.  ``controller`` is a followme_core control law;
+    ``governor``: at setup the master bounds its pilot (LOITER speed, yaw rate, acceleration) to
+    what the formation's outer slot can follow.
     ``lead_time_s`` is the predictive law's extra horizon (it helps firmware that only takes
     position targets, such as the 3.5 profile).
     ``loss`` is a followme_core channel model.  ``pilot`` chooses how the master is flown:
-    ``sticks`` (replay the trace's RC into LOITER), ``telemetry`` (follow the recorded GPS track
-    exactly) or a scripted pilot.  ``duration_s`` limits the flight (None: the whole trace).
+    ``sticks`` (replay the trace's RC into LOITER), ``turns`` (the trace's RC plus eleven 90° yaw
+    turns at 5°/s, alternating, one a minute), ``telemetry`` (follow the recorded GPS track
+    exactly) or a scripted pilot.  ``duration_s`` is the flight's length on the sim clock from the
+    mission start (t = 0, every vehicle on the ground) to the pilot's landing command: the set-up
+    (discovery, the slaves' take-off and move to their slots) and the master's take-off count in
+    it; the landing that follows does not (None: the pilot flies the whole trace), see
+    :meth:`pilot_end_s`.
     ``altitude_m`` is the slaves' take-off altitude; Follow me starts when the master climbs
     through ``follow_altitude_m``.  ``ground_spacing_m`` is the distance between vehicles on the
     ground at start.
@@ -59,6 +66,7 @@ class Mission:
     distance_m: float = 75.0
     period_s: float = 1.0
     controller: str = "paper"
+    governor: bool = False
     lead_time_s: float = 0.0
     loss: str = "wifi_5ghz"
     seed: int = 1
@@ -161,6 +169,18 @@ class Mission:
             return cls(**known, extra=extra)
         except TypeError as exc:
             raise MissionError(f"malformed mission record: {exc}") from None
+
+    def pilot_end_s(self, pilot_start_s: float, trace_length_s: float) -> float:
+        """Sim time (s from the mission start) at which the pilot lands the master.
+
+        ``pilot_start_s``: when the pilot took control (the master began its take-off);
+        ``trace_length_s``: the pilot trace's length.  With ``duration_s`` the landing command comes
+        at ``duration_s`` whatever the set-up took (at once if the set-up took longer); without it,
+        when the trace ends.
+        """
+        if self.duration_s is None:
+            return pilot_start_s + trace_length_s
+        return max(float(self.duration_s), pilot_start_s)
 
     def with_(self, **changes: Any) -> Mission:
         """A copy with ``changes``.  A record rate that was the default for the old ``uavs``
