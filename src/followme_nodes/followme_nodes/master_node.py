@@ -42,6 +42,7 @@ from followme_core.protocol import (
     Send,
     StateChanged,
     Tick,
+    VehicleFault,
     VehicleLanded,
 )
 from followme_core.protocol.admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
@@ -180,6 +181,8 @@ class MasterNode(Node):
             return
         prev = self._status
         self._status = st
+        if prev is not None and prev.link_ok and not st.link_ok:
+            self._handle(VehicleFault(now=self._now(), reason="vehicle link lost"))
         if self._land_on_vehicle:
             reason = vehicle_down(prev, st)
             if reason:
