@@ -1,9 +1,11 @@
 """Cost of authenticating the protocol: per message, and over a whole flight.
 
-Per message (µs, median over ``--rounds`` rounds of ``--n`` messages each, every round listed):
-the sender's ``encode`` (plain codec) vs ``Signer.encode`` (tag), the receiver's ``decode`` vs
-``Verifier.open`` (tag checked, no cache) and vs ``open`` + ``Admission.check`` (the whole
-acceptance), for a Coordinates (the 10 Hz..1 Hz broadcast) and a TakeOff of 8 slaves.
+Per message (µs; ``--rounds`` rounds, each timing every operation on ``--n`` messages one after
+the other, so a busy spell of the shared machine hits all of them alike): the sender's ``encode``
+(plain codec) and ``Signer.encode`` (with the tag), the receiver's ``decode`` and ``Verifier.open``
++ ``Admission.check`` (the whole acceptance; no cache), for a Coordinates and a TakeOff of 8
+slaves.  Figures: each operation's median over the rounds, and the added cost as the median of
+the per-round differences (every round listed).
 
 Whole flight: ``followme fly --engine batch`` (9 UAVs, 120 s of the trace), timed as a whole
 process, authenticated (an ephemeral key) and ``--insecure``, ``--repeat`` runs each: the real-time
@@ -83,8 +85,8 @@ def _fig(name: str, values: list[float], loads: list, detail: dict) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--n", type=int, default=20000)
+    ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--n", type=int, default=3000)
     ap.add_argument("--repeat", type=int, default=3)
     a = ap.parse_args(argv)
     doc = {"benchmark": "authentication", "commit": commit(), "machine_before": machine(),
@@ -93,8 +95,12 @@ def main(argv=None) -> int:
     for kind, d in pm.items():
         r = d["runs_us"]
         detail = {"frame_bytes": d["frame_bytes"], "runs_us": {k: [round(x, 3) for x in v] for k, v in r.items()}}
+        doc["figures"].append(_fig(f"encode, per {kind} (no tag)", r["encode"], d["loads"], detail))
+        doc["figures"].append(_fig(f"sign, per {kind}", r["sign"], d["loads"], detail))
         doc["figures"].append(_fig(f"sign, added per {kind} sent", [s - e for s, e in zip(r["sign"], r["encode"])],
                                    d["loads"], detail))
+        doc["figures"].append(_fig(f"decode, per {kind} (no tag)", r["decode"], d["loads"], detail))
+        doc["figures"].append(_fig(f"verify + admit, per {kind}", r["verify+admit"], d["loads"], detail))
         doc["figures"].append(_fig(f"verify + admit, added per {kind} received",
                                    [v - e for v, e in zip(r["verify+admit"], r["decode"])], d["loads"], detail))
     for label, extra in (("authenticated", []), ("insecure", ["--insecure"])):

@@ -1,8 +1,8 @@
 """The recorder SIGKILLed at random moments, then ``followme bag recover``: what is lost.
 
 Each of ``--kills`` runs (test/security/recorder_kill.py): a recorder node process records a
-100 Hz heartbeat that carries its wall send time; after a random 0.5..4 s of recording it is
-SIGKILLed; the file is recovered with ``followme bag recover``; the loss is the kill time minus the
+100 Hz heartbeat that carries its wall send time; a random 0..4 s after its first chunk is on the
+disk it is SIGKILLed; the file is recovered with ``followme bag recover``; the loss is the kill time minus the
 send time of the last heartbeat in the recovered bag.  Goal: at most 1 s every time (the writer
 records a chunk once its first message is 0.5 s old, checked every 0.125 s, and every full chunk).
 

@@ -59,7 +59,8 @@ class Heartbeat:
 
 
 def kill_and_recover(beat: Heartbeat, folder: str, rng: random.Random, k: int) -> dict:
-    """One recording killed after a random 0.5..4 s of recording; the loss and what was recovered."""
+    """One recording killed a random 0..4 s after its first chunk reached the disk; the loss and
+    what was recovered."""
     from followme_msgs_py.bag import BagReader
 
     bag, fixed = os.path.join(folder, f"killed{k}.mcap"), os.path.join(folder, f"recovered{k}.mcap")
@@ -73,8 +74,14 @@ def kill_and_recover(beat: Heartbeat, folder: str, rng: random.Random, k: int) -
     deadline = time.monotonic() + 30
     while beat.subscribers() < 1 and time.monotonic() < deadline:
         time.sleep(0.01)
+    # recording from its first chunk on the disk (before that, DDS may still be matching)
+    size0 = os.path.getsize(bag) if os.path.exists(bag) else 0
+    while (not os.path.exists(bag) or os.path.getsize(bag) <= max(size0, 0)) and time.monotonic() < deadline:
+        time.sleep(0.005)
+        if size0 == 0 and os.path.exists(bag):
+            size0 = os.path.getsize(bag)
     recording = time.time()
-    time.sleep(rng.uniform(0.5, 4.0))
+    time.sleep(rng.uniform(0.0, 4.0))
     t_kill = time.time()
     proc.kill()  # SIGKILL: no handler runs, nothing is flushed
     proc.wait()
