@@ -10,7 +10,7 @@ import subprocess
 import sys
 import tempfile
 
-RTF = 5.0  # slow enough that a loaded 2-core machine keeps up with the node processes
+RTF = 2.0  # slow enough that a loaded 2-core machine keeps up with the node processes
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
@@ -18,7 +18,7 @@ sys.path.insert(0, HERE)
 def mission():
     from followme_sim.mission import Mission
 
-    return Mission(uavs=5, formation="matrix", duration_s=45.0, seed=4, loss="unrestricted")
+    return Mission(uavs=5, formation="matrix", duration_s=40.0, seed=4, loss="unrestricted")
 
 
 def fly(bag: str, node_host=None) -> dict:

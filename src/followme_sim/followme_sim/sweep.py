@@ -123,7 +123,9 @@ class Run:
                 args.append(f"--{k}")
             elif v is not False and v is not None:
                 args += [f"--{k}", _fmt(v)]
-        return ["fly", *args, "--engine", self.engine, "--bag", str(bag), "--json", "--no-progress"]
+        # --insecure: a sweep reproduces the paper's protocol, and each run's bag bit for bit (an
+        # authenticated flight signs with a key of its own, new at every run)
+        return ["fly", *args, "--engine", self.engine, "--insecure", "--bag", str(bag), "--json", "--no-progress"]
 
 
 @dataclass

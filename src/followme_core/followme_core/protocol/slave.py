@@ -6,6 +6,8 @@ Wait master [Ready repeated] → (Coordinates) → Following → (Land) → Land
 Lost link: in Following, no Coordinates for ``link_timeout_s`` → Link lost (hold: brake, keep
 altitude); Coordinates back before ``abort_timeout_s`` → Following again; otherwise the abort
 action runs: ``land`` in place (default), ``rtl`` or ``hold`` (keep holding, still resumable).
+In Wait master, nothing from the master for ``wait_master_timeout_s`` (it landed, its Land was
+lost, or it died before Follow me) runs the abort action too.
 A slave follows only the master whose TakeOff named it.
 
 Authenticated links (a :class:`Received` with an ``epoch``): a message is also refused unless
@@ -78,6 +80,7 @@ class SlaveConfig:
     resend_period_s: float | None = None
     max_age_s: float = DEFAULT_MAX_AGE_S
     replay_window: int = DEFAULT_WINDOW
+    wait_master_timeout_s: float = 120.0  # in Wait master, nothing from the master this long → abort action
 
     def __post_init__(self) -> None:
         if self.abort_action not in ABORT_ACTIONS:
@@ -108,6 +111,7 @@ class SlaveMachine(MachineBase):
     _last_coord_seq: int | None = None
     _last_rx_seq: dict[int, int] = field(default_factory=dict)
     _last_coord_rx: float = -np.inf
+    _last_master_rx: float = -np.inf
     _next_hello: float = 0.0
     _next_ready: float = 0.0
     _next_resend: float = np.inf
@@ -158,7 +162,9 @@ class SlaveMachine(MachineBase):
         if st is SlaveState.HELLO:
             return self._next_hello
         if st is SlaveState.WAIT_MASTER:
-            return self._next_ready
+            if self._aborted:
+                return self._next_ready
+            return min(self._next_ready, self._last_master_rx + c.wait_master_timeout_s + 1e-6)
         if st is SlaveState.FOLLOWING:
             return min(self._last_coord_rx + c.link_timeout_s + 1e-6, self._next_resend)
         if st is SlaveState.LINK_LOST and not self._aborted:
@@ -221,6 +227,7 @@ class SlaveMachine(MachineBase):
             return
         if not self._fresh(msg):
             return
+        self._last_master_rx = now
         if isinstance(msg, TakeOff):
             self._on_takeoff(msg, now, out)
         elif isinstance(msg, Coordinates):
@@ -299,6 +306,10 @@ class SlaveMachine(MachineBase):
             out.append(Send(Hello(sender=c.uav_id, seq=self._next_seq(), stamp=max(now, 0.0),
                                   position=self._position())))
             self._next_hello = now + c.hello_period_s
+        elif (st is SlaveState.WAIT_MASTER and not self._aborted
+              and now - self._last_master_rx > c.wait_master_timeout_s):
+            # the master went silent before Follow me (it landed, died, or its Land was lost)
+            self._abort(now, out, f"nothing from master {self.master_id} for {now - self._last_master_rx:.0f} s")
         elif st is SlaveState.WAIT_MASTER and now >= self._next_ready - 1e-9:
             out.append(Send(Ready(sender=c.uav_id, seq=self._next_seq(), stamp=max(now, 0.0),
                                   master=int(self.master_id or 0))))
@@ -312,18 +323,22 @@ class SlaveMachine(MachineBase):
                 out.append(GoTo(self.law.setpoint(self.leader, self.offset, now)))
                 self._next_resend = now + (c.resend_period_s or np.inf)
         elif st is SlaveState.LINK_LOST and not self._aborted and now - self._last_coord_rx > c.abort_timeout_s:
-            self._aborted = c.abort_action != "hold"
-            if c.abort_action == "land":
-                out.append(Log("link lost too long: landing in place", "error"))
-                self._goto(SlaveState.LANDING, now, out)
-                out.append(LandNow())
-            elif c.abort_action == "rtl":
-                out.append(Log("link lost too long: returning to launch", "error"))
-                self._goto(SlaveState.RETURNING, now, out)
-                out.append(ReturnToLaunch())
-            else:
-                self._aborted = True
-                out.append(Log("link lost too long: holding until Coordinates return", "error"))
+            self._abort(now, out, "link lost too long")
+
+    def _abort(self, now: float, out: list[Action], why: str) -> None:
+        """The abort action: land in place, return to launch, or hold (still resumable)."""
+        c = self.config
+        self._aborted = True
+        if c.abort_action == "land":
+            out.append(Log(f"{why}: landing in place", "error"))
+            self._goto(SlaveState.LANDING, now, out)
+            out.append(LandNow())
+        elif c.abort_action == "rtl":
+            out.append(Log(f"{why}: returning to launch", "error"))
+            self._goto(SlaveState.RETURNING, now, out)
+            out.append(ReturnToLaunch())
+        else:
+            out.append(Log(f"{why}: holding until Coordinates return", "error"))
 
 
 @dataclass
