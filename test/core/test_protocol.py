@@ -298,3 +298,70 @@ def test_receive_coordinates_batch_equals_one_by_one(law_name):
                 assert np.allclose(got.velocity, g.setpoint.velocity, atol=1e-12)
     assert b[1].counters["duplicate"] == 1 and b[2].state is SlaveState.FOLLOWING
     assert any(isinstance(x, GoTo) for x in res.others[2]) and res.others[7] == []
+
+
+def test_resend_batch_equals_one_by_one_ticks():
+    """Followers re-evaluating the formation law between Coordinates: the batched path gives the
+    setpoints and leaves the machines as one Tick each would."""
+    from followme_core.control import FormationLaw
+    from followme_core.protocol import receive_coordinates, resend_setpoints
+
+    def population():
+        law = FormationLaw()
+        slaves = []
+        for i in (1, 3, 4, 5):
+            s, _ = flying_slave(uav_id=i, resend_period_s=0.1)
+            s.law = law
+            slaves.append(s)
+        for s in slaves[:3]:
+            s.handle(Received(9.0, _coords(4, t=9.0)))
+        receive_coordinates(slaves[:3], _coords(5, t=10.0), 10.0)  # one broadcast: one leader state
+        slaves[2].handle(Received(10.5, _coords(6, t=10.5)))  # a newer leader state than the others
+        return slaves                                          # slaves[3] still waits for the master
+
+    a, b = population(), population()
+    now = 10.65
+    one = [s.handle(Tick(now)) for s in a]
+    groups, rest = resend_setpoints(b, now)
+    assert sorted(k for ks, _ in groups for k in ks) == [0, 1, 2] and rest == [3]
+    assert [type(x) for x in b[3].handle(Tick(now))] == [type(x) for x in one[3]]  # the rest: ordinary Ticks
+    assert len(groups) == 2  # one vectorised call per leader state heard
+    for ks, batch in groups:
+        for j, k in enumerate(ks):
+            (g,) = [x for x in one[k] if isinstance(x, GoTo)]
+            assert np.allclose(batch.row(j).position, g.setpoint.position, atol=1e-12)
+            assert np.allclose(batch.row(j).velocity, g.setpoint.velocity, atol=1e-12)
+    for sa, sb in zip(a, b):
+        assert sa.state is sb.state and sa._next_resend == sb._next_resend
+        assert sa.next_deadline() == sb.next_deadline()
+
+
+def test_master_sends_early_coordinates_when_its_motion_changes():
+    def following_master():
+        m = MasterMachine(MasterConfig(expected_slaves=1, distance_m=50.0, period_s=1.0, send_motion=True,
+                                       update_threshold_m=0.5))
+        m.handle(VehicleReady(0.0))
+        m.handle(vstate(0.0, [0, -4.0, 0], vel=(0, 4, 0)))
+        m.handle(Received(0.1, Hello(sender=1, seq=1, stamp=0.1)))
+        m.handle(Received(0.5, Ready(sender=1, seq=2, stamp=0.5, master=0)))
+        for k in range(20):  # climbing out while already flying north at 4 m/s
+            m.handle(vstate(0.5 + 0.025 * k, [0, 4 * (0.5 + 0.025 * k - 1.0), 10.0], vel=(0, 4, 0)))
+        m.handle(vstate(1.0, [0, 0, 19.0], vel=(0, 4, 0)))
+        assert m.state is MasterState.FOLLOW_ME
+        return m
+
+    steady = following_master()
+    n = 0
+    for i in range(1, 100):  # 4 m/s north, exactly as extrapolated: only the periodic messages
+        t = 1.0 + 0.01 * i
+        n += len(sent(steady.handle(vstate(t, [0, 4 * (t - 1.0), 19.0], vel=(0, 4, 0))), Coordinates))
+    assert n == 0 and steady.counters["coordinates_early"] == 0
+    stop = following_master()
+    early = []
+    for i in range(1, 100):  # the master brakes at 2 m/s² from t = 1 s
+        t = 1.0 + 0.01 * i
+        v = max(0.0, 4 - 2 * (t - 1.0))
+        y = 4 * (t - 1.0) - (t - 1.0) ** 2
+        early += sent(stop.handle(vstate(t, [0, y, 19.0], vel=(0, v, 0))), Coordinates)
+    assert stop.counters["coordinates_early"] >= 1 and early[0].stamp < 1.6
+    assert early[0].acceleration is not None and early[0].acceleration[1] < -0.5
