@@ -182,12 +182,11 @@ class FormationLaw:
     * **Leader motion**: the leader is extrapolated from its stamp with its acceleration (for at
       most ``accel_horizon_s``; LOITER does not accelerate for ever) and its turn rate, so the
       slot leads the master's starts and stops instead of lagging them.
-    * **Feasible slot paths**: around the predicted master, the slot's bearing may move only as
-      fast as the vehicle can fly round the master given the master's velocity
-      (``speed_limit_mps``), once it is ``free_bearing_rad`` ahead of the commanded bearing (a
-      smaller lag is closed straight, the shortest way).  A slot that jumps further (a heading
-      step) is approached along the circle of its radius, at full speed, never across the formation; the
-      velocity feed-forward never asks more than ``speed_limit_mps``.
+    * **Feasible slot paths**: the velocity feed-forward never asks more than
+      ``speed_limit_mps``.  A slot whose bearing about the master jumps by more than
+      ``free_bearing_rad`` in one evaluation (a heading step) is approached along the circle of
+      its radius, as fast as the vehicle can fly round the master given the master's velocity,
+      never across the formation.
     * **Separation guard**: the target keeps ``guard_fraction`` × the slot's radius from the
       master's predicted path over ``guard_horizon_s``.
     * ``resend_period_s``: how often the slave should re-evaluate the law between Coordinates
