@@ -143,9 +143,12 @@ def cases(groups: set[str]) -> list[tuple[str, str, dict]]:
 
 def goals(results: list[dict]) -> list[dict]:
     """Each goal of the benchmark, its measured value and whether it is met."""
+    defaults = mission().to_dict()
+
     def find(group, law, **kw):
         for r in results:
-            if r["group"] == group and r["law"] == law and all(r["mission"].get(k) == v for k, v in kw.items()):
+            if r["group"] == group and r["law"] == law and all(
+                    r["mission"].get(k, defaults.get(k)) == v for k, v in kw.items()):
                 return r
         return None
 
@@ -249,11 +252,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default="real,turns,grid,dense", help="comma list of groups (default: all)")
     ap.add_argument("--out", default=RESULTS)
-    ap.add_argument("--tables", action="store_true", help="print the results file as Markdown tables and exit")
+    ap.add_argument("--tables", action="store_true",
+                    help="score the goals of the results file again (rewriting it), print it as Markdown tables, exit")
     a = ap.parse_args(argv)
     if a.tables:
         with open(a.out) as f:
-            print(tables(json.load(f)))
+            doc = json.load(f)
+        doc["goals"] = goals(doc["results"])
+        with open(a.out, "w") as f:
+            json.dump(doc, f, indent=1)
+        print(tables(doc))
         return 0
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     groups = {g for g in a.only.split(",") if g}
