@@ -46,7 +46,7 @@ def test_ardupilot_parameters_are_in_firmware_units():
     assert p["PILOT_Y_RATE"] == pytest.approx(math.degrees(lim.yaw_rate), abs=1e-3)
     assert p["ATC_ACCEL_Y_MAX"] == pytest.approx(100 * math.degrees(lim.yaw_accel), abs=0.1)
     # LOITER's drag at full speed (from the lean) plus its brake stay within the acceleration
-    drag = math.tan(math.radians(p["LOIT_ANG_MAX"] / 100)) * 9.80665
+    drag = math.tan(math.radians(p["LOIT_ANG_MAX"])) * 9.80665  # degrees, as ArduCopter 4.x
     assert drag + p["LOIT_BRK_ACCEL"] / 100 == pytest.approx(lim.accel_mps2, rel=1e-3)
     assert p["LOIT_ACC_MAX"] / 100 <= lim.accel_mps2
 

@@ -42,7 +42,7 @@ class PilotLimits:
 
     def ardupilot_params(self, brake_share: float = 0.4) -> dict[str, float]:
         """The ArduCopter parameters that impose these limits in LOITER: LOIT_SPEED (cm/s),
-        PILOT_Y_RATE (deg/s), LOIT_ACC_MAX (cm/s²) and LOIT_ANG_MAX (centidegrees: the lean that
+        PILOT_Y_RATE (deg/s), LOIT_ACC_MAX (cm/s²) and LOIT_ANG_MAX (degrees: the lean that
         sets LOITER's acceleration and, at full speed, as much drag deceleration), LOIT_BRK_ACCEL
         (cm/s²: the brake that adds to the drag once the sticks are centred), ATC_ACCEL_Y_MAX
         (centidegrees/s²: how fast the yaw rate the pilot asks for is reached).  The drag takes
@@ -53,7 +53,7 @@ class PilotLimits:
                 "PILOT_Y_RATE": round(math.degrees(self.yaw_rate), 3),
                 "LOIT_ACC_MAX": round(100.0 * drag, 1),
                 "LOIT_BRK_ACCEL": round(100.0 * brake_share * self.accel_mps2, 1),
-                "LOIT_ANG_MAX": round(100.0 * math.degrees(math.atan(drag / GRAVITY)), 1),
+                "LOIT_ANG_MAX": round(math.degrees(math.atan(drag / GRAVITY)), 3),
                 "ATC_ACCEL_Y_MAX": round(100.0 * math.degrees(self.yaw_accel), 1)}
 
 

@@ -309,7 +309,8 @@ class SwarmModel:
         self.brk_jerk = p("LOIT_BRK_JERK") / 100.0
         self.brk_delay = p("LOIT_BRK_DELAY")
         lam = p("LOIT_ANG_MAX", 0.0)
-        self.loit_ang = np.radians(lam / 100.0) if lam > 0 else self.lean_max * 2.0 / 3.0
+        # LOIT_ANG_MAX is in degrees in ArduCopter 4.x (AC_Loiter::_angle_max_deg); 0: 2/3 of ANGLE_MAX
+        self.loit_ang = np.radians(lam) if lam > 0 else self.lean_max * 2.0 / 3.0
         self.pilot_acc_z = p("PILOT_ACCEL_Z", 250.0) / 100.0
         self.pilot_yrate = np.radians(p("PILOT_Y_RATE", 202.5))
         self.land_speed = p("LAND_SPEED") / 100.0
