@@ -95,7 +95,7 @@ def test_demo_prints_each_result_once(tmp_path, capsys):
     out = capsys.readouterr().out
     assert rc == 0
     assert out.count("σ formation error") == 1 and out.count("ε global error") == 1
-    assert out.count("demo.mcap") == 2  # the bag line and the analyse hint
+    assert out.count("demo.mcap") == 1
     assert f"plots: {out_dir / 'plots'}/" in out and (out_dir / "plots" / "sigma_box.png").exists()
     assert "took " in out.splitlines()[-1]
 

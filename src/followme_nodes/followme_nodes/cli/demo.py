@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
           f"{args.controller} controller", flush=True)
     result = _fly(args, bag, logs, engine)
     print(result.table(), flush=True)
-    print(f"bag:   {bag}")
+    print(f"bag:   {bag} (`followme analyze` on it gives the full report)")
     if bag.exists():
         from ..analysis import AnalysisError, analyze_bag
         from ..analysis.plots import write_plots
@@ -83,7 +83,6 @@ def run(args: argparse.Namespace) -> int:
         if log is not None:
             bad = problems(log)
             print(f"node logs: {log}" + (f" ({bad} warnings or errors)" if bad else ""))
-    print(f"full report: followme analyze {bag}")
     print(f"took {time.monotonic() - t0:.0f} s (flight {result.wall_time_s:.0f} s for {result.sim_time_s:.0f} s "
           "of sim time)")
     return 0 if result.ok else 1
