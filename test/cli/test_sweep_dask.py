@@ -39,11 +39,14 @@ def test_dask_sweep_matches_local_processes_and_resumes(tmp_path, capsys):
         assert _messages(local / "runs" / f"{run_id}.mcap") == _messages(dask / "runs" / f"{run_id}.mcap")
 
 
-def _messages(path) -> list[tuple[str, int, bytes]]:
+def _messages(path) -> list[tuple[str, int, bytes | int]]:
+    """Every recorded message; a protocol frame by its size only (each flight signs its frames with
+    a key of its own, so their authentication tags differ from run to run)."""
     from mcap.reader import make_reader
 
     with open(path, "rb") as f:
-        return [(ch.topic, m.log_time, m.data) for _s, ch, m in make_reader(f).iter_messages(log_time_order=True)]
+        return [(ch.topic, m.log_time, len(m.data) if "/protocol_" in ch.topic else m.data)
+                for _s, ch, m in make_reader(f).iter_messages(log_time_order=True)]
 
 
 def test_local_cluster_binds_to_loopback():
