@@ -216,12 +216,12 @@ def test_params_file_and_mavlink_refusal(tmp_path):
     from followme_nodes.launch import run_ros
 
     f = tmp_path / "p.yaml"
-    f.write_text("/**:\n  ros__parameters:\n    tick_period: 0.2\n"
+    f.write_text("/**:\n  ros__parameters:\n    tick_period_s: 0.2\n"
                  "slave:\n  ros__parameters:\n    controller: predictive\n"
-                 "/uav3/slave:\n  ros__parameters:\n    lead_time: 0.5\n")
+                 "/uav3/slave:\n  ros__parameters:\n    lead_time_s: 0.5\n")
     p = load_params_file(f)
-    assert params_for(p, "slave", "/uav3") == {"tick_period": 0.2, "controller": "predictive", "lead_time": 0.5}
-    assert params_for(p, "master", "/uav0") == {"tick_period": 0.2}
+    assert params_for(p, "slave", "/uav3") == {"tick_period_s": 0.2, "controller": "predictive", "lead_time_s": 0.5}
+    assert params_for(p, "master", "/uav0") == {"tick_period_s": 0.2}
     with pytest.raises(UserError, match="without --connect"):
         run_ros(Mission(uavs=3), tmp_path / "x.mcap", vehicles="mavlink", progress=False)
 

@@ -1,6 +1,6 @@
-"""The ROS runtime every followme node shares: parameter declaration with descriptors, ros2 param
-YAML files, executors, one ``/clock`` subscription per process and the ``main()`` of every node
-entry point."""
+"""The ROS runtime every followme node shares: declared parameter tables (:class:`Param`, one
+table per node, turned into the core's config dataclass by the node), ros2 param YAML files,
+executors, one ``/clock`` subscription per process and the ``main()`` of every node entry point."""
 from __future__ import annotations
 
 import fnmatch
@@ -8,13 +8,15 @@ import pathlib
 import signal
 import struct
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import rclpy
 import yaml
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock_type import ClockType
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
@@ -26,16 +28,88 @@ from rosgraph_msgs.msg import Clock
 
 from .env import ensure_localhost_discovery
 
+_NOT_OPTIONAL = object()
 
-def declare(node, name: str, default: Any, description: str, *, read_only: bool = False,
-            type_: Any = None) -> Any:
-    """Declare one parameter with a ParameterDescriptor (description, type) and return its value."""
-    desc = ParameterDescriptor(description=description, read_only=read_only)
-    if type_ is not None:
-        node.declare_parameter(name, type_, desc)
-    else:
-        node.declare_parameter(name, default, desc)  # the type follows the default
-    return node.get_parameter(name).value
+
+@dataclass(frozen=True)
+class Param:
+    """One node parameter of a declared table: a unit-suffixed ``name`` (``distance_m``,
+    ``period_s``, ``rate_hz``), its ``default`` (its type is the parameter's type), and the
+    ``description`` that ``ros2 param describe`` shows.
+
+    ``field``: the field of the node's config dataclass this parameter fills (None: the node's
+    own, e.g. a timer period).  ``none``: for an optional field, the parameter value that stands
+    for None (ROS parameters have no null; say which value in the description).  ``array_of``:
+    the element type of a list parameter whose default may be empty (``float``, ``int``, ``str``).
+    """
+
+    name: str
+    default: Any
+    description: str
+    field: str | None = None
+    none: Any = _NOT_OPTIONAL
+    array_of: type | None = None
+    read_only: bool = False
+
+    def to_field(self, value: Any) -> Any:
+        """Parameter value → config field value."""
+        return None if self.none is not _NOT_OPTIONAL and value == self.none else value
+
+    def from_field(self, value: Any) -> Any:
+        """Config field value → parameter value (of the parameter's type)."""
+        if value is None:
+            if self.none is _NOT_OPTIONAL:
+                raise ValueError(f"parameter {self.name} has no value for None")
+            return self.none
+        if self.array_of is not None or isinstance(self.default, list):
+            kind = self.array_of or (type(self.default[0]) if self.default else float)
+            return [kind(v) for v in value]
+        if isinstance(self.default, bool):
+            return bool(value)
+        if isinstance(self.default, (int, float, str)):
+            return type(self.default)(value)
+        return value
+
+
+def config_fields(table: Iterable[Param], values: Mapping[str, Any]) -> dict[str, Any]:
+    """The config fields of declared parameter values: ``{field: value}`` for every parameter of
+    ``table`` that fills a field (optional fields None where the parameter says so)."""
+    return {p.field: p.to_field(values[p.name]) for p in table if p.field is not None}
+
+
+def parameters_of(table: Iterable[Param], fields: Mapping[str, Any]) -> dict[str, Any]:
+    """The other way: parameter values ``{name: value}`` for the config ``fields`` given (only those)."""
+    return {p.name: p.from_field(fields[p.field]) for p in table if p.field is not None and p.field in fields}
+
+
+_ARRAY_TYPES = {float: Parameter.Type.DOUBLE_ARRAY, int: Parameter.Type.INTEGER_ARRAY,
+                str: Parameter.Type.STRING_ARRAY, bool: Parameter.Type.BOOL_ARRAY}
+
+
+def declare_parameters(node, table: Iterable[Param], defaults: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Declare every parameter of ``table`` on ``node`` (with its descriptor) and return their values
+    (overrides and params files applied), ``{name: value}``.  ``defaults`` replaces some defaults
+    (e.g. a value the node's constructor was given)."""
+    values: dict[str, Any] = {}
+    for p in table:
+        default = p.default if defaults is None else defaults.get(p.name, p.default)
+        desc = ParameterDescriptor(description=p.description, read_only=p.read_only)
+        if p.array_of is not None:
+            kind = _ARRAY_TYPES[p.array_of]
+            node.declare_parameter(p.name, kind, desc)
+            try:
+                _ = node.get_parameter(p.name).value
+            except ParameterUninitializedException:  # no override: the (maybe empty) default, typed
+                node.set_parameters([Parameter(p.name, kind, [p.array_of(v) for v in default])])
+        else:
+            node.declare_parameter(p.name, default, desc)  # the type follows the default
+        values[p.name] = node.get_parameter(p.name).value
+    return values
+
+
+def table_defaults(table: Iterable[Param]) -> dict[str, Any]:
+    """``{name: default}`` of a parameter table."""
+    return {p.name: p.default for p in table}
 
 
 def log_text(logger, level: str, text: str) -> None:

@@ -32,6 +32,9 @@ from followme_msgs_py.ros_runtime import SharedSimTime, load_params_file, overri
 from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
 
+from .master_node import master_parameters
+from .slave_node import slave_parameters
+
 # Above BLOCK_ABOVE vehicles an in-process flight puts the vehicle interfaces and followers of each
 # BLOCK_SIZE followers in their own rclpy Context on their own DDS domain (see run_ros): Fast DDS
 # pairs every new endpoint with every endpoint of the other kind in its participant, so one
@@ -56,24 +59,13 @@ def bag_topics(n: int) -> list[str]:
 
 
 def master_params(mission: Mission) -> dict[str, Any]:
-    p: dict[str, Any] = {
-        "formation": mission.formation, "distance": float(mission.distance_m), "altitude": float(mission.altitude_m),
-        "follow_altitude": float(mission.follow_altitude_m), "period": float(mission.period_s),
-        "expected_slaves": int(mission.n_slaves), "discovery_timeout": float(mission.discovery_timeout_s),
-        "origin": [float(x) for x in mission.origin],
-        "use_sim_time": True}
-    if mission.custom_formation:
-        from followme_core.formations import load_custom_offsets
-
-        p["custom_offsets"] = [float(v) for v in np.asarray(load_custom_offsets(mission.custom_formation)).ravel()]
-    return p
+    """The master node's parameters for a mission (its MasterConfig fields, built by the Mission)."""
+    return {**master_parameters(mission.master_fields()), "use_sim_time": True}
 
 
 def slave_params(mission: Mission, uav_id: int) -> dict[str, Any]:
-    return {"uav_id": int(uav_id), "controller": mission.controller, "lead_time": float(mission.lead_time_s),
-            "link_timeout": float(mission.link_timeout_s),
-            "abort_timeout": float(mission.abort_timeout_s), "abort_action": mission.abort_action,
-            "use_sim_time": True}
+    """Follower ``uav_id``'s node parameters for a mission (built by the Mission)."""
+    return {"uav_id": int(uav_id), **slave_parameters(mission.slave_fields()), "use_sim_time": True}
 
 
 @dataclass
@@ -320,7 +312,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         # /clock subscribers to wait for: each child's own, the shared one, the recorder's bag topic
         wait_subs = (n + 2) if processes else 2
         sim_over = {**params_for(params, "sim", "/"), "rtf": float(rtf), "wait_subscribers": wait_subs,
-                    "clock_period": float(clock_period), **lean}
+                    "clock_period_s": float(clock_period), **lean}
         sim = SimNode(mission=mission, context=ctx, parameter_overrides=overrides(sim_over),
                       interface_node=lambda i: (block_of(i) or (None, None))[1], **node_kw)
         nodes.append(sim)

@@ -290,7 +290,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
             if not serve and rtf <= 0:
                 rtf = 1.0
                 notes.append("rtf 1: the autopilots run in real time")
-            sim_over = {**sim_p, "rtf": float(rtf), "wait_subscribers": n + 2, "clock_period": float(clock_period),
+            sim_over = {**sim_p, "rtf": float(rtf), "wait_subscribers": n + 2, "clock_period_s": float(clock_period),
                         "mavlink": serve, "vehicle_interface": False, "pilot": serve and not replay}
             if serve and connect:
                 # the sim serves vehicle k where the k-th URL points (one endpoint per given port)

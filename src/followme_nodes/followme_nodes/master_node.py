@@ -15,14 +15,18 @@ Topics (relative, so a namespace and remaps place them):
 * pub ``protocol_tx`` (UInt8MultiArray) ← Send; ``fm_state`` (String, latched) ← StateChanged;
   ``~/counters`` (String JSON, latched) ← the machine's counters plus ``dropped_frames``.
 
+Parameters: :data:`PARAMETERS` (turned into the core's MasterConfig by :func:`master_config`).
+
 Real swarm: ``protocol_tx:=/followme/downlink protocol_rx:=/followme/uplink``.
 """
 from __future__ import annotations
 
 import json
+from typing import Any
 
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from std_msgs.msg import Empty, String
+from std_msgs.msg import Empty, String, UInt8MultiArray
 
 from followme_core.protocol import (
     Log,
@@ -42,8 +46,56 @@ from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
 from followme_msgs_py.carrier import carrier_payload
 from followme_msgs_py.codec import DecodeError, decode, encode
-from followme_msgs_py.ros_runtime import declare, log_text, node_main
+from followme_msgs_py.ros_runtime import Param, config_fields, declare_parameters, log_text, node_main, parameters_of
 from followme_msgs_py.vehicle_io import VehicleStatus, odometry_events
+
+_D = MasterConfig()
+PARAMETERS: tuple[Param, ...] = (
+    Param("uav_id", 0, "this UAV's id (the master is conventionally 0)", field="uav_id"),
+    Param("formation", _D.formation, "formation: linear, matrix, circle or custom", field="formation"),
+    Param("distance_m", _D.distance_m, "formation distance d between neighbours, m", field="distance_m"),
+    Param("altitude_m", _D.altitude_m, "the slaves' take-off / flight altitude, m above the origin",
+          field="altitude_m"),
+    Param("follow_altitude_m", 0.0, "master altitude at which Follow me starts, m (0: 90 % of altitude_m)",
+          field="follow_altitude_m", none=0.0),
+    Param("period_s", _D.period_s, "Coordinates broadcast period, s", field="period_s"),
+    Param("setup_period_s", _D.setup_period_s, "TakeOff repeat period, s", field="setup_period_s"),
+    Param("land_period_s", _D.land_period_s, "Land repeat period, s", field="land_period_s"),
+    Param("land_repeats", _D.land_repeats, "how many times Land is sent", field="land_repeats"),
+    Param("slave_timeout_s", _D.slave_timeout_s, "a slave silent this long during setup is reported missing, s",
+          field="slave_timeout_s"),
+    Param("auto_setup", False, "start the setup by itself (once expected_slaves said Hello, or after "
+          "discovery_timeout_s); off: wait for ~/setup", field="auto_setup"),
+    Param("expected_slaves", 0, "with auto_setup: start the setup once this many slaves said Hello (0: no count)",
+          field="expected_slaves", none=0),
+    Param("discovery_timeout_s", 0.0, "with auto_setup: go on with the slaves heard after this long, s "
+          "(0: wait for expected_slaves)", field="discovery_timeout_s", none=0.0),
+    Param("auto_start", _D.auto_start, "start Taking off as soon as every slave is Ready", field="auto_start"),
+    Param("origin", [0.0, 0.0, 0.0], "mission origin WGS84 [lat deg, lon deg, alt m]", field="origin"),
+    Param("custom_offsets_m", [], "custom formation: flat [x0, y0, x1, y1, ...] body offsets (x right, "
+          "y forward), m", field="custom_offsets", array_of=float),
+    Param("tick_period_s", 0.05, "how often time is passed to the state machine (Tick), s"),
+    Param("land_on_vehicle_land", True, "send Land when the master's vehicle enters LAND mode "
+          "(pilot lands / trace end)"),
+)
+
+
+def master_config(values: dict[str, Any]) -> MasterConfig:
+    """The core's MasterConfig from the declared parameter values of :data:`PARAMETERS`."""
+    f = config_fields(PARAMETERS, values)
+    flat = [float(v) for v in f["custom_offsets"]]
+    f["custom_offsets"] = tuple((flat[i], flat[i + 1]) for i in range(0, len(flat) - 1, 2))
+    f["origin"] = tuple(float(x) for x in f["origin"])
+    return MasterConfig(**f)
+
+
+def master_parameters(fields: dict[str, Any]) -> dict[str, Any]:
+    """Parameter values for some MasterConfig ``fields`` (e.g. :meth:`followme_sim.mission.Mission.master_fields`)."""
+    fields = dict(fields)
+    flat = [float(c) for off in fields.pop("custom_offsets", ()) for c in off]
+    if flat:  # none: the declared (typed) empty default; an empty override would have no type
+        fields["custom_offsets"] = flat
+    return parameters_of(PARAMETERS, fields)
 
 
 class MasterNode(Node):
@@ -51,53 +103,24 @@ class MasterNode(Node):
         """``tap(topic, cdr)``: called with every ``fm_state`` published (an in-process recorder)."""
         super().__init__(node_name, namespace=namespace or "/uav0", **kwargs)
         self.tap = tap
-        d = MasterConfig()
-        uav_id = declare(self, "uav_id", 0, "this UAV's id (the master is conventionally 0)")
-        formation = declare(self, "formation", d.formation, "formation: linear, matrix, circle or custom")
-        distance = declare(self, "distance", d.distance_m, "formation distance d between neighbours, m")
-        altitude = declare(self, "altitude", d.altitude_m, "the slaves' take-off / flight altitude, m above the origin")
-        follow_alt = declare(self, "follow_altitude", -1.0,
-                             "master altitude (m) at which Follow me starts; < 0: 90% of altitude")
-        period = declare(self, "period", d.period_s, "Coordinates broadcast period, s")
-        setup_period = declare(self, "setup_period", d.setup_period_s, "TakeOff repeat period, s")
-        land_period = declare(self, "land_period", d.land_period_s, "Land repeat period, s")
-        land_repeats = declare(self, "land_repeats", d.land_repeats, "how many times Land is sent")
-        slave_timeout = declare(self, "slave_timeout", d.slave_timeout_s,
-                                "a slave silent this long during setup is reported missing, s")
-        expected = declare(self, "expected_slaves", -1,
-                           "start the setup automatically once this many slaves said Hello (< 0: wait for ~/setup)")
-        discovery = declare(self, "discovery_timeout", -1.0,
-                            "with expected_slaves: go on with the slaves heard after this long, s (< 0: wait)")
-        auto_start = declare(self, "auto_start", True, "start Taking off as soon as every slave is Ready")
-        origin = declare(self, "origin", [0.0, 0.0, 0.0], "mission origin WGS84 [lat deg, lon deg, alt m]")
-        custom = declare(self, "custom_offsets", [0.0], "custom formation: flat [x0, y0, x1, y1, ...] body offsets, m")
-        tick = declare(self, "tick_period", 0.05, "how often time is passed to the state machine (Tick), s")
-        self._land_on_vehicle = declare(self, "land_on_vehicle_land", True,
-                                        "send Land when the master's vehicle enters LAND mode "
-                                        "(pilot lands / trace end)")
-        offsets = tuple((float(custom[i]), float(custom[i + 1])) for i in range(0, len(custom) - 1, 2))
-        self.config = MasterConfig(
-            uav_id=int(uav_id), formation=str(formation), distance_m=float(distance), altitude_m=float(altitude),
-            period_s=float(period), setup_period_s=float(setup_period), land_period_s=float(land_period),
-            land_repeats=int(land_repeats), slave_timeout_s=float(slave_timeout),
-            expected_slaves=None if expected < 0 else int(expected), auto_setup=expected >= 0,
-            discovery_timeout_s=None if discovery <= 0 else float(discovery),
-            auto_start=bool(auto_start), follow_altitude_m=None if follow_alt < 0 else float(follow_alt),
-            origin=tuple(float(x) for x in origin), custom_offsets=offsets)
+        values = declare_parameters(self, PARAMETERS)
+        self._land_on_vehicle = bool(values["land_on_vehicle_land"])
+        tick = float(values["tick_period_s"])
+        self.config = master_config(values)
         self.machine = MasterMachine(self.config)
         self._fm_state_topic = self.resolve_topic_name(topics.FM_STATE)
         self.dropped_frames = 0
         self._status: VehicleStatus | None = None
         self._ready_sent = False
-        self._tx = self.create_publisher(_carrier_type(), topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
+        self._tx = self.create_publisher(UInt8MultiArray, topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
         self._state_pub = self.create_publisher(String, topics.FM_STATE, qos.FM_STATE_QOS)
         self._counters_pub = self.create_publisher(String, "~/counters", qos.ORIGIN_QOS)
-        self.create_subscription(_odom_type(), topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
+        self.create_subscription(Odometry, topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
         self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
         # Every slave's Hello/Ready can arrive in one burst: PROTOCOL_QOS with its depth raised to the
         # swarm size, else a keep-last-10 history drops all but 10 of them (the same 10 every time).
         rx_qos = qos.uplink_rx_qos(self.config.expected_slaves or 0)
-        self.create_subscription(_carrier_type(), topics.PROTOCOL_RX, self._on_rx, rx_qos, raw=True)
+        self.create_subscription(UInt8MultiArray, topics.PROTOCOL_RX, self._on_rx, rx_qos, raw=True)
         for name, event in (("~/land", OperatorLand), ("~/setup", OperatorSetup), ("~/start", OperatorStart),
                             ("~/proceed", OperatorProceed)):
             self.create_subscription(Empty, name, lambda _m, ev=event: self._handle(ev(now=self._now())),
@@ -160,18 +183,6 @@ class MasterNode(Node):
             self.dropped_frames += 1
             return
         self._handle(Received(now=self._now(), msg=msg))
-
-
-def _carrier_type():
-    from std_msgs.msg import UInt8MultiArray
-
-    return UInt8MultiArray
-
-
-def _odom_type():
-    from nav_msgs.msg import Odometry
-
-    return Odometry
 
 
 def main(argv=None) -> int:

@@ -4,7 +4,8 @@ rosbag2-compatible mcap through :class:`followme_msgs_py.bag.BagWriter`.
 Subscriptions are ``raw=True`` (the CDR goes to the bag untouched) with each topic's QoS: the
 FollowMe profile of :mod:`followme_msgs_py.qos` for known names, otherwise what the publishers
 offer.  Topics: ``topics`` (``name`` or ``name:pkg/msg/Type``, subscribed at once) plus whatever
-the graph shows matching ``regex`` (checked every ``discovery_period`` wall seconds).  Log times
+the graph shows matching ``regex`` (checked every ``discovery_period_s`` wall seconds).  Parameters:
+:data:`PARAMETERS`, turned into a :class:`RecorderConfig`.  Log times
 are the node clock (sim time with ``use_sim_time``).  ``mission`` (JSON) is written as the
 mission record ``{"mission": ..., "engine": ...}``.  SIGINT/SIGTERM close the bag cleanly.
 """
@@ -12,15 +13,55 @@ from __future__ import annotations
 
 import json
 import re
+from dataclasses import dataclass
+from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from followme_msgs_py import qos, topics
-from followme_msgs_py.bag import BagWriter
-from followme_msgs_py.ros_runtime import declare, node_main
+from followme_msgs_py.bag import BagWriter, get_message
+from followme_msgs_py.ros_runtime import Param, declare_parameters, node_main
 
 DEFAULT_REGEX = [r"/followme/.*", r"/uav[0-9]+/.*", r"/clock"]
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    """What the recorder writes: the ``bag`` path, the ``topics`` subscribed at once (``name`` or
+    ``name:pkg/msg/Type``), the ``regex`` es of topics found later (full match) and how often the
+    graph is searched for them (wall s), and the mission record (``mission_json``, ``engine``)."""
+
+    bag: str = "out.mcap"
+    topics: tuple[str, ...] = ()
+    regex: tuple[str, ...] = tuple(DEFAULT_REGEX)
+    discovery_period_s: float = 0.5
+    mission_json: str = ""
+    engine: str = "ros"
+
+    def __post_init__(self) -> None:
+        if not self.discovery_period_s > 0:
+            raise ValueError(f"recorder: discovery_period_s must be > 0, got {self.discovery_period_s}")
+
+
+_D = RecorderConfig()
+PARAMETERS: tuple[Param, ...] = (
+    Param("bag", _D.bag, "output mcap file (overwritten)"),
+    Param("topics", [], "topics to record at once: 'name' or 'name:pkg/msg/Type'", array_of=str),
+    Param("regex", list(_D.regex), "record every topic matching one of these (full match)", array_of=str),
+    Param("discovery_period_s", _D.discovery_period_s, "how often the graph is searched for new topics, wall s"),
+    Param("mission", _D.mission_json, "Mission JSON written as the bag's mission record"),
+    Param("engine", _D.engine, "engine name stored with the mission record"),
+)
+
+
+def recorder_config(values: dict[str, Any]) -> RecorderConfig:
+    """The RecorderConfig of the declared values of :data:`PARAMETERS`."""
+    return RecorderConfig(bag=str(values["bag"]), topics=tuple(t for t in values["topics"] if t),
+                          regex=tuple(r for r in values["regex"] if r),
+                          discovery_period_s=float(values["discovery_period_s"]),
+                          mission_json=str(values["mission"]), engine=str(values["engine"]))
 
 
 def qos_for(topic: str) -> QoSProfile | None:
@@ -61,36 +102,29 @@ class RecorderNode(Node):
         place in the bag's topic list)."""
         super().__init__(node_name, **kwargs)
         tapped = set(tapped)
-        bag = declare(self, "bag", "out.mcap", "output mcap file (overwritten)")
-        explicit = declare(self, "topics", [""], "topics to record at once: 'name' or 'name:pkg/msg/Type'")
-        regex = declare(self, "regex", list(DEFAULT_REGEX), "record every topic matching one of these (full match)")
-        period = declare(self, "discovery_period", 0.5, "how often the graph is searched for new topics, wall s")
-        self._mission_json = declare(self, "mission", "", "Mission JSON written as the bag's mission record")
-        self._engine = declare(self, "engine", "ros", "engine name stored with the mission record")
-        self.writer = writer if writer is not None else BagWriter(bag)
-        self._regex = [re.compile(r) for r in regex if r]
+        self.config = cfg = recorder_config(declare_parameters(self, PARAMETERS))
+        self._mission_json = cfg.mission_json
+        self._engine = cfg.engine
+        self.writer = writer if writer is not None else BagWriter(cfg.bag)
+        self._regex = [re.compile(r) for r in cfg.regex if r]
         self._subs: dict[str, object] = {}
         self.counts: dict[str, int] = {}
         self._closed = False
         if self._mission_json:
             self.writer.write_mission({"mission": json.loads(self._mission_json), "engine": self._engine})
-        for spec in explicit:
+        for spec in cfg.topics:
             if not spec:
                 continue
             name, _, typ = spec.partition(":")
             self.add(name, typ or topics.type_of(name), subscribe=name not in tapped)
         self.discover()
-        from rclpy.clock import Clock, ClockType
-
-        self.create_timer(float(period), self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(cfg.discovery_period_s, self.discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def add(self, topic: str, msgtype: str, offered: QoSProfile | None = None, subscribe: bool = True) -> None:
         """Subscribe ``topic`` (absolute) of ``msgtype`` now (``subscribe=False``: only the bag channel,
         fed through :meth:`write_tapped`)."""
         if topic in self._subs or self._closed:
             return
-        from followme_msgs_py.bag import get_message
-
         prof = offered or qos_for(topic)
         if prof is None:
             prof = self._offered_qos(topic)

@@ -8,8 +8,9 @@ node in the graph) and one Tick timer and one counters timer for every follower.
 swarms use it (:func:`followme_nodes.launch.run_ros`): node bring-up and the executor's per-node
 work then no longer grow with the swarm.
 
-Parameters: ``uav_ids`` (the followers), the follower parameters of :class:`SlaveNode` (the same
-for every hosted follower), ``counters_topic`` and ``log_transitions``.
+Parameters: :data:`GROUP_PARAMETERS` (``uav_ids``, the followers; ``counters_topic``,
+``log_transitions``) and the follower parameters :data:`followme_nodes.slave_node.PARAMETERS` (the
+same for every hosted follower).
 """
 from __future__ import annotations
 
@@ -17,29 +18,34 @@ from collections.abc import Callable, Sequence
 
 from rclpy.node import Node
 
-from followme_msgs_py.ros_runtime import declare, node_main
+from followme_msgs_py.ros_runtime import Param, declare_parameters, node_main
 
-from .slave_node import SharedDecoder, SlaveUnit, declare_slave_parameters
+from .slave_node import PARAMETERS, SharedDecoder, SlaveUnit
+
+GROUP_PARAMETERS: tuple[Param, ...] = (
+    Param("uav_ids", [], "the followers this node hosts (ids ≥ 1; one SlaveMachine each, topics /uav{id}/...)",
+          array_of=int),
+    Param("counters_topic", True, "publish /uav{id}/slave/counters for every follower (off: read in-process)"),
+    Param("log_transitions", True, "log every follower's state change at info level"),
+)
 
 
 class SlaveGroupNode(Node):
     def __init__(self, *, uav_ids: Sequence[int] | None = None, node_name: str = "slaves",
                  tap: Callable[[str, bytes], None] | None = None, **kwargs) -> None:
         super().__init__(node_name, **kwargs)
-        ids = declare(self, "uav_ids", [int(i) for i in (uav_ids or [])] or [0],
-                      "the followers this node hosts (ids ≥ 1; one SlaveMachine each, topics /uav{id}/...)")
-        ids = [int(i) for i in ids]
+        values = declare_parameters(self, GROUP_PARAMETERS + PARAMETERS,
+                                    {"uav_ids": [int(i) for i in (uav_ids or [])]})
+        ids = [int(i) for i in values["uav_ids"]]
         if not ids or min(ids) < 1 or len(set(ids)) != len(ids):
             raise ValueError("slave_group: parameter uav_ids must list distinct ids ≥ 1 (e.g. -p uav_ids:=[1,2,3])")
-        values = declare_slave_parameters(self)
-        counters_topic = declare(self, "counters_topic", True,
-                                 "publish /uav{id}/slave/counters for every follower (off: read in-process)")
-        log_transitions = declare(self, "log_transitions", True, "log every follower's state change at info level")
+        counters_topic = bool(values["counters_topic"])
+        log_transitions = bool(values["log_transitions"])
         decoder = SharedDecoder()  # a broadcast frame reaches every follower as the same bytes: decoded once
-        self.units = [SlaveUnit(self, i, values, ns=f"/uav{i}", counters_topic=bool(counters_topic), tap=tap,
-                                log_transitions=bool(log_transitions), decoder=decoder) for i in ids]
-        self.tick_period = float(values["tick_period"])
-        self.counters_period = float(values["counters_period"])
+        self.units = [SlaveUnit(self, i, values, ns=f"/uav{i}", counters_topic=counters_topic, tap=tap,
+                                log_transitions=log_transitions, decoder=decoder) for i in ids]
+        self.tick_period = float(values["tick_period_s"])
+        self.counters_period = float(values["counters_period_s"])
         clock = self.get_clock()
         units = self.units
 

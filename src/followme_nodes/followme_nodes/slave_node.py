@@ -25,7 +25,6 @@ from typing import Any
 from rclpy.node import Node
 from std_msgs.msg import Bool, Empty, Float64, String
 
-from followme_core.control import make_control_law
 from followme_core.protocol import (
     Arm,
     GoTo,
@@ -46,44 +45,45 @@ from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
 from followme_msgs_py.carrier import carrier_payload
 from followme_msgs_py.codec import DecodeError, decode, encode
-from followme_msgs_py.ros_runtime import declare, log_text, node_main
+from followme_msgs_py.ros_runtime import Param, config_fields, declare_parameters, log_text, node_main, parameters_of
 from followme_msgs_py.vehicle_io import VehicleStatus, odometry_events, setpoint_cdr
+from followme_sim.mission import control_law
+
+_D = SlaveConfig(uav_id=1)
+# every follower parameter but uav_id (a SlaveGroupNode hosts many followers with one set of them)
+PARAMETERS: tuple[Param, ...] = (
+    Param("controller", "paper", "follower control law: paper or predictive", field="controller"),
+    Param("lead_time_s", 0.0, "predictive law: extra prediction horizon, s", field="lead_time_s"),
+    Param("hello_period_s", _D.hello_period_s, "Hello repeat period, s", field="hello_period_s"),
+    Param("ready_period_s", _D.ready_period_s, "Ready repeat period, s", field="ready_period_s"),
+    Param("link_timeout_s", _D.link_timeout_s, "no Coordinates this long → hold (link lost), s",
+          field="link_timeout_s"),
+    Param("abort_timeout_s", _D.abort_timeout_s, "link lost this long → abort action, s", field="abort_timeout_s"),
+    Param("abort_action", _D.abort_action, "after abort_timeout_s: land, rtl or hold", field="abort_action"),
+    Param("slot_tolerance_m", _D.slot_tolerance_m, "horizontal slot reach tolerance, m", field="slot_tolerance_m"),
+    Param("altitude_tolerance_m", _D.altitude_tolerance_m, "altitude reach tolerance, m",
+          field="altitude_tolerance_m"),
+    Param("resend_period_s", 0.0, "re-evaluate the control law between Coordinates this often, s "
+          "(0: only on Coordinates)", field="resend_period_s", none=0.0),
+    Param("tick_period_s", 0.1, "how often time is passed to the state machine (Tick), s"),
+    Param("counters_period_s", 1.0, "how often ~/counters is republished, s"),
+)
 
 
-def declare_slave_parameters(node) -> dict[str, Any]:
-    """Declare every follower parameter but ``uav_id`` on ``node`` (with descriptions); their values."""
-    d = SlaveConfig(uav_id=1)
-    return {
-        "controller": declare(node, "controller", "paper", "follower control law: paper or predictive"),
-        "lead_time": declare(node, "lead_time", 0.0, "predictive law: extra prediction horizon, s"),
-        "hello_period": declare(node, "hello_period", d.hello_period_s, "Hello repeat period, s"),
-        "ready_period": declare(node, "ready_period", d.ready_period_s, "Ready repeat period, s"),
-        "link_timeout": declare(node, "link_timeout", d.link_timeout_s,
-                                "no Coordinates this long → hold (link lost), s"),
-        "abort_timeout": declare(node, "abort_timeout", d.abort_timeout_s, "link lost this long → abort action, s"),
-        "abort_action": declare(node, "abort_action", d.abort_action, "after abort_timeout: land, rtl or hold"),
-        "slot_tolerance": declare(node, "slot_tolerance", d.slot_tolerance_m, "horizontal slot reach tolerance, m"),
-        "altitude_tolerance": declare(node, "altitude_tolerance", d.altitude_tolerance_m,
-                                      "altitude reach tolerance, m"),
-        "resend_period": declare(node, "resend_period", 0.0,
-                                 "re-evaluate the control law between Coordinates this often, s "
-                                 "(0: only on Coordinates)"),
-        "tick_period": declare(node, "tick_period", 0.1, "how often time is passed to the state machine (Tick), s"),
-        "counters_period": declare(node, "counters_period", 1.0, "how often ~/counters is republished, s"),
-    }
+UAV_ID = Param("uav_id", 0, "this UAV's id (1..65535), required")
 
 
-def make_slave_machine(uav_id: int, v: dict[str, Any]) -> SlaveMachine:
-    """The core machine of follower ``uav_id`` from the parameter values of :func:`declare_slave_parameters`."""
-    controller = str(v["controller"])
-    law_kwargs = {"lead_time_s": float(v["lead_time"])} if controller == "predictive" else {}
-    config = SlaveConfig(uav_id=int(uav_id), hello_period_s=float(v["hello_period"]),
-                         ready_period_s=float(v["ready_period"]), link_timeout_s=float(v["link_timeout"]),
-                         abort_timeout_s=float(v["abort_timeout"]), abort_action=str(v["abort_action"]),
-                         slot_tolerance_m=float(v["slot_tolerance"]),
-                         altitude_tolerance_m=float(v["altitude_tolerance"]),
-                         resend_period_s=float(v["resend_period"]) or None)
-    return SlaveMachine(config, law=make_control_law(controller, **law_kwargs))
+def make_slave_machine(uav_id: int, values: dict[str, Any]) -> SlaveMachine:
+    """The core machine of follower ``uav_id`` (its SlaveConfig and control law) from the declared
+    values of :data:`PARAMETERS`."""
+    f = config_fields(PARAMETERS, values)
+    law = control_law(str(f.pop("controller")), float(f.pop("lead_time_s")))
+    return SlaveMachine(SlaveConfig(uav_id=int(uav_id), **f), law=law)
+
+
+def slave_parameters(fields: dict[str, Any]) -> dict[str, Any]:
+    """Parameter values for some follower settings (e.g. :meth:`followme_sim.mission.Mission.slave_fields`)."""
+    return parameters_of(PARAMETERS, fields)
 
 
 def decode_carrier(data: bytes):
@@ -134,8 +134,8 @@ class SlaveUnit:
         self.uav_id = int(uav_id)
         self.machine = make_slave_machine(self.uav_id, values)
         self.config = self.machine.config
-        self.tick_period = float(values["tick_period"])
-        self.counters_period = float(values["counters_period"])
+        self.tick_period = float(values["tick_period_s"])
+        self.counters_period = float(values["counters_period_s"])
         self.dropped_frames = 0
         self.setpoints_sent = 0
         self._status: VehicleStatus | None = None
@@ -252,10 +252,10 @@ class SlaveNode(Node):
         # the namespace follows uav_id; uav_id may come from parameter overrides / --ros-args
         super().__init__(node_name, namespace=namespace or (f"/uav{uav_id}" if uav_id is not None else None),
                          **kwargs)
-        uid = declare(self, "uav_id", -1 if uav_id is None else int(uav_id), "this UAV's id (1..65535), required")
+        values = declare_parameters(self, (UAV_ID, *PARAMETERS), {"uav_id": int(uav_id or 0)})
+        uid = int(values["uav_id"])
         if uid < 1:
             raise ValueError("slave: parameter uav_id must be ≥ 1 (e.g. -p uav_id:=3 -r __ns:=/uav3)")
-        values = declare_slave_parameters(self)
         self.unit = SlaveUnit(self, int(uid), values, tap=tap)
         self.uav_id = self.unit.uav_id
         self.config = self.unit.config

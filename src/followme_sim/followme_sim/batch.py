@@ -16,8 +16,6 @@ import time
 
 import numpy as np
 
-from followme_core.control import make_control_law
-from followme_core.formations import FormationKind, load_custom_offsets, make_formation
 from followme_core.messages import Coordinates
 from followme_core.metrics import flight_errors
 from followme_core.protocol import (
@@ -26,14 +24,12 @@ from followme_core.protocol import (
     Hold,
     LandNow,
     Log,
-    MasterConfig,
     MasterMachine,
     MissingSlaves,
     OperatorLand,
     Received,
     ReturnToLaunch,
     Send,
-    SlaveConfig,
     SlaveMachine,
     StateChanged,
     TakeOffTo,
@@ -56,16 +52,10 @@ MAX_ADVANCE_S = 0.1            # while the master climbs, its state is read at l
 MAX_SEGMENT_S = 5.0            # the loop comes back at least this often (progress, time limits)
 
 
-def custom_offsets(mission: Mission) -> np.ndarray | None:
-    if FormationKind.parse(mission.formation) is FormationKind.CUSTOM:
-        return load_custom_offsets(mission.custom_formation)
-    return None
-
-
 def mission_record(mission: Mission, engine: str) -> dict:
     """The bag's mission record: everything needed to analyse and to repeat the run."""
     ids = list(range(1, mission.uavs))
-    formation = make_formation(mission.formation, len(ids), mission.distance_m, custom_offsets=custom_offsets(mission))
+    formation = mission.formation_layout()
     return {"mission": mission.to_dict(), "slave_ids": ids, "offsets": formation.offsets.tolist(),
             "origin": list(mission.origin), "engine": engine, "version": __version__,
             "formation": mission.formation, "distance_m": mission.distance_m, "period_s": mission.period_s,
@@ -78,16 +68,9 @@ class BatchEngine:
     def __init__(self, mission: Mission, bag: str | pathlib.Path | None) -> None:
         self.mission = m = mission
         self.world = World(m)
-        offsets = custom_offsets(m)
-        self.master = MasterMachine(MasterConfig(
-            uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
-            expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True,
-            follow_altitude_m=m.follow_altitude_m,
-            origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else ()))
-        law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller == "predictive" else {}))
-        self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
-                                                abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action),
-                                    law=law) for i in range(1, m.uavs)]
+        self.master = MasterMachine(m.master_config())
+        law = m.control_law()
+        self.slaves = [SlaveMachine(m.slave_config(i), law=law) for i in range(1, m.uavs)]
         self.machines = [self.master, *self.slaves]
         self.deadline = np.full(m.uavs, np.inf)
         self.recorder = FlightRecorder(pathlib.Path(bag), m.uavs, m.record_rate_hz, self.world.frame) if bag else None

@@ -10,9 +10,13 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 from followme_core.channel import ChannelModel
-from followme_core.control import CONTROL_LAWS
-from followme_core.formations import FormationKind
+from followme_core.control import CONTROL_LAWS, ControlLaw, make_control_law
+from followme_core.formations import Formation, FormationKind, load_custom_offsets, make_formation
+from followme_core.protocol import MasterConfig, SlaveConfig
 
 from . import __version__
 
@@ -32,6 +36,11 @@ def auto_record_rate(uavs: int) -> float:
     bag of 1000 UAVs is 7 million messages and 550 MB for the 684 s trace; σ/ε are resampled
     on their own grid either way.  Ask for a rate explicitly to override it."""
     return max(1.0, min(RECORD_RATE_HZ, RECORD_BUDGET_MSGS_S / max(int(uavs), 1)))
+
+
+def control_law(controller: str, lead_time_s: float) -> ControlLaw:
+    """A follower control law by name; ``lead_time_s`` only applies to the predictive law."""
+    return make_control_law(controller, **({"lead_time_s": float(lead_time_s)} if controller == "predictive" else {}))
 
 
 class MissionError(ValueError):
@@ -133,6 +142,48 @@ class Mission:
     @property
     def n_slaves(self) -> int:
         return int(self.uavs) - 1
+
+    # --- the protocol's configuration: built here once, for both engines ------------------------
+    def custom_offsets(self) -> NDArray[np.float64] | None:
+        """The custom formation's body-frame offsets (k, 2), m (x right, y forward), read from
+        ``custom_formation``; None for the other formations.  The one place the file is read."""
+        if FormationKind.parse(self.formation) is not FormationKind.CUSTOM:
+            return None
+        return load_custom_offsets(self.custom_formation)
+
+    def formation_layout(self) -> Formation:
+        """The formation the slaves fly (slot offsets around the master)."""
+        return make_formation(self.formation, self.n_slaves, self.distance_m, custom_offsets=self.custom_offsets())
+
+    def master_fields(self) -> dict[str, Any]:
+        """The :class:`~followme_core.protocol.MasterConfig` fields this mission sets (the others keep
+        their defaults, or what a params file gives the master node)."""
+        offsets = self.custom_offsets()
+        return {"uav_id": 0, "formation": self.formation, "distance_m": float(self.distance_m),
+                "altitude_m": float(self.altitude_m), "follow_altitude_m": float(self.follow_altitude_m),
+                "period_s": float(self.period_s), "expected_slaves": self.n_slaves, "auto_setup": True,
+                "auto_start": True, "discovery_timeout_s": float(self.discovery_timeout_s),
+                "origin": tuple(float(x) for x in self.origin),
+                "custom_offsets": () if offsets is None else tuple((float(x), float(y)) for x, y in offsets)}
+
+    def master_config(self) -> MasterConfig:
+        return MasterConfig(**self.master_fields())
+
+    def slave_fields(self) -> dict[str, Any]:
+        """The follower settings this mission sets: :class:`~followme_core.protocol.SlaveConfig`
+        fields (but ``uav_id``) and the control law (``controller``, ``lead_time_s``)."""
+        return {"link_timeout_s": float(self.link_timeout_s), "abort_timeout_s": float(self.abort_timeout_s),
+                "abort_action": self.abort_action, "controller": self.controller,
+                "lead_time_s": float(self.lead_time_s)}
+
+    def slave_config(self, uav_id: int) -> SlaveConfig:
+        f = self.slave_fields()
+        return SlaveConfig(uav_id=int(uav_id), link_timeout_s=f["link_timeout_s"],
+                           abort_timeout_s=f["abort_timeout_s"], abort_action=f["abort_action"])
+
+    def control_law(self) -> ControlLaw:
+        """The followers' control law (``lead_time_s`` is the predictive law's horizon)."""
+        return control_law(self.controller, self.lead_time_s)
 
     def channel(self) -> ChannelModel:
         return ChannelModel(self.loss, range_m=self.radio_range_m, extra_latency_s=self.extra_latency_s,

@@ -1,10 +1,10 @@
 """The sim node (``followme_sim sim``): one :class:`followme_sim.world.World` behind the vehicle
 interface of every UAV, the radio medium between them, and the ``/clock``.
 
-Time: the world steps ``mission.dt_s`` at a time; every ``clock_period`` of sim time (a *tick*,
+Time: the world steps ``mission.dt_s`` at a time; every ``clock_period_s`` of sim time (a *tick*,
 a whole number of steps) the node publishes ``/clock``, and when due the vehicles' ``odom``
-(``odom_rate``, default the mission's record rate), ``fix`` (``fix_rate``) and ``vehicle_status``
-(on change, and every ``status_period``).  ``rtf`` paces ticks against the wall clock (0: as fast as
+(``odom_rate_hz``, default the mission's record rate), ``fix`` (``fix_rate_hz``) and ``vehicle_status``
+(on change, and every ``status_period_s``).  ``rtf`` paces ticks against the wall clock (0: as fast as
 possible: a zero-period wall timer, so every message already queued is handled between ticks).
 The sim node is the clock source and itself runs on wall time.
 
@@ -25,7 +25,9 @@ LAND — the pilot lands — and its ``vehicle_status`` mode LAND is what tells 
 Land (``land_on_vehicle_land``).  Also latched ``/followme/origin`` (NavSatFix of the mission origin).
 
 Start-up: ticks begin once ``/clock`` has ``wait_subscribers`` subscribers and every
-``/uav{i}/protocol_tx`` has a publisher (or after ``wait_timeout`` wall seconds).
+``/uav{i}/protocol_tx`` has a publisher (or after ``wait_timeout_s`` wall seconds).
+
+Parameters: :data:`PARAMETERS`, turned into a :class:`SimConfig`.
 
 MAVLink (``mavlink`` parameter, ``followme_sim sim --mavlink``): every vehicle is served as an
 ArduCopter-like MAVLink 2 endpoint (:class:`followme_sim.mavlink_endpoint.MavlinkEndpoints`, TCP
@@ -43,6 +45,8 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import dataclass, field, fields
+from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -57,7 +61,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory
 from followme_msgs_py import qos, topics
 from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_string, encode_uint8_multiarray
 from followme_msgs_py.carrier import carrier_payload
-from followme_msgs_py.ros_runtime import declare, node_main, overrides
+from followme_msgs_py.ros_runtime import Param, declare_parameters, node_main, overrides
 from followme_msgs_py.vehicle_io import odometry_cdr_batch, parse_odometry_cdr, parse_setpoint_cdr
 
 from .mavlink_endpoint import MavlinkEndpoints
@@ -68,6 +72,77 @@ from .world import World
 MODE_NAMES = {int(m): m.name for m in Mode}
 
 
+@dataclass(frozen=True)
+class SimConfig:
+    """The sim node's settings: the flight (``mission``), the pacing (``rtf``: real-time factor of
+    ``/clock``, 0 as fast as possible; ``clock_period_s`` of sim time per tick), the publication
+    rates (``odom_rate_hz`` 0: the mission's record rate; ``fix_rate_hz``; ``status_period_s``), the
+    start (``wait_subscribers`` on /clock, ``wait_timeout_s`` wall s), ``max_time_s`` (0: never
+    stop), and which vehicle interface it serves (``vehicle_interface``, ``mavlink`` endpoints)."""
+
+    mission: Mission = field(default_factory=Mission)
+    rtf: float = 0.0
+    clock_period_s: float = 0.1
+    odom_rate_hz: float = 0.0
+    fix_rate_hz: float = 1.0
+    status_period_s: float = 1.0
+    wait_subscribers: int = 0
+    wait_timeout_s: float = 60.0
+    max_time_s: float = 0.0
+    mavlink: bool = False
+    mavlink_base_port: int = 5760
+    mavlink_port_step: int = 10
+    mavlink_transport: str = "tcp"
+    mavlink_host: str = "127.0.0.1"
+    mavlink_sysid_base: int = 1
+    vehicle_interface: bool = True
+    pilot: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("rtf", "odom_rate_hz", "fix_rate_hz", "max_time_s"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"sim: {name} must be ≥ 0, got {getattr(self, name)}")
+        for name in ("clock_period_s", "status_period_s", "wait_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"sim: {name} must be > 0, got {getattr(self, name)}")
+        if self.mavlink_transport not in ("tcp", "udp"):
+            raise ValueError(f"sim: mavlink_transport must be tcp or udp, got {self.mavlink_transport!r}")
+
+
+_D = SimConfig()
+PARAMETERS: tuple[Param, ...] = (
+    Param("mission", "", "the flight as Mission JSON (followme_sim.mission.Mission.to_json)"),
+    Param("rtf", _D.rtf, "real-time factor of /clock; 0 = as fast as possible"),
+    Param("clock_period_s", _D.clock_period_s, "sim time between /clock messages (a tick, rounded to whole steps), s"),
+    Param("odom_rate_hz", _D.odom_rate_hz, "odometry rate, Hz of sim time (0: the mission's record rate)"),
+    Param("fix_rate_hz", _D.fix_rate_hz, "NavSatFix rate, Hz of sim time"),
+    Param("status_period_s", _D.status_period_s, "vehicle_status is republished this often, s"),
+    Param("wait_subscribers", _D.wait_subscribers, "start once /clock has this many subscribers"),
+    Param("wait_timeout_s", _D.wait_timeout_s,
+          "start anyway after waiting this many wall seconds (from the first spin)"),
+    Param("max_time_s", _D.max_time_s, "stop stepping at this sim time, s (0: never)"),
+    Param("mavlink", _D.mavlink, "serve every vehicle as a MAVLink 2 endpoint (ArduCopter-like) instead of the ROS "
+          "vehicle interface; bridges publish that"),
+    Param("mavlink_base_port", _D.mavlink_base_port, "MAVLink: vehicle i listens on base + step * i (0: free ports)"),
+    Param("mavlink_port_step", _D.mavlink_port_step, "MAVLink: port step between vehicles"),
+    Param("mavlink_transport", _D.mavlink_transport, "MAVLink: tcp (a server per vehicle) or udp"),
+    Param("mavlink_host", _D.mavlink_host, "MAVLink: address the endpoints bind to"),
+    Param("mavlink_sysid_base", _D.mavlink_sysid_base, "MAVLink: vehicle i is system sysid_base + i"),
+    Param("vehicle_interface", _D.vehicle_interface, "publish the ROS vehicle interface of every vehicle (off with "
+          "mavlink; off alone: only the radio medium and /clock, radio positions from /uav{i}/odom)"),
+    Param("pilot", _D.pilot, "fly the master from the mission's pilot once its fm_state is taking_off (off: it is "
+          "flown from outside, e.g. RC override)"),
+)
+
+
+def sim_config(values: dict[str, Any]) -> SimConfig:
+    """The SimConfig of the declared values of :data:`PARAMETERS` (``mission``: Mission JSON)."""
+    kw = {p.name: values[p.name] for p in PARAMETERS if p.name != "mission"}
+    kinds = {f.name: type(getattr(_D, f.name)) for f in fields(SimConfig) if f.name != "mission"}
+    return SimConfig(mission=Mission.from_dict(json.loads(values["mission"])),
+                     **{k: kinds[k](v) for k, v in kw.items()})
+
+
 class SimNode(Node):
     def __init__(self, *, mission: Mission | None = None, node_name: str = "sim", interface_node=None,
                  **kwargs) -> None:
@@ -75,42 +150,25 @@ class SimNode(Node):
         one); a launcher can spread a large swarm's vehicle interfaces over several nodes and contexts."""
         super().__init__(node_name, **kwargs)
         self._iface = lambda i: (interface_node(i) if interface_node is not None else None) or self
-        mjson = declare(self, "mission", (mission or Mission()).to_json(),
-                         "the flight as Mission JSON (followme_sim.mission.Mission.to_json)")
-        self.mission = Mission.from_dict(json.loads(mjson))
-        m = self.mission
-        self.rtf = float(declare(self, "rtf", 0.0, "real-time factor of /clock; 0 = as fast as possible"))
-        clock_period = declare(self, "clock_period", 0.1,
-                                "sim time between /clock messages (a tick, rounded to whole steps), s")
-        odom_rate = declare(self, "odom_rate", 0.0, "odometry rate, Hz of sim time (0: the mission's record rate)")
-        fix_rate = declare(self, "fix_rate", 1.0, "NavSatFix rate, Hz of sim time")
-        status_period = declare(self, "status_period", 1.0, "vehicle_status is republished this often, s")
-        self._wait_subs = int(declare(self, "wait_subscribers", 0, "start once /clock has this many subscribers"))
-        self._wait_timeout = float(declare(self, "wait_timeout", 60.0,
-                                           "start anyway after waiting this many wall seconds (from the first spin)"))
-        self.max_time = float(declare(self, "max_time", 0.0, "stop stepping at this sim time, s (0: never)"))
-        self.mavlink = bool(declare(self, "mavlink", False, "serve every vehicle as a MAVLink 2 endpoint "
-                                     "(ArduCopter-like) instead of the ROS vehicle interface; bridges publish that"))
-        mav_port = int(declare(self, "mavlink_base_port", 5760,
-                                "MAVLink: vehicle i listens on base + step * i (0: free ports)"))
-        mav_step = int(declare(self, "mavlink_port_step", 10, "MAVLink: port step between vehicles"))
-        mav_transport = str(declare(self, "mavlink_transport", "tcp", "MAVLink: tcp (a server per vehicle) or udp"))
-        mav_host = str(declare(self, "mavlink_host", "127.0.0.1", "MAVLink: address the endpoints bind to"))
-        mav_sysid = int(declare(self, "mavlink_sysid_base", 1, "MAVLink: vehicle i is system sysid_base + i"))
-        self.vehicle_interface = bool(declare(
-            self, "vehicle_interface", True, "publish the ROS vehicle interface of every vehicle (off with mavlink; "
-            "off alone: only the radio medium and /clock, radio positions from /uav{i}/odom)")) and not self.mavlink
-        self.pilot_enabled = bool(declare(self, "pilot", True, "fly the master from the mission's pilot once its "
-                                           "fm_state is taking_off (off: it is flown from outside, e.g. RC override)"))
+        values = declare_parameters(self, PARAMETERS, {"mission": (mission or Mission()).to_json()})
+        self.config = cfg = sim_config(values)
+        self.mission = m = cfg.mission
+        self.rtf = cfg.rtf
+        self._wait_subs = cfg.wait_subscribers
+        self._wait_timeout = cfg.wait_timeout_s
+        self.max_time = cfg.max_time_s
+        self.mavlink = cfg.mavlink
+        self.vehicle_interface = cfg.vehicle_interface and not cfg.mavlink
+        self.pilot_enabled = cfg.pilot
         self.world = World(m)
         w = self.world
         n = m.uavs
         self.n = n
-        self.steps_per_tick = max(1, int(round(float(clock_period) / m.dt_s)))
+        self.steps_per_tick = max(1, int(round(cfg.clock_period_s / m.dt_s)))
         self.tick_s = self.steps_per_tick * m.dt_s
-        self._odom_every = 1.0 / (odom_rate or m.record_rate_hz)
-        self._fix_every = 1.0 / fix_rate if fix_rate > 0 else np.inf
-        self._status_every = float(status_period)
+        self._odom_every = 1.0 / (cfg.odom_rate_hz or m.record_rate_hz)
+        self._fix_every = 1.0 / cfg.fix_rate_hz if cfg.fix_rate_hz > 0 else np.inf
+        self._status_every = cfg.status_period_s
         self._next_odom = self._next_fix = self._next_status = 0.0
         self._last_status = np.full((3, n), -1, np.int64)  # (mode, armed, landed) last sent
         self._pending_takeoff: dict[int, float] = {}
@@ -141,8 +199,9 @@ class SimNode(Node):
         self._sp_topics = [topics.uav_topic(i, topics.SETPOINT) for i in range(n)]
         self.endpoints = None
         if self.mavlink:
-            self.endpoints = MavlinkEndpoints(w, transport=mav_transport, host=mav_host, base_port=mav_port,
-                                              port_step=mav_step, sysid_base=mav_sysid)
+            self.endpoints = MavlinkEndpoints(w, transport=cfg.mavlink_transport, host=cfg.mavlink_host,
+                                              base_port=cfg.mavlink_base_port, port_step=cfg.mavlink_port_step,
+                                              sysid_base=cfg.mavlink_sysid_base)
             self.get_logger().info("MAVLink vehicles on " + ", ".join(self.endpoints.url(k) for k in range(n)))
         for i in range(n):
             u = topics.ns(i)
@@ -182,7 +241,7 @@ class SimNode(Node):
         if self._wall0 is None:  # the wait starts when the executor first runs this node (not at creation:
             self._wall0 = time.monotonic()  # creating the other nodes of a big swarm may take longer)
         if time.monotonic() - self._wall0 > self._wait_timeout:
-            self.get_logger().warning("starting although not every node is up (wait_timeout)")
+            self.get_logger().warning("starting although not every node is up (wait_timeout_s)")
             return True
         if self._clock.get_subscription_count() < self._wait_subs:
             return False

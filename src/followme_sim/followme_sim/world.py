@@ -54,11 +54,7 @@ def start_positions(mission: Mission, heading: float) -> NDArray[np.float64]:
     """Ground positions (n, 3) ENU m at start, per ``mission.start_layout``."""
     if mission.start_layout == "grid":
         return ground_layout(mission.uavs, mission.ground_spacing_m)
-    from followme_core.formations import load_custom_offsets, make_formation
-
-    custom = load_custom_offsets(mission.custom_formation) if mission.custom_formation else None
-    f = make_formation(mission.formation, mission.n_slaves, mission.distance_m, custom_offsets=custom)
-    slots = f.slots(np.zeros(2), heading)
+    slots = mission.formation_layout().slots(np.zeros(2), heading)
     return np.vstack([np.zeros((1, 3)), np.column_stack([slots, np.zeros(len(slots))])])
 
 
