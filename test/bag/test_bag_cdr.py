@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 
+from followme_core.headings import compass_to_quaternion
 from followme_msgs_py.bag import cdr
 
 frames = st.text(alphabet="abcdefghijklmnopqrstuvwxyz_/0123456789", max_size=21)
@@ -112,7 +113,7 @@ def test_batch_equals_single(frame, child, n):
     rng = np.random.default_rng(n)
     t = rng.integers(0, 2**40, size=n)
     pos, vel, ang = rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
-    q = cdr.heading_to_quaternion(rng.uniform(0, 6.3, size=n))
+    q = compass_to_quaternion(rng.uniform(0, 6.3, size=n))
     rows = cdr.encode_odometry_batch(t, frame, child, pos, q, vel, ang)
     for i in range(n):
         assert rows[i].tobytes() == cdr.encode_odometry(int(t[i]), frame, child, pos[i], q[i], vel[i], ang[i])
@@ -130,6 +131,6 @@ def test_padding_helper_detects_real_differences():
 
 def test_heading_quaternion_convention():
     # compass 0 (north) = ENU yaw +90 deg about z
-    q = cdr.heading_to_quaternion(np.array([0.0, np.pi / 2]))
+    q = compass_to_quaternion(np.array([0.0, np.pi / 2]))
     np.testing.assert_allclose(q[0], [0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4)])
     np.testing.assert_allclose(q[1], [0, 0, 0, 1], atol=1e-15)

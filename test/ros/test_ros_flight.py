@@ -179,7 +179,6 @@ def test_vehicle_io_round_trips():
         # ENU yaw = π/2 − compass
         q = msg.pose.pose.orientation
         assert abs(math.remainder(2 * math.atan2(q.z, q.w) - (math.pi / 2 - head[k]), 2 * math.pi)) < 1e-9
-    assert abs(vio.quaternion_to_compass(*vio.compass_to_quaternion(0.0))) < 1e-12  # north
     for sp in (Setpoint(np.array([1.0, 2.0, 3.0])), Setpoint(np.array([1.0, 2, 3]), 4.0, np.array([0.5, -1, 0]))):
         back = vio.setpoint_from_msg(deserialize_message(vio.setpoint_cdr(1.0, sp), MultiDOFJointTrajectory))
         assert np.allclose(back.position, sp.position) and back.yaw == pytest.approx(sp.yaw)

@@ -5,7 +5,7 @@ Conventions, named explicitly at every crossing:
 * positions and velocities: ENU metres / m/s in frame ``map`` on both sides (no conversion);
 * headings: the core uses **compass** radians (0 = north, clockwise); ROS quaternions and
   ``twist.angular.z`` use **ENU yaw** (0 = east, counter-clockwise): ``enu_yaw = π/2 − compass``
-  and ``enu_yaw_rate = −compass_rate``;
+  and ``enu_yaw_rate = −compass_rate`` (the conversions are :mod:`followme_core.headings`);
 * setpoints: ``transforms[0]`` = position + ENU yaw quaternion; the all-zero quaternion
   (0, 0, 0, 0) means *no yaw target* (``Setpoint.yaw is None``); ``velocities[0].linear`` = ENU
   velocity feed-forward, no velocities = position only.
@@ -17,7 +17,6 @@ messages for everything else.
 from __future__ import annotations
 
 import json
-import math
 import struct
 from dataclasses import dataclass
 from typing import Any
@@ -25,7 +24,12 @@ from typing import Any
 import numpy as np
 
 from followme_core.control import Setpoint
-from followme_core.headings import compass_to_enu_yaw, enu_yaw_to_compass
+from followme_core.headings import (
+    compass_rate_to_enu,
+    compass_to_quaternion,
+    enu_rate_to_compass,
+    quaternion_to_compass,
+)
 from followme_core.protocol import Event, VehicleReady, VehicleState
 from followme_msgs_py.bag.cdr import encode_odometry_batch, encode_setpoint
 
@@ -46,29 +50,6 @@ def ns_of(t: float) -> int:
     return int(round(float(t) * 1e9))
 
 
-# --- heading conventions ---------------------------------------------------------------------
-def compass_to_quaternion(compass: float) -> tuple[float, float, float, float]:
-    """Compass heading (rad) → ENU pure-yaw quaternion (x, y, z, w)."""
-    yaw = float(compass_to_enu_yaw(compass))
-    return (0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0))
-
-
-def quaternion_to_compass(x: float, y: float, z: float, w: float) -> float:
-    """ENU quaternion (x, y, z, w) → compass heading (rad, [0, 2π))."""
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return float(enu_yaw_to_compass(yaw))
-
-
-def compass_rate_to_enu(rate: float) -> float:
-    """Compass yaw rate (clockwise +) → ENU yaw rate (counter-clockwise +)."""
-    return -float(rate)
-
-
-def enu_rate_to_compass(rate: float) -> float:
-    """ENU yaw rate (counter-clockwise +) → compass yaw rate (clockwise +)."""
-    return -float(rate)
-
-
 # --- odometry ----------------------------------------------------------------------------------
 def odometry_cdr_batch(stamp_s: float, ids, pos, vel, compass_heading, compass_rate) -> list[bytes]:
     """Odometry CDR for several vehicles at one time: ``ids`` (k,), pos/vel (k, 3) ENU, headings
@@ -77,12 +58,9 @@ def odometry_cdr_batch(stamp_s: float, ids, pos, vel, compass_heading, compass_r
     ids = np.asarray(ids, dtype=np.int64)
     pos = np.asarray(pos, float)
     vel = np.asarray(vel, float)
-    yaw = np.pi / 2.0 - np.asarray(compass_heading, float)
-    quat = np.zeros((len(ids), 4))
-    quat[:, 2] = np.sin(yaw / 2.0)
-    quat[:, 3] = np.cos(yaw / 2.0)
+    quat = compass_to_quaternion(np.asarray(compass_heading, float).reshape(len(ids)))
     ang = np.zeros((len(ids), 3))
-    ang[:, 2] = -np.asarray(compass_rate, float)
+    ang[:, 2] = compass_rate_to_enu(np.asarray(compass_rate, float).reshape(len(ids)))
     out: list[bytes] = [b""] * len(ids)
     stamps = np.full(len(ids), ns_of(stamp_s), dtype=np.int64)
     digits = np.array([len(str(int(i))) for i in ids])
@@ -150,7 +128,7 @@ def odometry_msg(stamp_s: float, uav_id: int, pos, vel, compass_heading: float, 
     m.header.frame_id = MAP_FRAME
     m.child_frame_id = child_frame(uav_id)
     m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (float(v) for v in pos)
-    q = compass_to_quaternion(compass_heading)
+    q = compass_to_quaternion(compass_heading).tolist()
     o = m.pose.pose.orientation
     o.x, o.y, o.z, o.w = q
     m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = (float(v) for v in vel)
@@ -212,7 +190,7 @@ class VehicleStatus:
 # --- setpoints -----------------------------------------------------------------------------------
 def setpoint_cdr(stamp_s: float, sp: Setpoint) -> bytes:
     """Serialized MultiDOFJointTrajectory of a core Setpoint (see the module doc)."""
-    q = NO_YAW_QUATERNION if sp.yaw is None else compass_to_quaternion(sp.yaw)
+    q = NO_YAW_QUATERNION if sp.yaw is None else tuple(compass_to_quaternion(sp.yaw).tolist())
     vel = None if sp.velocity is None else tuple(float(v) for v in sp.velocity)
     return encode_setpoint(ns_of(stamp_s), MAP_FRAME, tuple(float(x) for x in sp.position), q, vel)
 
@@ -228,7 +206,7 @@ def setpoint_msg(stamp_s: float, sp: Setpoint):
     pt = MultiDOFJointTrajectoryPoint()
     tf = Transform()
     tf.translation.x, tf.translation.y, tf.translation.z = (float(v) for v in sp.position)
-    q = NO_YAW_QUATERNION if sp.yaw is None else compass_to_quaternion(sp.yaw)
+    q = NO_YAW_QUATERNION if sp.yaw is None else compass_to_quaternion(sp.yaw).tolist()
     tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w = q
     pt.transforms = [tf]
     if sp.velocity is not None:

@@ -147,18 +147,6 @@ def encode_navsatfix_batch(stamp_ns: np.ndarray, frame_id: str, latitude_deg: np
                                   np.asarray(longitude_deg, float)[None], np.asarray(altitude_m, float)[None])[0]
 
 
-def heading_to_quaternion(heading: np.ndarray) -> np.ndarray:
-    """Compass heading (rad, 0 = north, clockwise) -> ENU quaternion (N,4) x,y,z,w of a pure yaw.
-
-    ENU yaw (counter-clockwise from east) = pi/2 - heading.
-    """
-    yaw = np.pi / 2 - np.asarray(heading, dtype=np.float64)
-    q = np.zeros(yaw.shape + (4,))
-    q[..., 2] = np.sin(yaw / 2)
-    q[..., 3] = np.cos(yaw / 2)
-    return q
-
-
 def encode_odometry_batch(
     stamp_ns: np.ndarray,
     frame_id: str,

@@ -18,6 +18,8 @@ import numpy as np
 import yaml
 import zstandard
 
+from followme_core.headings import enu_yaw_to_compass, quaternion_to_enu_yaw
+
 from . import _records as R
 from .errors import BagError
 from .qos_yaml import SafeLoader
@@ -305,8 +307,8 @@ class BagReader:
                 t_ns = stamp_ns = np.zeros(0, np.int64)
                 v = np.zeros((0, len(_ODOM_FIELDS)))
             qx, qy, qz, qw = v[:, 3], v[:, 4], v[:, 5], v[:, 6]
-            yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-            heading = np.mod(np.pi / 2 - yaw, 2 * np.pi)
+            yaw = np.asarray(quaternion_to_enu_yaw(qx, qy, qz, qw))
+            heading = np.asarray(enu_yaw_to_compass(yaw))
             out[topic] = OdometryArrays(
                 topic, t_ns, stamp_ns, (t_ns - self.start_ns) / 1e9, v[:, 0], v[:, 1], v[:, 2], qx, qy, qz, qw,
                 yaw, heading, v[:, 7], v[:, 8], v[:, 9], v[:, 10], frame_ids.get(cid, ""))

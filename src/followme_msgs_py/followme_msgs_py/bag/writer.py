@@ -33,8 +33,10 @@ import numpy as np
 import yaml
 import zstandard
 
+from followme_core.headings import compass_to_quaternion
+
 from . import _records as R
-from .cdr import encode_odometry_group, heading_to_quaternion, odometry_size, same_length_groups
+from .cdr import encode_odometry_group, odometry_size, same_length_groups
 from .errors import BagError
 from .qos_yaml import SafeDumper, SafeLoader, default_qos_yaml, dump_qos, parse_qos_yaml, qos_dict_from_profile
 from .schemas import get_message, message_definition, msgtype_of, normalize_type, type_hash
@@ -319,7 +321,7 @@ class BagWriter:
         vel = per_vehicle(velocity, 3)
         ang = per_vehicle(angular_velocity, 3)
         if head is not None and quat is None:
-            quat = heading_to_quaternion(head)
+            quat = compass_to_quaternion(head)
         stamp = t if stamp_ns is None else np.asarray(stamp_ns, dtype=np.int64).reshape(n)
         if child_frame_ids is None:
             cfs = [tp.strip("/").split("/")[0] + "/base_link" for tp in tlist]
