@@ -60,16 +60,16 @@ def test_a_node_declares_its_table_and_builds_its_config(tmp_path):
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
-        mp = {k: v for k, v in master_params(m).items() if k != "use_sim_time"}
+        mp = {k: v for k, v in master_params(m).items() if k != "use_sim_time"} | {"insecure": True}
         master = master_node.MasterNode(context=ctx, parameter_overrides=overrides(mp))
         assert master.config == m.master_config()
         desc = master.describe_parameters([p.name for p in master_node.PARAMETERS])
         assert [d.description for d in desc] == [p.description for p in master_node.PARAMETERS]
         # a node started with nothing but its defaults waits for the operator (no auto setup, no count)
-        bare = master_node.MasterNode(context=ctx, node_name="bare")
+        bare = master_node.MasterNode(context=ctx, node_name="bare", parameter_overrides=overrides({"insecure": True}))
         assert not bare.config.auto_setup and bare.config.expected_slaves is None
         assert bare.config.discovery_timeout_s is None and bare.config.custom_offsets == ()
-        sp = {k: v for k, v in slave_params(m, 2).items() if k != "use_sim_time"}
+        sp = {k: v for k, v in slave_params(m, 2).items() if k != "use_sim_time"} | {"insecure": True}
         slave = slave_node.SlaveNode(context=ctx, parameter_overrides=overrides(sp))
         assert slave.config == m.slave_config(2) and slave.uav_id == 2
         for nd in (master, bare, slave):
@@ -87,8 +87,9 @@ def test_impossible_node_parameters_raise_value_error():
         with pytest.raises(ValueError):
             sim_node.SimNode(context=ctx, parameter_overrides=overrides({"clock_period_s": 0.0}))
         with pytest.raises(ValueError):
-            slave_node.SlaveNode(context=ctx, parameter_overrides=overrides({"uav_id": 2, "abort_action": "dive"}))
+            bad = {"uav_id": 2, "abort_action": "dive", "insecure": True}
+            slave_node.SlaveNode(context=ctx, parameter_overrides=overrides(bad))
         with pytest.raises(ValueError):
-            slave_node.SlaveNode(context=ctx, node_name="noid")
+            slave_node.SlaveNode(context=ctx, node_name="noid", parameter_overrides=overrides({"insecure": True}))
     finally:
         ctx.try_shutdown()

@@ -20,7 +20,7 @@ from rclpy.node import Node
 
 from followme_msgs_py.ros_runtime import Param, declare_parameters, node_main
 
-from .slave_node import PARAMETERS, SharedDecoder, SlaveUnit
+from .slave_node import PARAMETERS, SlaveUnit, make_verifier
 
 GROUP_PARAMETERS: tuple[Param, ...] = (
     Param("uav_ids", [], "the followers this node hosts (ids ≥ 1; one SlaveMachine each, topics /uav{id}/...)",
@@ -41,9 +41,9 @@ class SlaveGroupNode(Node):
             raise ValueError("slave_group: parameter uav_ids must list distinct ids ≥ 1 (e.g. -p uav_ids:=[1,2,3])")
         counters_topic = bool(values["counters_topic"])
         log_transitions = bool(values["log_transitions"])
-        decoder = SharedDecoder()  # a broadcast frame reaches every follower as the same bytes: decoded once
+        verifier = make_verifier(values)  # a broadcast reaches every follower as the same bytes: opened once
         self.units = [SlaveUnit(self, i, values, ns=f"/uav{i}", counters_topic=counters_topic, tap=tap,
-                                log_transitions=log_transitions, decoder=decoder) for i in ids]
+                                log_transitions=log_transitions, verifier=verifier) for i in ids]
         self.tick_period = float(values["tick_period_s"])
         self.counters_period = float(values["counters_period_s"])
         clock = self.get_clock()

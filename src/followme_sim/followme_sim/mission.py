@@ -16,12 +16,13 @@ from numpy.typing import NDArray
 from followme_core.channel import ChannelModel
 from followme_core.control import CONTROL_LAWS, ControlLaw, make_control_law
 from followme_core.formations import Formation, FormationKind, load_custom_offsets, make_formation
+from followme_core.governor import GovernorConfig, SlaveLimits
 from followme_core.protocol import MasterConfig, SlaveConfig
 
 from . import __version__
 
 FIRMWARES = ("arducopter-4.7", "arducopter-3.5")
-PILOTS = ("sticks", "telemetry", "straight", "yaw_turns", "figure_eight", "sudden_stop")
+PILOTS = ("sticks", "turns", "telemetry", "straight", "yaw_turns", "figure_eight", "sudden_stop")
 # The real trace's first GPS fix (UTM 30N 694233.55 E, 4399724.48 N), near Valencia; WGS84 deg, m.
 DEFAULT_ORIGIN = (39.725298, -0.733694, 393.62)
 
@@ -39,8 +40,8 @@ def auto_record_rate(uavs: int) -> float:
 
 
 def control_law(controller: str, lead_time_s: float) -> ControlLaw:
-    """A follower control law by name; ``lead_time_s`` only applies to the predictive law."""
-    return make_control_law(controller, **({"lead_time_s": float(lead_time_s)} if controller == "predictive" else {}))
+    """A follower control law by name; ``lead_time_s`` applies to every law but the paper's."""
+    return make_control_law(controller, **({"lead_time_s": float(lead_time_s)} if controller != "paper" else {}))
 
 
 class MissionError(ValueError):
@@ -53,11 +54,18 @@ class Mission:
 
     ``uavs`` counts every UAV, master included (the paper's "9 UAVs" = master + 8 slaves).
     ``period_s`` is the Coordinates period.  ``controller`` is a followme_core control law;
+    ``governor``: at setup the master bounds its pilot (LOITER speed, yaw rate, acceleration) to
+    what the formation's outer slot can follow.
     ``lead_time_s`` is the predictive law's extra horizon (it helps firmware that only takes
     position targets, such as the 3.5 profile).
     ``loss`` is a followme_core channel model.  ``pilot`` chooses how the master is flown:
-    ``sticks`` (replay the trace's RC into LOITER), ``telemetry`` (follow the recorded GPS track
-    exactly) or a scripted pilot.  ``duration_s`` limits the flight (None: the whole trace).
+    ``sticks`` (replay the trace's RC into LOITER), ``turns`` (the trace's RC plus eleven 90° yaw
+    turns at 5°/s, alternating, one a minute), ``telemetry`` (follow the recorded GPS track
+    exactly) or a scripted pilot.  ``duration_s`` is the flight's length on the sim clock from the
+    mission start (t = 0, every vehicle on the ground) to the pilot's landing command: the set-up
+    (discovery, the slaves' take-off and move to their slots) and the master's take-off count in
+    it; the landing that follows does not (None: the pilot flies the whole trace), see
+    :meth:`pilot_end_s`.
     ``altitude_m`` is the slaves' take-off altitude; Follow me starts when the master climbs
     through ``follow_altitude_m``.  ``ground_spacing_m`` is the distance between vehicles on the
     ground at start.
@@ -68,6 +76,7 @@ class Mission:
     distance_m: float = 75.0
     period_s: float = 1.0
     controller: str = "paper"
+    governor: bool = False
     lead_time_s: float = 0.0
     loss: str = "wifi_5ghz"
     seed: int = 1
@@ -164,22 +173,35 @@ class Mission:
                 "period_s": float(self.period_s), "expected_slaves": self.n_slaves, "auto_setup": True,
                 "auto_start": True, "discovery_timeout_s": float(self.discovery_timeout_s),
                 "origin": tuple(float(x) for x in self.origin),
-                "custom_offsets": () if offsets is None else tuple((float(x), float(y)) for x, y in offsets)}
+                "custom_offsets": () if offsets is None else tuple((float(x), float(y)) for x, y in offsets),
+                "send_motion": self.controller == "formation"}
 
     def master_config(self) -> MasterConfig:
-        return MasterConfig(**self.master_fields())
+        """The master's configuration: :meth:`master_fields` and, with ``governor``, the governor's limits."""
+        return MasterConfig(**self.master_fields(), governor=self.governor_config() if self.governor else None)
+
+    def governor_config(self) -> GovernorConfig:
+        """The governor's inputs: the slaves' WPNAV_SPEED / WPNAV_ACCEL (firmware profile or
+        ``speed_mps``) and the master's LOIT_SPEED."""
+        from .vehicle import load_profile  # the vehicle package compiles numba kernels: only when asked
+
+        prof = load_profile(self.firmware)
+        speed = self.speed_mps if self.speed_mps is not None else prof.p("WPNAV_SPEED") / 100.0
+        loit = (self.loit_speed_cms if self.loit_speed_cms is not None else prof.p("LOIT_SPEED")) / 100.0
+        return GovernorConfig(slave=SlaveLimits(speed, prof.p("WPNAV_ACCEL") / 100.0), max_speed_mps=loit)
 
     def slave_fields(self) -> dict[str, Any]:
         """The follower settings this mission sets: :class:`~followme_core.protocol.SlaveConfig`
         fields (but ``uav_id``) and the control law (``controller``, ``lead_time_s``)."""
+        resend = getattr(self.control_law(), "resend_period_s", None)  # laws that want ticks between messages
         return {"link_timeout_s": float(self.link_timeout_s), "abort_timeout_s": float(self.abort_timeout_s),
-                "abort_action": self.abort_action, "controller": self.controller,
+                "abort_action": self.abort_action, "resend_period_s": resend, "controller": self.controller,
                 "lead_time_s": float(self.lead_time_s)}
 
     def slave_config(self, uav_id: int) -> SlaveConfig:
         f = self.slave_fields()
-        return SlaveConfig(uav_id=int(uav_id), link_timeout_s=f["link_timeout_s"],
-                           abort_timeout_s=f["abort_timeout_s"], abort_action=f["abort_action"])
+        del f["controller"], f["lead_time_s"]
+        return SlaveConfig(uav_id=int(uav_id), **f)
 
     def control_law(self) -> ControlLaw:
         """The followers' control law (``lead_time_s`` is the predictive law's horizon)."""
@@ -212,6 +234,18 @@ class Mission:
             return cls(**known, extra=extra)
         except TypeError as exc:
             raise MissionError(f"malformed mission record: {exc}") from None
+
+    def pilot_end_s(self, pilot_start_s: float, trace_length_s: float) -> float:
+        """Sim time (s from the mission start) at which the pilot lands the master.
+
+        ``pilot_start_s``: when the pilot took control (the master began its take-off);
+        ``trace_length_s``: the pilot trace's length.  With ``duration_s`` the landing command comes
+        at ``duration_s`` whatever the set-up took (at once if the set-up took longer); without it,
+        when the trace ends.
+        """
+        if self.duration_s is None:
+            return pilot_start_s + trace_length_s
+        return max(float(self.duration_s), pilot_start_s)
 
     def with_(self, **changes: Any) -> Mission:
         """A copy with ``changes``.  A record rate that was the default for the old ``uavs``

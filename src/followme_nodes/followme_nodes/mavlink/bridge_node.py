@@ -22,12 +22,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-from followme_msgs_py import topics
+from followme_msgs_py import tf, topics
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
 from followme_msgs_py.ros_runtime import log_text
 
-from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status, make_core
+from .autopilots import make_core
+from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status
 from .connection import MavlinkLink
+from .stamps import SampleStamps
 
 
 def _status_qos():
@@ -72,6 +74,7 @@ class MavlinkBridge:
         self.link = link if isinstance(link, MavlinkLink) else MavlinkLink(link, source_system=source_system)
         self._own_link = not isinstance(link, MavlinkLink)
         self.last_status: dict | None = None
+        self.stamps = SampleStamps()   # odometry stamped with the sample's own (autopilot) time
         uid = int(cfg.uav_id)
         t = lambda name: topics.uav_topic(uid, name)  # noqa: E731
         self._Odometry, self._NavSatFix, self._Joy, self._String = Odometry, NavSatFix, Joy, String
@@ -91,13 +94,25 @@ class MavlinkBridge:
         ]
         if cfg.origin is None:
             self._subs.append(node.create_subscription(NavSatFix, topics.ORIGIN, self._on_origin, ORIGIN_QOS))
-        self._timer = node.create_timer(poll_period_s, self.spin_once)
-        self._frame_id = "map"
-        self._child = f"uav{uid}/base_link"
+        from rclpy.clock import Clock, ClockType
+
+        # the link is read on the wall clock: before any /clock exists, and however fast sim time runs
+        self._timer = node.create_timer(poll_period_s, self.spin_once, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._frame_id = tf.MAP_FRAME
+        self._child = tf.base_link(uid)
+        # /tf and /tf_static (DDS only where tf2_msgs is installed); tap(topic, log_time_ns, cdr), if
+        # set, gets the same bytes (a launcher's recorder)
+        self._tf_pubs = tf.tf_publishers(node)
+        self._tf_static_sent = False
+        self.tap: Callable[[str, int, bytes], None] | None = None
 
     # ------------------------------------------------------------------ plumbing
     def _run(self, fn: Callable, *args: Any) -> None:
         self._execute(fn(self.clock(), *args))
+
+    def run(self, fn: Callable, *args: Any) -> None:
+        """Call a core command (``fn(now, *args)``, e.g. ``core.set_params``) and carry out its actions."""
+        self._run(fn, *args)
 
     def spin_once(self) -> None:
         """Read the link, feed the state machine, tick it, carry out the actions."""
@@ -129,8 +144,13 @@ class MavlinkBridge:
                 log_text(self.node.get_logger(), a.level, a.text)
 
     def _publish_odom(self, a: Odom) -> None:
+        now = self.node.get_clock().now().nanoseconds * 1e-9
+        t = self.stamps.stamp(a.boot_s, now)
+        if t is None:   # a repeated sample: no second odometry with its time
+            self.core.stats["repeated_samples"] += 1
+            return
         m = self._Odometry()
-        m.header.stamp = self.node.get_clock().now().to_msg()
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
         m.header.frame_id = self._frame_id
         m.child_frame_id = self._child
         p, v, q, w = a.pos_enu, a.vel_enu, a.quat_xyzw, a.ang_vel_flu
@@ -140,6 +160,18 @@ class MavlinkBridge:
         m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.linear.z = v
         m.twist.twist.angular.x, m.twist.twist.angular.y, m.twist.twist.angular.z = w
         self.pub_odom.publish(m)
+        self._publish_tf(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec, p, q)
+
+    def _publish_tf(self, stamp_ns: int, pos: tuple, quat: tuple) -> None:
+        out = [(topics.TF, tf.vehicle_pose_tf(stamp_ns, self.cfg.uav_id, pos, quat))]
+        if not self._tf_static_sent:
+            self._tf_static_sent = True
+            out.insert(0, (topics.TF_STATIC, tf.static_tf([self.cfg.uav_id], stamp_ns)))
+        for topic, data in out:
+            if self._tf_pubs is not None:
+                self._tf_pubs[topic == topics.TF_STATIC].publish(data)
+            if self.tap is not None:
+                self.tap(topic, stamp_ns, data)
 
     def _publish_fix(self, a: Fix) -> None:
         from sensor_msgs.msg import NavSatStatus
