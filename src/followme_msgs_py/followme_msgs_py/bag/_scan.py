@@ -1,4 +1,5 @@
-"""Linear record scanner shared by the checker and the recovery tool."""
+"""Linear record scanner shared by the checker and the recovery tool, and the one chunk decoder
+(:func:`parse_chunk`, :func:`decompress`) of every reader."""
 from __future__ import annotations
 
 import struct
@@ -6,6 +7,7 @@ import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import lz4.frame
 import zstandard
 
 from . import _records as R
@@ -23,7 +25,7 @@ class Rec:
 
 def read_str(b: bytes, p: int) -> tuple[str, int]:
     n = struct.unpack_from("<I", b, p)[0]
-    return b[p + 4:p + 4 + n].decode(), p + 4 + n
+    return bytes(b[p + 4:p + 4 + n]).decode(), p + 4 + n
 
 
 def read_map(b: bytes, p: int) -> tuple[dict[str, str], int]:
@@ -71,28 +73,39 @@ class ChunkInfo:
     raw: bytes
 
 
-def parse_chunk(body: bytes) -> ChunkInfo:
-    """Decode a Chunk record body (raises BagError if it does not decompress or fails its CRC)."""
+def decompress(compression: str, data: bytes, size: int, dctx: zstandard.ZstdDecompressor | None = None) -> bytes:
+    """The ``size`` bytes of a chunk's records from its ``compression`` (``zstd``, ``lz4`` or ``""``)
+    and compressed ``data``: the one place a chunk is decompressed.  ``dctx``: a zstd decompressor
+    to reuse across chunks.  Raises BagError for an unknown compression, a corrupt stream or a
+    wrong size."""
+    try:
+        if compression == "zstd":
+            raw = (dctx or zstandard.ZstdDecompressor()).decompress(data, max_output_size=size)
+        elif compression == "lz4":
+            raw = lz4.frame.decompress(data)
+        elif compression == "":
+            raw = bytes(data)
+        else:
+            raise BagError(f"unsupported chunk compression {compression!r}")
+    except (zstandard.ZstdError, RuntimeError) as exc:  # lz4 raises RuntimeError
+        raise BagError(f"corrupt chunk: {exc}") from None
+    if len(raw) != size:
+        raise BagError(f"chunk decompressed to {len(raw)} bytes, expected {size}")
+    return raw
+
+
+def parse_chunk(body: bytes | memoryview, *, dctx: zstandard.ZstdDecompressor | None = None,
+                verify_crc: bool = True) -> ChunkInfo:
+    """Decode a Chunk record body (the bytes after its opcode and length) and decompress it.
+    Raises BagError if it is truncated, does not decompress or (``verify_crc``) fails its CRC."""
     try:
         start, end, usize, crc = struct.unpack_from("<QQQI", body, 0)
         comp, p = read_str(body, 28)
         n = struct.unpack_from("<Q", body, p)[0]
-        data = body[p + 8:p + 8 + n]
-        if comp == "zstd":
-            raw = zstandard.ZstdDecompressor().decompress(data, max_output_size=usize)
-        elif comp == "lz4":
-            import lz4.frame
-
-            raw = lz4.frame.decompress(data)
-        elif comp == "":
-            raw = data
-        else:
-            raise BagError(f"unsupported chunk compression {comp!r}")
-    except (struct.error, zstandard.ZstdError, UnicodeDecodeError, RuntimeError) as exc:
+    except (struct.error, UnicodeDecodeError) as exc:
         raise BagError(f"corrupt chunk: {exc}") from None
-    if len(raw) != usize:
-        raise BagError(f"chunk decompressed to {len(raw)} bytes, expected {usize}")
-    if crc and zlib.crc32(raw) != crc:
+    raw = decompress(comp, body[p + 8:p + 8 + n], usize, dctx)
+    if verify_crc and crc and zlib.crc32(raw) != crc:
         raise BagError("chunk CRC mismatch")
     return ChunkInfo(start, end, usize, crc, comp, raw)
 

@@ -21,6 +21,7 @@ import zstandard
 from followme_core.headings import enu_yaw_to_compass, quaternion_to_enu_yaw
 
 from . import _records as R
+from ._scan import parse_chunk
 from .errors import BagError
 from .qos_yaml import SafeLoader
 from .schemas import get_message
@@ -242,25 +243,9 @@ class BagReader:
             self._f.seek(ci.chunk_start_offset)
             rec = self._f.read(ci.chunk_length)
             try:
-                op, _ = struct.unpack_from("<BQ", rec, 0)
-                _, _, usize, _ = struct.unpack_from("<QQQI", rec, 9)
-                clen = struct.unpack_from("<I", rec, 37)[0]
-                comp = rec[41:41 + clen].decode()
-                p = 41 + clen
-                rlen = struct.unpack_from("<Q", rec, p)[0]
-                data = rec[p + 8:p + 8 + rlen]
-                if comp == "zstd":
-                    raw = dctx.decompress(data, max_output_size=usize)
-                elif comp == "lz4":
-                    import lz4.frame
-
-                    raw = lz4.frame.decompress(data)
-                elif comp == "":
-                    raw = data
-                else:
-                    raise BagError(f"unsupported chunk compression {comp!r}")
-            except (struct.error, zstandard.ZstdError, UnicodeDecodeError) as exc:
-                raise BagError(f"{self.path}: corrupt chunk at {ci.chunk_start_offset}: {exc}") from None
+                raw = parse_chunk(memoryview(rec)[9:], dctx=dctx, verify_crc=False).raw
+            except BagError as exc:
+                raise BagError(f"{self.path}: chunk at {ci.chunk_start_offset}: {exc}") from None
             buf = np.frombuffer(raw, dtype=np.uint8)
             offs, labels = [], []
             for cid in need:

@@ -22,8 +22,7 @@ import numpy as np
 
 from followme_core.formations import FormationError, make_formation
 from followme_core.metrics import resample
-
-from .rawscan import RawTopic, scan_topics
+from followme_msgs_py.bag.rawscan import RawTopic, scan_topics
 
 
 class AnalysisError(ValueError):

@@ -13,10 +13,13 @@ import struct
 from dataclasses import dataclass
 
 import numpy as np
+import zstandard
+from mcap.reader import make_reader
 
-_OP_CHUNK = 0x06
-_OP_MESSAGE_INDEX = 0x07
-_OP_MESSAGE = 0x05
+from . import _records as R
+from ._scan import parse_chunk
+from .errors import BagError
+
 _MSG_HEAD = 1 + 8 + 2 + 4 + 8 + 8  # opcode, length, channel, sequence, log time, publish time
 
 
@@ -39,28 +42,13 @@ class RawTopic:
         return int(self.log_ns.shape[0])
 
 
-def _decompress(comp: str, data: bytes, usize: int, dctx) -> bytes:
-    if comp == "zstd":
-        return dctx.decompress(data, max_output_size=usize)
-    if comp == "lz4":
-        import lz4.frame
-
-        return lz4.frame.decompress(data)
-    if comp == "":
-        return data
-    raise ValueError(f"unsupported chunk compression {comp!r}")
-
-
 def scan_topics(reader, topics: list[str], width: int = 64,
                 full: set[str] | frozenset = frozenset()) -> dict[str, RawTopic]:
     """Raw messages of ``topics`` (names present in ``reader.topics``) from an open BagReader.
 
     ``width``: bytes of each message's CDR returned in ``head``; topics in ``full`` also get every
-    message's complete CDR in ``data``.  Raises ValueError for a corrupt chunk.
+    message's complete CDR in ``data``.  Raises BagError (a ValueError) for a corrupt chunk.
     """
-    import zstandard
-    from mcap.reader import make_reader
-
     wanted = {reader.topics[t].channel_id: t for t in topics if t in reader.topics}
     parts: dict[int, list[tuple[np.ndarray, np.ndarray, np.ndarray, list[bytes] | None]]] = {c: [] for c in wanted}
     with open(reader.path, "rb") as f:
@@ -70,7 +58,7 @@ def scan_topics(reader, topics: list[str], width: int = 64,
             try:
                 summary = make_reader(f).get_summary()
             except Exception as exc:
-                raise ValueError(f"{reader.path}: cannot read the summary: {exc}") from None
+                raise BagError(f"{reader.path}: cannot read the summary: {exc}") from None
         chunk_indexes = list(summary.chunk_indexes) if summary is not None else []
         if not chunk_indexes and reader.message_count:
             return _fallback(reader, wanted, width, full)
@@ -79,28 +67,20 @@ def scan_topics(reader, topics: list[str], width: int = 64,
             need = [c for c in ci.message_index_offsets if c in wanted]
             if not need:
                 continue
+            # the chunk and its message indexes, which follow it, in one read
+            f.seek(ci.chunk_start_offset)
+            block = f.read(ci.chunk_length + ci.message_index_length)
+            if not block or block[0] != R.OP_CHUNK:
+                raise BagError(f"{reader.path}: no chunk record at byte {ci.chunk_start_offset}")
             try:
-                # the chunk and its message indexes, which follow it, in one read
-                f.seek(ci.chunk_start_offset)
-                block = f.read(ci.chunk_length + ci.message_index_length)
-                rec = block[:ci.chunk_length]
-                if rec[0] != _OP_CHUNK:
-                    raise ValueError("not a chunk record")
-                usize = struct.unpack_from("<Q", rec, 25)[0]
-                clen = struct.unpack_from("<I", rec, 37)[0]
-                comp = rec[41:41 + clen].decode()
-                p = 41 + clen
-                rlen = struct.unpack_from("<Q", rec, p)[0]
-                raw = _decompress(comp, rec[p + 8:p + 8 + rlen], usize, dctx)
-            except ValueError:
-                raise
-            except Exception as exc:  # struct.error, zstd errors, IndexError on a short read
-                raise ValueError(f"{reader.path}: corrupt chunk at byte {ci.chunk_start_offset}: {exc}") from None
+                raw = parse_chunk(memoryview(block)[9:ci.chunk_length], dctx=dctx, verify_crc=False).raw
+            except BagError as exc:
+                raise BagError(f"{reader.path}: chunk at byte {ci.chunk_start_offset}: {exc}") from None
             offs, labels = [], []
             for cid in need:
                 q = ci.message_index_offsets[cid] - ci.chunk_start_offset
-                if q < 0 or q + 15 > len(block) or block[q] != _OP_MESSAGE_INDEX:
-                    raise ValueError(f"{reader.path}: bad message index at byte {ci.message_index_offsets[cid]}")
+                if q < 0 or q + 15 > len(block) or block[q] != R.OP_MESSAGE_INDEX:
+                    raise BagError(f"{reader.path}: bad message index at byte {ci.message_index_offsets[cid]}")
                 nbytes = struct.unpack_from("<I", block, q + 11)[0]
                 ent = np.frombuffer(block, dtype="<u8", count=2 * (nbytes // 16), offset=q + 15).reshape(-1, 2)
                 offs.append(ent[:, 1].astype(np.int64))
@@ -111,8 +91,8 @@ def scan_topics(reader, topics: list[str], width: int = 64,
             lab = np.concatenate(labels)
             buf = np.frombuffer(raw, dtype=np.uint8)
             last = len(raw) - 1
-            if np.any(off + _MSG_HEAD > len(raw)) or np.any(buf[np.minimum(off, last)] != _OP_MESSAGE):
-                raise ValueError(f"{reader.path}: message index points outside its chunk")
+            if np.any(off + _MSG_HEAD > len(raw)) or np.any(buf[np.minimum(off, last)] != R.OP_MESSAGE):
+                raise BagError(f"{reader.path}: message index points outside its chunk")
             rlen8 = buf[(off + 1)[:, None] + np.arange(8)].copy().view("<u8").reshape(-1).astype(np.int64)
             log = buf[(off + 15)[:, None] + np.arange(8)].copy().view("<u8").reshape(-1).astype(np.int64)
             size = rlen8 - (_MSG_HEAD - 9)
