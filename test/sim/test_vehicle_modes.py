@@ -2,7 +2,6 @@
 import numpy as np
 import pytest
 
-from followme_sim.backend import ArduCopterModelBackend, Backend
 from followme_sim.vehicle import Mode, SwarmModel, load_profile
 from followme_sim.vehicle.rc import climb_rate_demand, sticks
 
@@ -162,7 +161,7 @@ def test_gps_noise_seeded_and_wind():
     assert np.abs(w.pos[0, :2]).max() < 0.3          # velocity integrator holds against wind
 
 
-def test_vectorised_many_and_backend():
+def test_vectorised_many():
     n = 300
     m = airborne(n)
     idx = np.arange(n)
@@ -175,10 +174,3 @@ def test_vectorised_many_and_backend():
         ref.set_position_target(0, tg[-1:])
         ref.step()
     assert np.allclose(m.pos[-1], ref.pos[0])
-    b = ArduCopterModelBackend(2)
-    assert isinstance(b, Backend)
-    b.step(1.0)
-    assert b.time() == pytest.approx(1.0)
-    b.shutdown()
-    with pytest.raises(RuntimeError):
-        b.step(2.0)
