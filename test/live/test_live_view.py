@@ -103,7 +103,8 @@ def test_view_serves_poses_slots_errors_loss_and_states_of_a_bag(synthetic):
 def test_fly_live_streams_a_running_ros_flight(tmp_path):
     bag = tmp_path / "live.mcap"
     t0 = time.monotonic()
-    proc, url = _start(["fly", "--uavs", "3", "--formation", "linear", "--duration", "20", "--rtf", "4",
+    # --duration counts from the mission start: the set-up takes ~10 s, then the master climbs to 10 m
+    proc, url = _start(["fly", "--uavs", "3", "--formation", "linear", "--duration", "40", "--rtf", "4",
                         "--live", "0", "--bag", str(bag), "--no-progress"])
     try:
         assert _listening(int(url.rsplit(":", 1)[1])) == ["0100007F"]

@@ -37,6 +37,7 @@ from enum import IntEnum
 from pathlib import Path
 
 import numpy as np
+import yaml
 from numpy.typing import NDArray
 
 from .headings import body_to_map
@@ -139,8 +140,6 @@ def load_custom_offsets(path: str | Path) -> NDArray[np.float64]:
     rows: list[tuple[float, float]] = []
     try:
         if p.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-
             data = yaml.safe_load(text)
             if isinstance(data, dict):
                 data = data.get("offsets")

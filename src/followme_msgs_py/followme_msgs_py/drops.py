@@ -7,8 +7,14 @@ each, so ``followme analyze`` can report what was dropped and why.
 from __future__ import annotations
 
 import json
+import re
+import struct
 from collections.abc import Mapping
 from typing import Any
+
+from .bag import BagReader
+from .bag.cdr import encode_string
+from .bag.qos_yaml import dump_qos, qos_dict_from_profile
 
 # why a frame was refused, in the order a receiver checks
 DROP_REASONS = (
@@ -36,9 +42,7 @@ def drops_of(counters: Mapping[str, Any]) -> dict[str, int]:
 
 def write_counters(writer, t_ns: int, counters: Mapping[int, Mapping[str, Any]]) -> None:
     """Record each UAV's counters (JSON String) at ``t_ns`` in an open BagWriter."""
-    from . import qos
-    from .bag.cdr import encode_string
-    from .bag.qos_yaml import dump_qos, qos_dict_from_profile
+    from . import qos  # lazy: qos loads rclpy; reading counters back (analysis) does without it
 
     q = dump_qos([qos_dict_from_profile(qos.ORIGIN_QOS)])
     for uid, c in sorted(counters.items()):
@@ -49,11 +53,6 @@ def write_counters(writer, t_ns: int, counters: Mapping[int, Mapping[str, Any]])
 
 def read_counters(path: str) -> dict[int, dict[str, Any]]:
     """The last counters recorded for each UAV in a bag ({} when it has none)."""
-    import re
-    import struct
-
-    from .bag import BagReader
-
     rx = re.compile(r"/uav([0-9]+)/(?:master|slave)/counters")
     out: dict[int, dict[str, Any]] = {}
     with BagReader(path) as reader:

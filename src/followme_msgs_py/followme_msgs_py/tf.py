@@ -114,6 +114,7 @@ def static_tf(uav_ids: Sequence[int], stamp_ns: int = 0) -> bytes:
 def tf_message_class() -> Any | None:
     """tf2_msgs' TFMessage class where tf2_msgs is installed, else None."""
     try:
+        # lazy: tf2_msgs is optional (not in every ROS install)
         from tf2_msgs.msg import TFMessage  # type: ignore[import-not-found]
     except ImportError:
         return None
@@ -126,7 +127,7 @@ def tf_publishers(node: Any) -> tuple[Any, Any] | None:
     cls = tf_message_class()
     if cls is None:
         return None
-    from . import qos
+    from . import qos  # lazy: qos loads rclpy; the bag path writes transforms without it
 
     return node.create_publisher(cls, topics.TF, qos.TF_QOS), node.create_publisher(cls, topics.TF_STATIC,
                                                                                      qos.TF_STATIC_QOS)

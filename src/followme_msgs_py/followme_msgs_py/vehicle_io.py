@@ -22,6 +22,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import Transform, Twist
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import NavSatFix, NavSatStatus
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 from followme_core.control import Setpoint
 from followme_core.headings import (
@@ -121,8 +126,6 @@ def _parse_odometry_cdr(data: bytes) -> Odom:
 
 def odometry_msg(stamp_s: float, uav_id: int, pos, vel, compass_heading: float, compass_rate: float):
     """An rclpy nav_msgs/msg/Odometry (ENU, frame ``map``, child ``uav{id}/base_link``)."""
-    from nav_msgs.msg import Odometry
-
     m = Odometry()
     m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns_of(stamp_s), 1_000_000_000)
     m.header.frame_id = MAP_FRAME
@@ -197,9 +200,6 @@ def setpoint_cdr(stamp_s: float, sp: Setpoint) -> bytes:
 
 def setpoint_msg(stamp_s: float, sp: Setpoint):
     """rclpy trajectory_msgs/msg/MultiDOFJointTrajectory of a core Setpoint."""
-    from geometry_msgs.msg import Transform, Twist
-    from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
-
     m = MultiDOFJointTrajectory()
     m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns_of(stamp_s), 1_000_000_000)
     m.header.frame_id = MAP_FRAME
@@ -250,9 +250,6 @@ def parse_setpoint_cdr(data: bytes) -> Setpoint:
     transform and velocity (what :func:`setpoint_from_msg` reads); ValueError as it raises it.
     Not little-endian CDR: deserialised the general way."""
     if len(data) < 8 or data[1] != 1:
-        from rclpy.serialization import deserialize_message
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
-
         return setpoint_from_msg(deserialize_message(bytes(data), MultiDOFJointTrajectory))
     b = memoryview(data)[4:]  # CDR alignment is relative to the end of the encapsulation header
     try:
@@ -289,8 +286,6 @@ def parse_setpoint_cdr(data: bytes) -> Setpoint:
 
 # --- NavSatFix -----------------------------------------------------------------------------------
 def navsatfix_msg(stamp_s: float, frame_id: str, lat: float, lon: float, alt: float):
-    from sensor_msgs.msg import NavSatFix, NavSatStatus
-
     m = NavSatFix()
     m.header.stamp.sec, m.header.stamp.nanosec = divmod(ns_of(stamp_s), 1_000_000_000)
     m.header.frame_id = frame_id

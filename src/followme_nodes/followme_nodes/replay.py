@@ -21,7 +21,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from followme_msgs_py.bag import BagError, BagReader
+import yaml
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from followme_msgs_py.bag import BagError, BagReader, get_message
 from followme_msgs_py.bag.cdr import encode_clock
 
 
@@ -82,9 +86,6 @@ def select_topics(available: Sequence[str], patterns: Sequence[str] | None) -> l
 
 def qos_of(offered_yaml: str):
     """An rclpy QoSProfile from a channel's ``offered_qos_profiles`` (first profile), else depth 10."""
-    import yaml
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
     prof = QoSProfile(depth=10)
     try:
         data = yaml.safe_load(offered_yaml) if offered_yaml else None
@@ -120,10 +121,6 @@ def replay(path: str, node: Any, options: ReplayOptions | None = None, stop: thr
 
     Blocks until the end (or ``stop`` is set).  Raises ReplayError for bad input.
     """
-    from rosgraph_msgs.msg import Clock
-
-    from followme_msgs_py.bag import get_message
-
     opt = options or ReplayOptions()
     check_options(opt)
     stop = stop or threading.Event()

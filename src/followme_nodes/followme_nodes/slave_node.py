@@ -24,8 +24,10 @@ import json
 from collections.abc import Callable
 from typing import Any
 
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from std_msgs.msg import Bool, Empty, Float64, String
+from std_msgs.msg import Bool, Empty, Float64, String, UInt8MultiArray
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from followme_core.protocol import (
     Arm,
@@ -113,10 +115,6 @@ class SlaveUnit:
     def __init__(self, node, uav_id: int, values: dict[str, Any], *, ns: str = "", counters_topic: bool = True,
                  tap: Callable[[str, bytes], None] | None = None, log_transitions: bool = True,
                  verifier: Verifier | None = None) -> None:
-        from nav_msgs.msg import Odometry
-        from std_msgs.msg import UInt8MultiArray
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
-
         self.node = node
         self.uav_id = int(uav_id)
         self.machine = make_slave_machine(self.uav_id, values)

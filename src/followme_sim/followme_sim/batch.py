@@ -10,11 +10,13 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import json
 import math
 import pathlib
 import time
 
 import numpy as np
+from tqdm import tqdm
 
 from followme_core.messages import Coordinates
 from followme_core.metrics import flight_errors
@@ -299,8 +301,6 @@ class BatchEngine:
                               notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line],
                               land_command_s=self.land_command_s)
         if self.recorder:
-            import json
-
             write_counters(self.recorder.writer, int(round(w.time * 1e9)), self.counters())
             self.recorder.close({"summary": json.dumps(result.summary())})
         return result
@@ -323,7 +323,6 @@ def _no_cyclic_gc():
 def _progress(enabled: bool, total: float):
     if not enabled:
         return None
-    from tqdm import tqdm
 
     return tqdm(total=round(total, 1), unit="s", desc="flight (sim time)",
                 bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]")

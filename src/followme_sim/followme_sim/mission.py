@@ -183,7 +183,7 @@ class Mission:
     def governor_config(self) -> GovernorConfig:
         """The governor's inputs: the slaves' WPNAV_SPEED / WPNAV_ACCEL (firmware profile or
         ``speed_mps``) and the master's LOIT_SPEED."""
-        from .vehicle import load_profile  # the vehicle package compiles numba kernels: only when asked
+        from .vehicle import load_profile  # lazy: the vehicle package loads numba kernels: only when asked
 
         prof = load_profile(self.firmware)
         speed = self.speed_mps if self.speed_mps is not None else prof.p("WPNAV_SPEED") / 100.0

@@ -25,6 +25,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+import yaml
+
+from followme_core.formations import make_formation
+
 from .mission import Mission, MissionError
 
 # axis -> (fly flag, Mission field, type)
@@ -152,8 +156,6 @@ class Grid:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Grid:
-        import yaml
-
         p = pathlib.Path(path)
         try:
             text = p.read_text()
@@ -216,8 +218,6 @@ def expand(grid: Grid, validate: bool = True) -> list[Run]:
 
 
 def validate_run(run: Run) -> None:
-    from followme_core.formations import make_formation
-
     try:
         m = run.mission()
         if m.formation != "custom":

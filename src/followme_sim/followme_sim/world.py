@@ -22,6 +22,7 @@ from followme_core.metrics import CollisionEvent
 
 from .collisions import CollisionMonitor
 from .mission import Mission
+from .pilot import load_trace
 from .pilot.remote import StickPilot, TelemetryPilot, TurningPilot, scripted_sticks
 from .radio import RadioMedium
 from .vehicle import Mode, SwarmModel, load_profile
@@ -62,8 +63,6 @@ def make_pilot(mission: Mission, frame: MissionFrame, pilot_y_rate_dps: float = 
     """The master's pilot for a mission, from its trace or a script (``pilot_y_rate_dps``: the
     master's PILOT_Y_RATE, which a turning pilot's stick program follows)."""
     if mission.pilot in ("sticks", "turns", "telemetry"):
-        from .pilot import load_trace
-
         trace = load_trace(mission.trace)
         if mission.pilot == "sticks":
             return StickPilot(trace.rc_t, trace.rc_pwm)
@@ -79,8 +78,6 @@ def make_pilot(mission: Mission, frame: MissionFrame, pilot_y_rate_dps: float = 
 def initial_heading(mission: Mission) -> float:
     """The trace's first recorded heading (compass rad), so the master starts facing its way."""
     if mission.pilot in ("sticks", "turns", "telemetry"):
-        from .pilot import load_trace
-
         h = load_trace(mission.trace).gps_heading
         if len(h):
             return float(h[0])

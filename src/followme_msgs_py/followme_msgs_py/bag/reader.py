@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import yaml
 import zstandard
+from mcap.reader import make_reader
 
 from followme_core.headings import enu_yaw_to_compass, quaternion_to_enu_yaw
 
@@ -100,8 +101,6 @@ class BagReader:
             raise
 
     def _open(self) -> None:
-        from mcap.reader import make_reader
-
         size = os.fstat(self._f.fileno()).st_size
         head = self._f.read(8)
         if head != R.MAGIC:
@@ -214,6 +213,7 @@ class BagReader:
 
     def messages(self, topics: str | Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
         """(topic, log_time_ns, rclpy message) decoded with rclpy's deserializer."""
+        # lazy: rclpy only to make message objects; raw and array reads (analysis, checks) do without it
         from rclpy.serialization import deserialize_message
 
         classes: dict[str, Any] = {}

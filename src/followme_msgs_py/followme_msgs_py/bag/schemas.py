@@ -118,6 +118,7 @@ def type_hash(msgtype: str) -> str:
 def get_message(msgtype: str) -> Any:
     """The rclpy message class of ``msgtype`` (``pkg/msg/Type``), imported by name."""
     try:
+        # lazy: rosidl loads rclpy; only needed to resolve a message class
         from rosidl_runtime_py.utilities import get_message as _gm  # type: ignore
 
         return _gm(normalize_type(msgtype))

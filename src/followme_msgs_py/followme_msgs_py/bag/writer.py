@@ -29,6 +29,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import lz4.frame
 import numpy as np
 import yaml
 import zstandard
@@ -51,6 +52,7 @@ _U64_MAX = 2**64 - 1
 
 
 def _serialize(msg: Any) -> bytes:
+    # lazy: rclpy only to serialize message objects; raw writes (both engines' recorders) do without it
     from rclpy.serialization import serialize_message
 
     return serialize_message(msg)
@@ -109,8 +111,6 @@ class BagWriter:
         if compression == "zstd":
             self._compress = zstandard.ZstdCompressor(level=zstd_level).compress
         elif compression == "lz4":
-            import lz4.frame
-
             self._compress = lz4.frame.compress
         else:
             self._compress = bytes

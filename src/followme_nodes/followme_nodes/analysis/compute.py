@@ -18,7 +18,7 @@ from followme_core.headings import body_to_map
 from followme_core.metrics import FormationErrors, Stats, collision_events, flight_errors, nearest_neighbour, resample
 from followme_msgs_py.drops import drop_summary, read_counters
 
-from .loader import AnalysisError, FlightTracks
+from .loader import AnalysisError, FlightTracks, load_flight
 from .schema import SCHEMA_VERSION
 
 AIRBORNE_M = 2.0          # above the track's ground level (1st percentile of its altitude) = airborne
@@ -256,8 +256,6 @@ def analyze_tracks(tracks: FlightTracks, dt: float = 0.1, max_lag_s: float = MAX
 
 def analyze_bag(path: str, dt: float = 0.1, max_lag_s: float = MAX_LAG_S) -> Analysis:
     """Load and analyse a bag; ``summary['analysis_time_s']`` covers loading too."""
-    from .loader import load_flight
-
     t0 = time.perf_counter()
     a = analyze_tracks(load_flight(path), dt=dt, max_lag_s=max_lag_s)
     a.summary["drops"] = drop_summary(read_counters(path))

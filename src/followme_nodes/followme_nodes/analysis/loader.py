@@ -22,6 +22,7 @@ import numpy as np
 
 from followme_core.formations import FormationError, make_formation
 from followme_core.metrics import resample
+from followme_msgs_py.bag import BagError, BagReader
 from followme_msgs_py.bag.rawscan import RawTopic, scan_topics
 
 
@@ -138,8 +139,6 @@ def _mission_fields(rec: dict[str, Any], path: str) -> tuple[dict, list[int], st
 
 def load_flight(path: str | os.PathLike[str]) -> FlightTracks:
     """Read ``path`` and return synchronised tracks; AnalysisError (one line) for bad input."""
-    from followme_msgs_py.bag import BagError, BagReader
-
     p = str(path)
     if not os.path.exists(p):
         raise AnalysisError(f"{p}: no such file")

@@ -21,6 +21,7 @@ _MAX_LINES = 60  # beyond this many slaves, time plots show a band (min/median/m
 
 
 def _plt():
+    # lazy: matplotlib (and its Agg backend) only when plots are asked for
     import matplotlib
 
     matplotlib.use("Agg", force=True)

@@ -22,6 +22,10 @@ import numpy as np
 
 from followme_core.formations import make_formation
 from followme_core.headings import body_to_map
+from followme_core.messages import Coordinates, Hello
+from followme_msgs_py.bag import BagWriter
+from followme_msgs_py.bag.cdr import encode_clock, encode_string, encode_uint8_multiarray
+from followme_msgs_py.codec import encode
 
 T0_NS = 1_700_000_000_000_000_000  # an epoch-like bag start, so nothing relies on t = 0
 
@@ -74,11 +78,6 @@ def _altitude(t: np.ndarray, alt: float, up: float, down: float) -> np.ndarray:
 def write_synthetic_bag(path: str | os.PathLike[str], spec: SyntheticFlight | None = None) -> dict:
     """Write a bag for ``spec``; return the ground truth: ``offsets``, ``slave_ids``, ``lag_s``,
     ``t_start``/``t_end`` (s since the first sample) and ``coordinates_sent``."""
-    from followme_core.messages import Coordinates, Hello
-    from followme_msgs_py.bag import BagWriter
-    from followme_msgs_py.bag.cdr import encode_clock, encode_string, encode_uint8_multiarray
-    from followme_msgs_py.codec import encode
-
     s = spec or SyntheticFlight()
     n_sl = s.uavs - 1
     form = make_formation(s.formation, n_sl, s.distance_m)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from . import UserError
 
@@ -28,6 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def _refuse_pilot_trace(bag: str) -> None:
     """A pilot trace (the master's sticks and GPS) holds no swarm to analyse: say what to do with it."""
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_msgs_py.bag import BagError, BagReader
 
     try:
@@ -41,6 +43,7 @@ def _refuse_pilot_trace(bag: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from ..analysis import AnalysisError, analyze_bag
     from ..analysis.report import compare_table, table
 
@@ -59,8 +62,7 @@ def run(args: argparse.Namespace) -> int:
         except AnalysisError as exc:
             raise UserError(str(exc)) from None
     if args.plots:
-        from pathlib import Path
-
+        # lazy: matplotlib only when plots are asked for
         from ..analysis.plots import write_plots
 
         for i, a in enumerate(results):

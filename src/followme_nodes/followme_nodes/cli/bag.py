@@ -35,6 +35,7 @@ def _exists(path: str) -> None:
 
 
 def _info(path: str, as_json: bool) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_msgs_py.bag import BagError, BagReader
 
     _exists(path)
@@ -77,6 +78,7 @@ def _info(path: str, as_json: bool) -> int:
 
 
 def _check(path: str) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_msgs_py.bag import check_rosbag2_compat
 
     _exists(path)
@@ -91,6 +93,7 @@ def _check(path: str) -> int:
 
 
 def _recover(src: str, dst: str, force: bool) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_msgs_py.bag import BagError, recover
 
     _exists(src)

@@ -30,6 +30,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _fly(args: argparse.Namespace, bag: pathlib.Path, logs: pathlib.Path, engine: str):
+    # lazy: the package imports this module: at the top these imports would be circular
     from . import build_parser
     from . import fly as fly_cli
 
@@ -39,9 +40,11 @@ def _fly(args: argparse.Namespace, bag: pathlib.Path, logs: pathlib.Path, engine
         argv += ["--duration", str(args.duration)]
     mission = fly_cli.mission_from_args(parser.parse_args(argv))
     if engine == "batch":
+        # lazy: the batch engine loads numba kernels: only for the batch engine
         from followme_sim.batch import run_batch
 
         return run_batch(mission, bag, progress=not args.no_progress)
+    # lazy: the ROS engine loads rclpy: only for the ROS engine
     from ..launch import run_ros
     from .node_logs import to_files
 
@@ -68,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
     print(result.table(), flush=True)
     print(f"bag:   {bag}")
     if bag.exists():
+        # lazy: loaded when this command runs, so followme and its other commands start without it
         from ..analysis import AnalysisError, analyze_bag
         from ..analysis.plots import write_plots
 
@@ -77,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
         except (AnalysisError, OSError) as exc:
             print(f"plots: none ({exc})")
     if engine != "batch":
+        # lazy: loaded when this command runs, so followme and its other commands start without it
         from .node_logs import problems, this_process_log
 
         log = this_process_log(logs)

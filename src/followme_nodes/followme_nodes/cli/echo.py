@@ -13,6 +13,9 @@ import os
 import sys
 import time
 
+from followme_msgs_py.codec import DecodeError, decode
+from followme_msgs_py.env import ensure_localhost_discovery
+
 from . import UserError
 
 
@@ -29,8 +32,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def format_frame(frame: bytes, as_json: bool = False) -> str:
     """One line describing a frame (decoded message or the decode error)."""
-    from followme_msgs_py.codec import DecodeError, decode
-
     try:
         msg = decode(frame)
     except DecodeError as exc:
@@ -44,8 +45,6 @@ def format_frame(frame: bytes, as_json: bool = False) -> str:
 
 
 def _type_name(frame: bytes) -> str:
-    from followme_msgs_py.codec import DecodeError, decode
-
     try:
         return type(decode(frame)).__name__
     except DecodeError:
@@ -92,9 +91,9 @@ class _Waiting:
 def run(args: argparse.Namespace) -> int:
     if not args.topic.startswith("/"):
         raise UserError(f"topic must be absolute, got {args.topic!r}")
-    from followme_msgs_py.env import ensure_localhost_discovery
 
     ensure_localhost_discovery()
+    # lazy: rclpy loads when this command runs, so followme and its other commands start without it
     import rclpy
     from std_msgs.msg import UInt8MultiArray
 

@@ -25,6 +25,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from ..exports import export_bag
 
     for path in export_bag(args.bag, args.format, args.output, rate_hz=args.rate, three_d=args.three_d):

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import pathlib
 import sys
@@ -10,6 +11,7 @@ import sys
 from followme_sim.mission import FIRMWARES, PILOTS, Mission, MissionError
 
 from . import UserError
+from .mission_config import dump, load
 from .view import add_live_arguments, check_live, live_flight
 
 
@@ -108,8 +110,6 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def parse_origin(text: str) -> tuple[float, float, float]:
     """``LAT,LON,ALT`` (deg, deg, m) for --origin."""
-    import math
-
     try:
         lat, lon, alt = (float(x) for x in text.split(","))
     except ValueError:
@@ -120,6 +120,7 @@ def parse_origin(text: str) -> tuple[float, float, float]:
 
 
 def load_mission_from_bag(path: str) -> Mission:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_msgs_py.bag import BagReader
 
     with BagReader(path) as reader:
@@ -166,15 +167,11 @@ def refuse_flags_that_would_do_nothing(args: argparse.Namespace, mission: Missio
 
 def config_defaults(path: str, parser: argparse.ArgumentParser) -> dict:
     """--config: the mission file's values, as defaults of this parser's flags."""
-    from .mission_config import load
-
     return load(path, parser)
 
 
 def run(args: argparse.Namespace) -> int:
     if args.print_config:
-        from .mission_config import dump
-
         mission_from_args(args)  # an impossible mission is refused here too
         print(dump(args), end="")
         return 0
@@ -191,17 +188,20 @@ def run(args: argparse.Namespace) -> int:
         print("followme fly: INSECURE: protocol frames are neither signed nor verified", file=sys.stderr)
     key = None
     if args.key:
+        # lazy: loaded when this command runs, so followme and its other commands start without it
         from followme_msgs_py.auth import load_key
 
         key = load_key(args.key)  # KeyFileError: one line, exit 2
     check_live(args)
     if args.engine == "batch":
+        # lazy: the batch engine loads numba kernels: only for the batch engine
         from followme_sim.batch import run_batch
 
         if args.origin is not None:
             mission = mission.with_(origin=args.origin)
         result = run_batch(mission, bag, progress=not args.no_progress, key=key, insecure=args.insecure)
     else:
+        # lazy: the ROS engine loads rclpy: only for the ROS engine
         from ..launch import run_ros
         from .node_logs import problems, this_process_log, to_files
 

@@ -18,6 +18,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_msgs_py.auth import load_key, write_key
 
     if args.keys_command == "new":

@@ -23,6 +23,8 @@ import os
 import pathlib
 from typing import Any
 
+import yaml
+
 from . import UserError
 
 # (section, key) -> the `followme fly` argument's dest; section None: a top-level key
@@ -74,8 +76,6 @@ def _convert(path: pathlib.Path, where: str, value: Any, action: argparse.Action
 
 def load(path_text: str, parser: argparse.ArgumentParser) -> dict[str, Any]:
     """{fly dest: value} from a mission file, checked against ``parser``'s own arguments."""
-    import yaml
-
     path = pathlib.Path(path_text)
     try:
         data = yaml.safe_load(path.read_text())
@@ -120,8 +120,6 @@ def _sections() -> list[str]:
 
 def dump(args: argparse.Namespace) -> str:
     """The mission file of ``args`` (every key; paths absolute)."""
-    import yaml
-
     doc: dict[str, Any] = {}
     for (section, key), dest in LAYOUT.items():
         value = getattr(args, dest)

@@ -17,6 +17,7 @@ from collections.abc import Iterator
 @contextlib.contextmanager
 def to_files(log_dir: str | os.PathLike[str]) -> Iterator[pathlib.Path]:
     """Within the block, rclpy node logs go to files in ``log_dir`` (created) and not to stderr."""
+    # lazy: rclpy only when a ROS flight sets up its logging
     import rclpy
 
     folder = pathlib.Path(log_dir)

@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from followme_msgs_py.env import ensure_localhost_discovery
+
 from . import UserError
 
 
@@ -26,8 +28,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from followme_msgs_py.env import ensure_localhost_discovery
-
+    # lazy: rclpy loads when this command runs, so followme and its other commands start without it
     from ..replay import ReplayError, ReplayOptions, check_options, replay
 
     if not args.clock_hz > 0:
@@ -40,6 +41,7 @@ def run(args: argparse.Namespace) -> int:
     except ReplayError as exc:
         raise UserError(str(exc)) from None
     ensure_localhost_discovery()
+    # lazy: rclpy loads when this command runs, so followme and its other commands start without it
     import rclpy
     from rclpy.context import Context
 

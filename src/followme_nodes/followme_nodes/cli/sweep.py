@@ -6,7 +6,9 @@ import os
 import pathlib
 import sys
 
-from . import UserError
+import yaml
+
+from . import UserError, fly
 
 AXIS_FLAGS = (("formation", "linear,matrix,circle"), ("uavs", "3,5,9"), ("distance", "50,75"),
               ("period", "0.25,1"), ("controller", "paper,predictive"), ("loss", "wifi_5ghz"),
@@ -55,8 +57,6 @@ class _RaisingParser(argparse.ArgumentParser):
 
 def _fly_validator():
     """Checks a run's ``followme fly`` arguments exactly as fly would parse them."""
-    from . import fly
-
     top = _RaisingParser(prog="followme", add_help=False)
     sub = top.add_subparsers(dest="command", parser_class=_RaisingParser)
     fly.add_parser(sub)
@@ -82,13 +82,13 @@ def _parse_set(items: list[str]) -> dict:
 
 
 def build(args: argparse.Namespace):
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_sim.sweep import Grid, SweepError, expand
 
     try:
         if args.grid:
             path = pathlib.Path(args.grid)
             grid = Grid.load(path)
-            import yaml
 
             data = yaml.safe_load(path.read_text()) or {}
             out_default = data.get("out") if isinstance(data, dict) else None
@@ -117,6 +117,7 @@ def build(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from ..sweep_runner import Campaign, command_line
 
     if args.jobs is not None and args.jobs < 1:

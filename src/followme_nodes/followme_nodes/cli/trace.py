@@ -31,6 +31,7 @@ def _same_file(a: pathlib.Path, b: pathlib.Path) -> bool:
 
 def check_destination(src: pathlib.Path, dst: pathlib.Path, force: bool) -> None:
     """Refuse the shipped trace, SRC itself, a missing folder, and an existing file without ``force``."""
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_sim.pilot.trace import shipped_trace_paths
 
     if any(_same_file(dst, shipped) for shipped in shipped_trace_paths()):
@@ -45,6 +46,7 @@ def check_destination(src: pathlib.Path, dst: pathlib.Path, force: bool) -> None
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_sim.pilot import import_trace
 
     src = pathlib.Path(args.src)

@@ -36,6 +36,7 @@ def check_port(port: int) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_msgs_py.bag import BagReader
 
     from ..live.bag_view import view_bag
@@ -75,6 +76,7 @@ def live_flight(args: argparse.Namespace, uavs: int) -> Iterator[tuple[Callable 
         yield None, args.rtf
         return
     check_live(args)
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from ..live.ros_view import LiveNode
     from ..live.server import LiveServer
 

@@ -28,6 +28,7 @@ def sample_times(tracks: ExportTracks) -> list[dt.datetime]:
 def write_kml(tracks: ExportTracks, path: Path) -> None:
     """One Folder per UAV, each with a timed ``gx:Track`` (Google Earth's time slider) and a
     ``LineString`` of the whole path (for readers without the gx extension)."""
+    # lazy: fastkml (lxml, dateutil) loads only when a KML file is written; every followme command imports this package
     from fastkml import KML, Document, Folder, Placemark
     from fastkml.enums import AltitudeMode
     from fastkml.geometry import LineString
@@ -57,6 +58,7 @@ def geojson_collection(tracks: ExportTracks):
     """A FeatureCollection: one LineString Feature per UAV (``[lon, lat, alt]``) with properties
     ``uav``, ``role``, ``t_s`` (seconds since ``start``, one per vertex), ``start`` (ISO 8601 UTC)
     and ``heading_rad`` (compass, 0 = north, clockwise, one per vertex); plus the origin as a Point."""
+    # lazy: geojson only when a GeoJSON file is written
     import geojson
 
     start = sample_times(tracks)[0].isoformat() if len(tracks.t) else None
@@ -75,6 +77,7 @@ def geojson_collection(tracks: ExportTracks):
 
 def write_geojson(tracks: ExportTracks, path: Path) -> None:
     """:func:`geojson_collection` written to ``path``."""
+    # lazy: geojson only when a GeoJSON file is written
     import geojson
 
     with open(path, "w") as f:

@@ -71,7 +71,7 @@ def _origin(record: dict, path: str) -> tuple[float, float, float]:
 
 def load_tracks(path: str | os.PathLike[str]) -> ExportTracks:
     """The tracks of the FollowMe bag at ``path``; ExportError or AnalysisError (one line) for bad input."""
-    from ..analysis.loader import load_flight
+    from ..analysis.loader import load_flight  # lazy: the bag reader loads only when a bag is exported
 
     flight = load_flight(path)
     origin = _origin(flight.record, str(path))

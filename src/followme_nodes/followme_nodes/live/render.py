@@ -38,6 +38,7 @@ def frames_of(path: str, at_s: float, period_s: float = 0.5) -> tuple[Frame, lis
 
 def render(frame: Frame, series: list[dict], out: str, title: str = "") -> None:
     """Write the still to ``out`` (PNG)."""
+    # lazy: matplotlib (and its Agg backend) only when a frame is rendered
     import matplotlib
 
     matplotlib.use("Agg")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -29,7 +30,6 @@ class LiveNode(Node):
                  **kwargs: Any) -> None:
         kwargs.setdefault("parameter_overrides", [Parameter("use_sim_time", value=True)])
         super().__init__(node_name, **kwargs)
-        from nav_msgs.msg import Odometry
 
         self.server = server
         self.view = SwarmView(master=0)
