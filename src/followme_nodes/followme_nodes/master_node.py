@@ -31,7 +31,9 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from std_msgs.msg import Empty, String, UInt8MultiArray
 
+from followme_core.governor import GovernorConfig, SlaveLimits
 from followme_core.protocol import (
+    LimitPilot,
     Log,
     MasterConfig,
     MasterMachine,
@@ -44,6 +46,7 @@ from followme_core.protocol import (
     Send,
     StateChanged,
     Tick,
+    VehicleFault,
     VehicleLanded,
 )
 from followme_core.protocol.admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
@@ -82,6 +85,12 @@ PARAMETERS: tuple[Param, ...] = (
           "y forward), m", field="custom_offsets", array_of=float),
     Param("send_motion", _D.send_motion, "Coordinates carry the master's filtered acceleration and yaw rate "
           "(what the formation law uses)", field="send_motion"),
+    Param("early_update_m", 0.0, "send Coordinates early once the slaves' extrapolation is this far off, m "
+          "(0: never)", field="update_threshold_m", none=0.0),
+    Param("governor", False, "bound the pilot to what the formation can follow (cmd/params)"),
+    Param("governor_slave_speed_mps", 10.0, "governor: the slaves' speed (WPNAV_SPEED), m/s"),
+    Param("governor_slave_accel_mps2", 2.5, "governor: the slaves' acceleration (WPNAV_ACCEL), m/s²"),
+    Param("governor_max_speed_mps", 5.0, "governor: the master's own speed limit (LOIT_SPEED), m/s"),
     Param("tick_period_s", 0.05, "how often time is passed to the state machine (Tick), s"),
     Param("land_on_vehicle_land", True, "land the swarm when the master's vehicle comes down: LAND or RTL mode, "
           "touch-down after flying, or disarm"),
@@ -98,6 +107,10 @@ def master_config(values: dict[str, Any]) -> MasterConfig:
     flat = [float(v) for v in f["custom_offsets"]]
     f["custom_offsets"] = tuple((flat[i], flat[i + 1]) for i in range(0, len(flat) - 1, 2))
     f["origin"] = tuple(float(x) for x in f["origin"])
+    if values["governor"]:
+        f["governor"] = GovernorConfig(slave=SlaveLimits(float(values["governor_slave_speed_mps"]),
+                                                         float(values["governor_slave_accel_mps2"])),
+                                       max_speed_mps=float(values["governor_max_speed_mps"]))
     return MasterConfig(**f)
 
 
@@ -107,7 +120,15 @@ def master_parameters(fields: dict[str, Any]) -> dict[str, Any]:
     flat = [float(c) for off in fields.pop("custom_offsets", ()) for c in off]
     if flat:  # none: the declared (typed) empty default; an empty override would have no type
         fields["custom_offsets"] = flat
-    return parameters_of(PARAMETERS, fields)
+    out = parameters_of(PARAMETERS, fields)
+    if "governor" in fields:
+        g = fields["governor"]
+        out["governor"] = g is not None
+        if g is not None:
+            out.update(governor_slave_speed_mps=float(g.slave.speed_mps),
+                       governor_slave_accel_mps2=float(g.slave.accel_mps2),
+                       governor_max_speed_mps=float(g.max_speed_mps))
+    return out
 
 
 class MasterNode(Node):
@@ -126,6 +147,7 @@ class MasterNode(Node):
             self.get_logger().warning("INSECURE: protocol frames are neither signed nor verified")
         self.config = master_config(values)
         self.machine = MasterMachine(self.config)
+        self._params_pub = self.create_publisher(String, topics.CMD_PARAMS, qos.COMMAND_QOS)
         self._fm_state_topic = self.resolve_topic_name(topics.FM_STATE)
         self.dropped_frames = 0
         self._status: VehicleStatus | None = None
@@ -172,6 +194,8 @@ class MasterNode(Node):
                 self.get_logger().warning(f"slaves not answering: {list(a.ids)}")
             elif isinstance(a, Log):
                 log_text(self.get_logger(), a.level, a.text)
+            elif isinstance(a, LimitPilot):  # the governor's bounds, for the vehicle interface to set
+                self._params_pub.publish(String(data=json.dumps(a.params)))
             else:  # the master never flies its vehicle
                 self.get_logger().debug(f"ignoring vehicle action {a}")
 
@@ -188,6 +212,8 @@ class MasterNode(Node):
             return
         prev = self._status
         self._status = st
+        if prev is not None and prev.link_ok and not st.link_ok:
+            self._handle(VehicleFault(now=self._now(), reason="vehicle link lost"))
         if self._land_on_vehicle:
             reason = vehicle_down(prev, st)
             if reason:

@@ -58,7 +58,8 @@ _D = SlaveConfig(uav_id=1)
 UAV_ID = Param("uav_id", 0, "this UAV's id (1..65535), required")
 # every follower parameter but uav_id (a SlaveGroupNode hosts many followers with one set of them)
 PARAMETERS: tuple[Param, ...] = (
-    Param("controller", "paper", "follower control law: paper, predictive or formation", field="controller"),
+    Param("controller", "paper", "follower control law: paper, predictive or formation (recommended)",
+          field="controller"),
     Param("lead_time_s", 0.0, "predictive and formation laws: extra prediction horizon, s", field="lead_time_s"),
     Param("hello_period_s", _D.hello_period_s, "Hello repeat period, s", field="hello_period_s"),
     Param("ready_period_s", _D.ready_period_s, "Ready repeat period, s", field="ready_period_s"),
@@ -70,7 +71,7 @@ PARAMETERS: tuple[Param, ...] = (
     Param("altitude_tolerance_m", _D.altitude_tolerance_m, "altitude reach tolerance, m",
           field="altitude_tolerance_m"),
     Param("resend_period_s", 0.0, "re-evaluate the control law between Coordinates this often, s "
-          "(0: only on Coordinates)", field="resend_period_s", none=0.0),
+          "(0: the law's own period, none for paper and predictive)", field="resend_period_s", none=0.0),
     Param("max_age_s", _D.max_age_s, "refuse a master message stamped further than this from now, s",
           field="max_age_s"),
     Param("replay_window", _D.replay_window, "anti-replay window, sequence numbers (count)", field="replay_window"),
@@ -86,6 +87,8 @@ def make_slave_machine(uav_id: int, values: dict[str, Any]) -> SlaveMachine:
     values of :data:`PARAMETERS`."""
     f = config_fields(PARAMETERS, values)
     law = control_law(str(f.pop("controller")), float(f.pop("lead_time_s")))
+    if f["resend_period_s"] is None:  # 0: the law's own period (the formation law re-evaluates between messages)
+        f["resend_period_s"] = getattr(law, "resend_period_s", None)
     return SlaveMachine(SlaveConfig(uav_id=int(uav_id), **f), law=law)
 
 

@@ -27,6 +27,7 @@ PILOTS = ("sticks", "turns", "telemetry", "straight", "yaw_turns", "figure_eight
 DEFAULT_ORIGIN = (39.725298, -0.733694, 393.62)
 
 
+EARLY_UPDATE_M = 0.5  # formation law: the master updates early once its slaves' extrapolation is this far off
 RECORD_RATE_HZ = 10.0            # vehicle states recorded per second, per UAV, up to ...
 RECORD_BUDGET_MSGS_S = 1000.0    # ... this many Odometry messages a second for the whole swarm
 
@@ -174,11 +175,12 @@ class Mission:
                 "auto_start": True, "discovery_timeout_s": float(self.discovery_timeout_s),
                 "origin": tuple(float(x) for x in self.origin),
                 "custom_offsets": () if offsets is None else tuple((float(x), float(y)) for x, y in offsets),
-                "send_motion": self.controller == "formation"}
+                "send_motion": self.controller == "formation",
+                "update_threshold_m": EARLY_UPDATE_M if self.controller == "formation" else None,
+                "governor": self.governor_config() if self.governor else None}
 
     def master_config(self) -> MasterConfig:
-        """The master's configuration: :meth:`master_fields` and, with ``governor``, the governor's limits."""
-        return MasterConfig(**self.master_fields(), governor=self.governor_config() if self.governor else None)
+        return MasterConfig(**self.master_fields())
 
     def governor_config(self) -> GovernorConfig:
         """The governor's inputs: the slaves' WPNAV_SPEED / WPNAV_ACCEL (firmware profile or

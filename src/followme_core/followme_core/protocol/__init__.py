@@ -2,7 +2,7 @@
 from .admission import ADMISSION_REASONS, Admission
 from .events import *  # noqa: F401,F403
 from .master import MasterConfig, MasterMachine, MasterState
-from .slave import FollowBatch, SlaveConfig, SlaveMachine, SlaveState, receive_coordinates
+from .slave import FollowBatch, SlaveConfig, SlaveMachine, SlaveState, receive_coordinates, resend_setpoints
 
 __all__ = ["MasterConfig", "MasterMachine", "MasterState", "SlaveConfig", "SlaveMachine", "SlaveState",
-           "FollowBatch", "receive_coordinates", "Admission", "ADMISSION_REASONS"]
+           "FollowBatch", "receive_coordinates", "resend_setpoints", "Admission", "ADMISSION_REASONS"]

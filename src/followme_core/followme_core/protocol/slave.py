@@ -20,7 +20,7 @@ from enum import Enum
 
 import numpy as np
 
-from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch
+from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch, leader_of
 from ..formations import FormationKind, make_formation
 from ..messages import Coordinates, Hello, Land, Message, Ready, TakeOff
 from .admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
@@ -326,13 +326,6 @@ class SlaveMachine(MachineBase):
                 out.append(Log("link lost too long: holding until Coordinates return", "error"))
 
 
-def leader_of(msg: Coordinates) -> LeaderState:
-    """The leader state a Coordinates message carries (ENU m, m/s; compass rad, rad/s)."""
-    return LeaderState(position=np.asarray(msg.position, float), heading=float(msg.heading),
-                       velocity=np.asarray(msg.velocity, float), yaw_rate=float(msg.yaw_rate), stamp=float(msg.stamp),
-                       acceleration=np.zeros(3) if msg.acceleration is None else np.asarray(msg.acceleration, float))
-
-
 @dataclass
 class FollowBatch:
     """The outcome of one Coordinates broadcast for many slaves (see :func:`receive_coordinates`).
@@ -378,3 +371,29 @@ def receive_coordinates(slaves: list[SlaveMachine], msg: Coordinates, now: float
         batch = law.setpoints(leader, offsets, now)
     return FollowBatch(following, batch, others)
 
+
+
+def resend_setpoints(slaves: list[SlaveMachine], now: float) -> tuple[list[tuple[list[int], SetpointBatch]], list[int]]:
+    """Each slave's ``handle(Tick(now))`` where that Tick only re-evaluates the control law
+    (following, link alive, re-evaluation due), for many slaves at once.
+
+    Returns the groups (indices into ``slaves`` that share one leader state and one law, and
+    their setpoints from one vectorised call: the j-th slave's action is ``GoTo(batch.row(j))``)
+    and the indices left for the ordinary :meth:`SlaveMachine.handle`.  Machines end in the
+    state the one-by-one Ticks leave them in."""
+    groups: dict[tuple[int, int], list[int]] = {}
+    rest: list[int] = []
+    for k, s in enumerate(slaves):
+        c = s.config
+        if (s.state is SlaveState.FOLLOWING and s.leader is not None and s.offset is not None
+                and not now - s._last_coord_rx > c.link_timeout_s and now >= s._next_resend):
+            groups.setdefault((id(s.leader), id(s.law)), []).append(k)
+            s._next_resend = now + (c.resend_period_s or np.inf)
+        else:
+            rest.append(k)
+    out = []
+    for ks in groups.values():
+        first = slaves[ks[0]]
+        offsets = np.stack([slaves[k].offset for k in ks])
+        out.append((ks, first.law.setpoints(first.leader, offsets, now)))
+    return out, rest

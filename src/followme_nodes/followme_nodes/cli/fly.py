@@ -73,7 +73,7 @@ def mission_from_args(args: argparse.Namespace) -> Mission:
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fly", help="fly a whole FollowMe mission and record it",
                        description="Fly a FollowMe mission (sim, master, N-1 slaves, recorder) and exit 0 when "
-                                   "every slave has landed.")
+                                   "every slave has landed and the master has finished (1 otherwise).")
     add_mission_arguments(p)
     g = p.add_argument_group("run")
     g.add_argument("--engine", choices=("ros", "batch"), default="ros", help="ROS graph or in-process batch engine")
@@ -149,6 +149,8 @@ def refuse_flags_that_would_do_nothing(args: argparse.Namespace, mission: Missio
         given = given_mission_flags(args)
         if given:
             raise UserError(f"--from-bag repeats the recorded mission: {', '.join(given)} would be ignored")
+    if getattr(args, "live", None) is None and getattr(args, "live_host", "127.0.0.1") != "127.0.0.1":
+        raise UserError("--live-host needs --live")
     if args.engine == "batch":
         given = [flag for flag, attr, unset in BATCH_IGNORES if getattr(args, attr) != unset]
         if given:
