@@ -17,8 +17,12 @@ from typing import Any
 import numpy as np
 import yaml
 import zstandard
+from mcap.reader import make_reader
+
+from followme_core.headings import enu_yaw_to_compass, quaternion_to_enu_yaw
 
 from . import _records as R
+from ._scan import parse_chunk
 from .errors import BagError
 from .qos_yaml import SafeLoader
 from .schemas import get_message
@@ -97,8 +101,6 @@ class BagReader:
             raise
 
     def _open(self) -> None:
-        from mcap.reader import make_reader
-
         size = os.fstat(self._f.fileno()).st_size
         head = self._f.read(8)
         if head != R.MAGIC:
@@ -211,6 +213,7 @@ class BagReader:
 
     def messages(self, topics: str | Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
         """(topic, log_time_ns, rclpy message) decoded with rclpy's deserializer."""
+        # lazy: rclpy only to make message objects; raw and array reads (analysis, checks) do without it
         from rclpy.serialization import deserialize_message
 
         classes: dict[str, Any] = {}
@@ -240,25 +243,9 @@ class BagReader:
             self._f.seek(ci.chunk_start_offset)
             rec = self._f.read(ci.chunk_length)
             try:
-                op, _ = struct.unpack_from("<BQ", rec, 0)
-                _, _, usize, _ = struct.unpack_from("<QQQI", rec, 9)
-                clen = struct.unpack_from("<I", rec, 37)[0]
-                comp = rec[41:41 + clen].decode()
-                p = 41 + clen
-                rlen = struct.unpack_from("<Q", rec, p)[0]
-                data = rec[p + 8:p + 8 + rlen]
-                if comp == "zstd":
-                    raw = dctx.decompress(data, max_output_size=usize)
-                elif comp == "lz4":
-                    import lz4.frame
-
-                    raw = lz4.frame.decompress(data)
-                elif comp == "":
-                    raw = data
-                else:
-                    raise BagError(f"unsupported chunk compression {comp!r}")
-            except (struct.error, zstandard.ZstdError, UnicodeDecodeError) as exc:
-                raise BagError(f"{self.path}: corrupt chunk at {ci.chunk_start_offset}: {exc}") from None
+                raw = parse_chunk(memoryview(rec)[9:], dctx=dctx, verify_crc=False).raw
+            except BagError as exc:
+                raise BagError(f"{self.path}: chunk at {ci.chunk_start_offset}: {exc}") from None
             buf = np.frombuffer(raw, dtype=np.uint8)
             offs, labels = [], []
             for cid in need:
@@ -306,8 +293,8 @@ class BagReader:
                 t_ns = stamp_ns = np.zeros(0, np.int64)
                 v = np.zeros((0, len(_ODOM_FIELDS)))
             qx, qy, qz, qw = v[:, 3], v[:, 4], v[:, 5], v[:, 6]
-            yaw = np.arctan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
-            heading = np.mod(np.pi / 2 - yaw, 2 * np.pi)
+            yaw = np.asarray(quaternion_to_enu_yaw(qx, qy, qz, qw))
+            heading = np.asarray(enu_yaw_to_compass(yaw))
             out[topic] = OdometryArrays(
                 topic, t_ns, stamp_ns, (t_ns - self.start_ns) / 1e9, v[:, 0], v[:, 1], v[:, 2], qx, qy, qz, qw,
                 yaw, heading, v[:, 7], v[:, 8], v[:, 9], v[:, 10], frame_ids.get(cid, ""))
