@@ -43,6 +43,7 @@ from followme_core.protocol import (
     VehicleReady,
     VehicleState,
     receive_coordinates,
+    resend_setpoints,
 )
 from followme_core.protocol.admission import Admission
 from followme_msgs_py.auth import Refused, Signer, SwarmKey, Verifier, ephemeral_key
@@ -56,6 +57,7 @@ from .result import FlightResult
 from .world import World
 
 VEHICLE_STATE_PERIOD_S = 0.2   # how often watching slaves hear their own vehicle's state
+EARLY_UPDATE_M = 0.5           # formation law: the master updates early once its slaves' extrapolation is this far off
 LANDING_GRACE_S = 180.0        # after the pilot ends, how long the swarm may take to land
 MAX_ADVANCE_S = 0.1            # while the master climbs, its state is read at least this often
 MAX_SEGMENT_S = 5.0            # the loop comes back at least this often (progress, time limits)
@@ -104,7 +106,9 @@ class BatchEngine:
             expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True,
             follow_altitude_m=m.follow_altitude_m,
             origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else (),
-            send_motion=m.controller == "formation", governor=governor_config(m) if m.governor else None))
+            send_motion=m.controller == "formation",
+            update_threshold_m=EARLY_UPDATE_M if m.controller == "formation" else None,
+            governor=governor_config(m) if m.governor else None))
         law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller != "paper" else {}))
         self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
                                                 abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action,
@@ -213,6 +217,25 @@ class BatchEngine:
         for k, actions in res.others.items():
             self._do(slaves[k], actions, now)
 
+    def _tick_due(self, now: float) -> None:
+        """Tick every machine whose deadline is due; followers that only re-evaluate their law
+        are served by one vectorised call per leader state."""
+        due = np.flatnonzero(self.deadline <= now + 1e-9).tolist()
+        slaves = [k for k in due if k]
+        if len(slaves) > 1:
+            groups, rest = resend_setpoints([self.machines[k] for k in slaves], now)
+            rec = self.recorder
+            for ks, batch in groups:
+                ids = [slaves[j] for j in ks]
+                idx = np.asarray(ids)
+                self.world.goto_many(idx, batch)
+                if rec:
+                    rec.setpoints(now, ids, batch)
+                self.deadline[idx] = [self.machines[uav].next_deadline() for uav in ids]
+            due = ([0] if due and due[0] == 0 else []) + [slaves[j] for j in rest]
+        for k in due:
+            self._do(k, self.machines[k].handle(Tick(now)), now)
+
     def _master_admits(self, msg, epoch: int | None, now: float) -> bool:
         """The master's freshness check of an authenticated uplink frame (the slaves' is in their machine)."""
         return epoch is None or self.master_admission.check(msg.sender, msg.seq, msg.stamp, epoch, now) is None
@@ -275,8 +298,7 @@ class BatchEngine:
                     next_watch = now + VEHICLE_STATE_PERIOD_S
                     for k in sorted(self._watch):
                         self._do(k, self.machines[k].handle(self._vehicle_state(k, now)), now)
-                for k in np.flatnonzero(self.deadline <= now + 1e-9).tolist():
-                    self._do(k, self.machines[k].handle(Tick(now)), now)
+                self._tick_due(now)
                 started = w.pilot.start_time
                 if bar is not None and not land_sent:
                     shown = now if m.duration_s is not None else (now - started if started is not None else 0.0)
