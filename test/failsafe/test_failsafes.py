@@ -2,7 +2,7 @@
 sweep, and the end of a flight at its first collision.
 
 Times come from the bag (``fm_state`` and ``protocol_rx`` log times, sim seconds).  The ROS
-engine passes time to a follower's state machine every ``tick_period`` (0.1 s) on a /clock
+engine passes time to a follower's state machine every ``tick_period_s`` (0.1 s) on a /clock
 published every 0.1 s, so its state changes may come up to TICK_SLACK_S after the deadline; the
 batch engine wakes every machine at its deadline, on the next world step (0.02 s).
 """
