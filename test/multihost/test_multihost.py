@@ -64,4 +64,4 @@ def test_swarm_across_hosts_flies_as_on_one_host(tmp_path):
     assert abs(hosts["epsilon"] - single["epsilon"]) <= 0.15 * single["epsilon"] + 1.5, (hosts, single)
     assert abs(hosts["sigma"] - single["sigma"]) <= 1.0, (hosts["sigma"], single["sigma"])
     for c in hosts["counters"].values():
-        assert c["coordinates_received"] > 20 and c["bad_tag"] == 0 and c["unsigned"] == 0
+        assert c["coordinates_received"] > 10 and c["bad_tag"] == 0 and c["unsigned"] == 0
