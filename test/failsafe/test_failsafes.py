@@ -27,7 +27,7 @@ LINK_TIMEOUT_S, ABORT_TIMEOUT_S = 3.0, 8.0
 # The pilot flies straight legs and the slaves fly abreast of the master (linear): a slave that
 # holds is left beside the master's track, not in it.  (The master does not know where a silent
 # slave is: a pilot flying blind into a holding slave's place would hit it.)
-BASE = Mission(uavs=5, formation="linear", distance_m=50.0, pilot="straight", duration_s=60.0, loss="unrestricted",
+BASE = Mission(uavs=5, formation="linear", distance_m=50.0, pilot="straight", duration_s=70.0, loss="unrestricted",
                seed=11, link_timeout_s=LINK_TIMEOUT_S, abort_timeout_s=ABORT_TIMEOUT_S,
                follow_altitude_m=8.0)  # the scripted climb levels off near 10 m
 FAULT_AT_S = 40.0  # sim s, in Follow me
@@ -170,7 +170,9 @@ def test_loss_sweep_completes_and_errors_grow_smoothly(engine, tmp_path, monkeyp
 
     original = World.transmit
     eps = []
-    m = BASE.with_(abort_timeout_s=120.0)  # a lossy link holds and resumes; this sweep measures that, not aborts
+    # a lossy link holds and resumes; this sweep measures that, not aborts.  130 s: at 90 % loss the
+    # set-up (TakeOff and Ready repeated until heard) takes about a minute of the flight
+    m = BASE.with_(abort_timeout_s=120.0, duration_s=130.0)
     for loss in (0.0, 0.3, 0.6, 0.9):
         monkeypatch.setattr(World, "transmit", original)
         radio_fault(monkeypatch, senders=tuple(range(BASE.uavs)), loss=loss)

@@ -18,7 +18,8 @@ sys.path.insert(0, HERE)
 def mission():
     from followme_sim.mission import Mission
 
-    return Mission(uavs=5, formation="matrix", duration_s=45.0, seed=4, loss="unrestricted")
+    # 90 s of flight up to the landing command: node processes take 30-45 s of it to set up
+    return Mission(uavs=5, formation="matrix", duration_s=90.0, seed=4, loss="unrestricted")
 
 
 def fly(bag: str, node_host=None) -> dict:

@@ -73,7 +73,7 @@ def test_matrix_flight_9_uavs_in_process(tmp_path):
 def test_flight_one_process_per_drone(tmp_path):
     from followme_nodes.launch import run_ros
 
-    m = Mission(uavs=5, formation="matrix", duration_s=70.0, seed=4)
+    m = Mission(uavs=5, formation="matrix", duration_s=90.0, seed=4)  # node processes: a 30-45 s set-up
     bag = tmp_path / "procs.mcap"
     r = run_ros(m, bag, processes=True, rtf=20.0, progress=False, wall_timeout_s=150)
     assert r.engine == "ros-processes"
