@@ -13,6 +13,24 @@ EXAMPLES = {"master.yaml": ("master", "/uav0"), "slave.yaml": ("slave", "/uav3")
             "slave_group.yaml": ("slaves", "/"), "recorder.yaml": ("recorder", "/"), "sim.yaml": ("sim", "/")}
 
 
+def _table(example: str) -> set[str]:
+    """The names of the node's declared parameter table."""
+    from followme_nodes import master_node, recorder_node, slave_group, slave_node
+    from followme_sim import sim_node
+
+    tables = {"master.yaml": master_node.PARAMETERS, "slave.yaml": (slave_node.UAV_ID, *slave_node.PARAMETERS),
+              "slave_group.yaml": slave_group.GROUP_PARAMETERS + slave_node.PARAMETERS,
+              "recorder.yaml": recorder_node.PARAMETERS, "sim.yaml": sim_node.PARAMETERS}
+    return {p.name for p in tables[example]}
+
+
+@pytest.mark.parametrize("example", sorted(EXAMPLES))
+def test_example_names_only_parameters_of_the_declared_table(example):
+    node_name, namespace = EXAMPLES[example]
+    values = params_for(load_params_file(CONFIG / example), node_name, namespace)
+    assert values and set(values) <= _table(example), sorted(set(values) - _table(example))
+
+
 def test_one_example_per_node():
     assert {p.name for p in CONFIG.glob("*.yaml")} == set(EXAMPLES) | {"bridge.yaml"}
 
