@@ -94,17 +94,24 @@ def test_a_heading_step_moves_the_slot_round_the_master_not_across():
     assert sp.position[:2] == pytest.approx([0.0, -75.0], abs=1e-6)  # and it gets there
 
 
-def test_separation_guard_keeps_targets_off_the_masters_predicted_path():
-    law = FormationLaw(guard_fraction=0.5, guard_horizon_s=5.0)
-    # a slot 20 m ahead, the master flying at it at 10 m/s: its path crosses the slot
-    lead = _leader(velocity=np.array([0.0, 10.0, 0.0]))
+def test_separation_guard_moves_a_target_the_master_is_closing_on():
+    law = FormationLaw(guard_fraction=0.5, guard_horizon_s=5.0, speed_limit_mps=9.5)
+    # the master flies north at 12 m/s, faster than the slave may: the slot 20 m ahead is closed on
+    lead = _leader(velocity=np.array([0.0, 12.0, 0.0]))
     sp = law.setpoint(lead, np.array([0.0, 20.0]), now=0.0)
-    seg = np.array([[0.0, 0.0], [0.0, 50.0]])
-    s = np.clip(sp.position[1] / 50.0, 0, 1)
-    dist = np.hypot(sp.position[0] - seg[0, 0], sp.position[1] - s * 50.0)
-    assert dist >= 0.5 * 20.0 - 1e-9
+    rel, dv = sp.position[:2], sp.velocity[:2] - np.array([0.0, 12.0])
+    s = np.clip(-(rel @ dv) / (dv @ dv), 0.0, 5.0)
+    assert np.hypot(*(rel + dv * s)) >= 0.5 * 20.0 - 1e-9   # its closest approach keeps d/2
+    assert sp.position[0] > 0.0                               # moved aside (to the right of travel)
     unguarded = FormationLaw(guard_fraction=0.0).setpoint(lead, np.array([0.0, 20.0]), now=0.0)
-    assert abs(unguarded.position[0]) < 1e-9  # without the guard the target sits on the path
+    assert abs(unguarded.position[0]) < 1e-9                  # without the guard: on the master's path
+
+
+def test_separation_guard_leaves_a_slot_that_keeps_its_place():
+    # a 25 m matrix's front slot, the master cruising at 4 m/s: the slot moves with it
+    lead = _leader(velocity=np.array([0.0, 4.0, 0.0]))
+    guarded = FormationLaw().setpoint(lead, np.array([0.0, 25.0]), now=0.0)
+    assert guarded.position[:2] == pytest.approx([0.0, 25.0])
 
 
 def test_formation_law_batch_rows_equal_single_calls():

@@ -188,7 +188,7 @@ class FormationLaw:
       its radius, as fast as the vehicle can fly round the master given the master's velocity,
       never across the formation.
     * **Separation guard**: the target keeps ``guard_fraction`` × the slot's radius from the
-      master's predicted path over ``guard_horizon_s``.
+      master over the next ``guard_horizon_s``, both extrapolated at their velocities.
     * ``resend_period_s``: how often the slave should re-evaluate the law between Coordinates
       (the setpoint then moves on smoothly, as the leader's extrapolation does).
 
@@ -266,7 +266,7 @@ class FormationLaw:
         speed = np.hypot(ff[:, 0], ff[:, 1])
         scale = np.minimum(1.0, self.speed_limit_mps / np.maximum(speed, 1e-9))
         ff[:, :2] *= scale[:, None]
-        self._guard(target, pos, vel, radius)
+        self._guard(target, ff, pos, vel, radius)
         z = pos[2] + self.altitude_offset_m
         vz = vel[2]
         if z < self.min_altitude_m:
@@ -275,25 +275,26 @@ class FormationLaw:
         ff[:, 2] = vz
         return SetpointBatch(position=target, yaw=np.full(k, float(wrap_2pi(heading))), velocity=ff)
 
-    def _guard(self, target: NDArray, pos: NDArray, vel: NDArray, radius: NDArray) -> None:
-        """Push targets out to ``guard_fraction`` × radius from the master's predicted path
-        (the segment it flies over ``guard_horizon_s`` at its velocity), in place."""
-        a = pos[:2]
-        seg = vel[:2] * self.guard_horizon_s
-        L2 = float(seg @ seg)
-        rel = target[:, :2] - a
-        s = np.clip(rel @ seg / L2, 0.0, 1.0) if L2 > 1e-9 else np.zeros(len(rel))
-        closest = a + s[:, None] * seg
-        away = target[:, :2] - closest
-        dist = np.hypot(away[:, 0], away[:, 1])
+    def _guard(self, target: NDArray, ff: NDArray, pos: NDArray, vel: NDArray, radius: NDArray) -> None:
+        """Push targets out to ``guard_fraction`` × radius from the master over the next
+        ``guard_horizon_s``, both moving on at their velocities (the target at its feed-forward):
+        a slot that keeps its place round the master is never pushed, one the master is closing
+        on is moved aside in time.  In place."""
+        rel = target[:, :2] - pos[:2]
+        dv = ff[:, :2] - vel[:2]
+        dv2 = np.einsum("ij,ij->i", dv, dv)
+        s = np.clip(-np.einsum("ij,ij->i", rel, dv) / np.maximum(dv2, 1e-12), 0.0, self.guard_horizon_s)
+        closest = rel + dv * s[:, None]
+        dist = np.hypot(closest[:, 0], closest[:, 1])
         need = self.guard_fraction * radius
         push = dist < need
         if push.any():
-            # off the path; a target on it goes to the right of the master's travel
-            right = np.array([seg[1], -seg[0]]) / max(np.sqrt(L2), 1e-9)
+            # out along the closest approach; one straight at the master goes to the right of its travel
+            speed = float(np.hypot(vel[0], vel[1]))
+            right = np.array([vel[1], -vel[0]]) / speed if speed > 1e-9 else np.array([1.0, 0.0])
             on_path = dist[push] < 1e-6
-            unit = np.where(on_path[:, None], right, away[push] / np.maximum(dist[push], 1e-9)[:, None])
-            target[push, :2] = closest[push] + unit * need[push, None]
+            unit = np.where(on_path[:, None], right, closest[push] / np.maximum(dist[push], 1e-9)[:, None])
+            target[push, :2] += unit * (need[push] - dist[push])[:, None]
 
 
 CONTROL_LAWS = {"paper": PaperLaw, "predictive": PredictiveLaw, "formation": FormationLaw}
