@@ -4,4 +4,4 @@
   ros__parameters:
     bag: flight.mcap             # output mcap file (overwritten)
     regex: ["/followme/.*", "/uav[0-9]+/.*", "/clock", "/tf", "/tf_static"]   # record topics matching these
-    discovery_period: 0.5        # how often the graph is searched for new topics, wall s
+    discovery_period_s: 0.5      # how often the graph is searched for new topics, wall s

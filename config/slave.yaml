@@ -3,10 +3,10 @@
 #   ros2 run followme_nodes slave --ros-args -r __ns:=/uav3 -p uav_id:=3 --params-file config/slave.yaml
 /**/slave:
   ros__parameters:
-    controller: predictive       # follower control law: paper or predictive
-    lead_time: 0.5               # predictive law: extra prediction horizon, s
-    link_timeout: 3.0            # no Coordinates this long → hold (link lost), s
-    abort_timeout: 15.0          # link lost this long → abort action, s
-    abort_action: land           # after abort_timeout: land, rtl or hold
-    slot_tolerance: 3.0          # horizontal slot reach tolerance, m
+    controller: predictive       # follower control law: paper, predictive or formation
+    lead_time_s: 0.5             # predictive and formation laws: extra prediction horizon, s
+    link_timeout_s: 3.0          # no Coordinates this long → hold (link lost), s
+    abort_timeout_s: 15.0        # link lost this long → abort action, s
+    abort_action: land           # after abort_timeout_s: land, rtl or hold
+    slot_tolerance_m: 3.0        # horizontal slot reach tolerance, m
     key_file: swarm.key          # swarm key file (followme keys new FILE; mode 0600)

@@ -4,8 +4,8 @@
 /**/slaves:
   ros__parameters:
     uav_ids: [1, 2, 3, 4, 5, 6, 7, 8]   # the followers this node hosts (ids ≥ 1)
-    controller: paper            # follower control law: paper or predictive
-    link_timeout: 3.0            # no Coordinates this long → hold (link lost), s
-    abort_action: land           # after abort_timeout: land, rtl or hold
+    controller: paper            # follower control law: paper, predictive or formation
+    link_timeout_s: 3.0          # no Coordinates this long → hold (link lost), s
+    abort_action: land           # after abort_timeout_s: land, rtl or hold
     log_transitions: false       # log every follower's state change at info level
     key_file: swarm.key          # swarm key file (followme keys new FILE; mode 0600)

@@ -36,7 +36,7 @@ def test_every_parameter_is_described_and_float_ones_carry_their_unit(name):
     for p in table:
         assert isinstance(p, Param) and len(p.description) > 10, p
         if isinstance(p.default, float) and p.name not in UNITLESS_FLOATS:
-            assert re.search(r"_(s|m|hz|mps)$", p.name), f"{name}.{p.name} has no unit suffix"
+            assert re.search(r"_(s|m|hz|mps|mps2)$", p.name), f"{name}.{p.name} has no unit suffix"
 
 
 @pytest.mark.parametrize("custom", [False, True])
