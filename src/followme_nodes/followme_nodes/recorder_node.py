@@ -39,6 +39,7 @@ class RecorderConfig:
     discovery_period_s: float = 0.5
     mission_json: str = ""
     engine: str = "ros"
+    max_chunk_age_s: float = 0.5
 
     def __post_init__(self) -> None:
         if not self.discovery_period_s > 0:
@@ -53,6 +54,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("discovery_period_s", _D.discovery_period_s, "how often the graph is searched for new topics, wall s"),
     Param("mission", _D.mission_json, "Mission JSON written as the bag's mission record"),
     Param("engine", _D.engine, "engine name stored with the mission record"),
+    Param("max_chunk_age_s", _D.max_chunk_age_s, "write a chunk once its first message is this old, wall s "
+          "(a SIGKILL loses at most about 1.25 × this)"),
 )
 
 
@@ -61,7 +64,8 @@ def recorder_config(values: dict[str, Any]) -> RecorderConfig:
     return RecorderConfig(bag=str(values["bag"]), topics=tuple(t for t in values["topics"] if t),
                           regex=tuple(r for r in values["regex"] if r),
                           discovery_period_s=float(values["discovery_period_s"]),
-                          mission_json=str(values["mission"]), engine=str(values["engine"]))
+                          mission_json=str(values["mission"]), engine=str(values["engine"]),
+                          max_chunk_age_s=float(values["max_chunk_age_s"]))
 
 
 def qos_for(topic: str) -> QoSProfile | None:
@@ -109,7 +113,7 @@ class RecorderNode(Node):
         self.config = cfg = recorder_config(declare_parameters(self, PARAMETERS))
         self._mission_json = cfg.mission_json
         self._engine = cfg.engine
-        self.writer = writer if writer is not None else BagWriter(cfg.bag)
+        self.writer = writer if writer is not None else BagWriter(cfg.bag, max_chunk_age_s=cfg.max_chunk_age_s)
         self._regex = [re.compile(r) for r in cfg.regex if r]
         self._subs: dict[str, object] = {}
         self.counts: dict[str, int] = {}
