@@ -7,9 +7,9 @@
   <maintainer email="followme@example.com">FollowMe developers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>followme_msgs_py</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-pyproj</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
