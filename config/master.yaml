@@ -10,7 +10,7 @@
     follow_altitude_m: 0.0       # master altitude at which Follow me starts, m (0: 90 % of altitude_m)
     period_s: 1.0                # Coordinates broadcast period, s
     auto_setup: true             # start the setup by itself (off: wait for ~/setup)
-    expected_slaves: 8           # with auto_setup: once this many slaves said Hello
+    expected_slaves: 8           # start the setup once this many slaves said Hello (0: no count)
     discovery_timeout_s: 60.0    # with auto_setup: go on with the slaves heard after this long, s
     auto_start: true             # start Taking off as soon as every slave is Ready
     land_on_vehicle_land: true   # land the swarm when the master's vehicle comes down
