@@ -468,6 +468,9 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
         mon_node.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), on_master_state, qos.FM_STATE_QOS)
         link = link_params(log_dir)  # an ephemeral swarm key of this flight
+        from followme_core.protocol.admission import DEFAULT_MAX_AGE_S
+
+        link["max_age_s"] = DEFAULT_MAX_AGE_S * max(1.0, float(rtf))  # stamps are sim time, paced at rtf
         if processes:
             children.extend(spawn_protocol_nodes(mission, params_file, log_dir, link))
         else:
