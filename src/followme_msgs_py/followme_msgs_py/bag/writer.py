@@ -29,12 +29,15 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import lz4.frame
 import numpy as np
 import yaml
 import zstandard
 
+from followme_core.headings import compass_to_quaternion
+
 from . import _records as R
-from .cdr import encode_odometry_group, heading_to_quaternion, odometry_size, same_length_groups
+from .cdr import encode_odometry_group, odometry_size, same_length_groups
 from .errors import BagError
 from .qos_yaml import SafeDumper, SafeLoader, check_qos_yaml, default_qos_yaml, dump_qos, qos_dict_from_profile
 from .schemas import get_message, message_definition, msgtype_of, normalize_type, type_hash
@@ -49,6 +52,7 @@ _U64_MAX = 2**64 - 1
 
 
 def _serialize(msg: Any) -> bytes:
+    # lazy: rclpy only to serialize message objects; raw writes (both engines' recorders) do without it
     from rclpy.serialization import serialize_message
 
     return serialize_message(msg)
@@ -107,8 +111,6 @@ class BagWriter:
         if compression == "zstd":
             self._compress = zstandard.ZstdCompressor(level=zstd_level).compress
         elif compression == "lz4":
-            import lz4.frame
-
             self._compress = lz4.frame.compress
         else:
             self._compress = bytes
@@ -319,7 +321,7 @@ class BagWriter:
         vel = per_vehicle(velocity, 3)
         ang = per_vehicle(angular_velocity, 3)
         if head is not None and quat is None:
-            quat = heading_to_quaternion(head)
+            quat = compass_to_quaternion(head)
         stamp = t if stamp_ns is None else np.asarray(stamp_ns, dtype=np.int64).reshape(n)
         if child_frame_ids is None:
             cfs = [tp.strip("/").split("/")[0] + "/base_link" for tp in tlist]
