@@ -19,7 +19,7 @@ def sim():
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     node = SimNode(mission=Mission(uavs=2, altitude_m=15.0), context=ctx,
-                   parameter_overrides=overrides({"wait_timeout": 0.0, "rtf": 0.0}))
+                   parameter_overrides=overrides({"wait_timeout_s": 0.0, "rtf": 0.0}))
     client = rclpy.create_node("services_client", context=ctx)
     ex = make_executor(ctx)
     ex.add_node(node)

@@ -108,10 +108,10 @@ class SimConfig:
     pilot: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("rtf", "odom_rate_hz", "fix_rate_hz", "max_time_s"):
+        for name in ("rtf", "odom_rate_hz", "fix_rate_hz", "max_time_s", "wait_timeout_s"):
             if not getattr(self, name) >= 0:
                 raise ValueError(f"sim: {name} must be ≥ 0, got {getattr(self, name)}")
-        for name in ("clock_period_s", "status_period_s", "wait_timeout_s"):
+        for name in ("clock_period_s", "status_period_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"sim: {name} must be > 0, got {getattr(self, name)}")
         if self.mavlink_transport not in ("tcp", "udp"):
@@ -128,7 +128,7 @@ PARAMETERS: tuple[Param, ...] = (
     Param("status_period_s", _D.status_period_s, "vehicle_status is republished this often, s"),
     Param("wait_subscribers", _D.wait_subscribers, "start once /clock has this many subscribers"),
     Param("wait_timeout_s", _D.wait_timeout_s,
-          "start anyway after waiting this many wall seconds (from the first spin)"),
+          "start anyway after waiting this many wall seconds (from the first spin; 0: at once)"),
     Param("max_time_s", _D.max_time_s, "stop stepping at this sim time, s (0: never)"),
     Param("mavlink", _D.mavlink, "serve every vehicle as a MAVLink 2 endpoint (ArduCopter-like) instead of the ROS "
           "vehicle interface; bridges publish that"),
