@@ -91,18 +91,16 @@ def test_fly_3_uavs_trace_replayed_as_rc_override(tmp_path):
     base = free_base_port(n)
     params = tmp_path / "p.yaml"
     params.write_text("sim:\n  ros__parameters:\n    mavlink: true\n")
-    m = Mission(uavs=n, formation="linear", duration_s=45.0, seed=2, start_layout="grid",
+    m = Mission(uavs=n, formation="linear", duration_s=75.0, seed=2, start_layout="grid",
                 trace=str(default_trace_path()))
     bag = tmp_path / "mav.mcap"
     urls = [f"tcp:127.0.0.1:{base + 10 * k}" for k in range(n)]
-    t0 = time.monotonic()
     r = run_ros(m, bag, vehicles="mavlink", connect=urls, params_file=str(params), progress=False,
-                wall_timeout_s=80)
+                wall_timeout_s=200)
     assert_flown(r, bag, n)
     assert any("RC_CHANNELS_OVERRIDE sent" in note and int(note.split()[1]) > 100 for note in r.notes), r.notes
     assert r.final_states[0] == "finished"
     assert r.bridge_stats[0].get("setpoints_sent", 0) == 0 and r.bridge_stats[1]["setpoints_sent"] >= 20
-    assert time.monotonic() - t0 < 80
 
 
 def test_fly_against_followme_sim_sim_mavlink(tmp_path, monkeypatch):
@@ -116,7 +114,7 @@ def test_fly_against_followme_sim_sim_mavlink(tmp_path, monkeypatch):
 
     n = 3
     base = free_base_port(n)
-    m = Mission(uavs=n, formation="linear", duration_s=40.0, seed=5)
+    m = Mission(uavs=n, formation="linear", duration_s=70.0, seed=5)
     env = dict(os.environ)
     ensure_localhost_discovery(env)
     import yaml
@@ -139,7 +137,7 @@ def test_fly_against_followme_sim_sim_mavlink(tmp_path, monkeypatch):
                 assert sim.poll() is None, (tmp_path / "sim.log").read_text()
                 time.sleep(0.2)
         bag = tmp_path / "ext.mcap"
-        r = run_ros(m, bag, vehicles="mavlink", connect=urls, progress=False, wall_timeout_s=60)
+        r = run_ros(m, bag, vehicles="mavlink", connect=urls, progress=False, wall_timeout_s=150)
         assert any("already running followme_sim sim" in note for note in r.notes), r.notes
         assert_flown(r, bag, n)
         assert not any("RC_CHANNELS_OVERRIDE" in note for note in r.notes)
@@ -185,7 +183,7 @@ def test_fly_sitl_like_swarm_radio_from_the_launcher(tmp_path):
 
     n, speedup = 3, 8.0
     base = free_base_port(n)
-    m = Mission(uavs=n, formation="linear", duration_s=40.0, seed=7, start_layout="grid",
+    m = Mission(uavs=n, formation="linear", duration_s=70.0, seed=7, start_layout="grid",
                 trace=str(default_trace_path()))
     script = tmp_path / "fake_sitl.py"
     script.write_text(FAKE_SITL)
@@ -197,7 +195,7 @@ def test_fly_sitl_like_swarm_radio_from_the_launcher(tmp_path):
         assert sitl.stdout.readline().strip() == b"listening"
         bag = tmp_path / "sitl.mcap"
         r = run_ros(m, bag, vehicles="mavlink", connect=[f"tcp:127.0.0.1:{base + 10 * k}" for k in range(n)],
-                    rtf=speedup, progress=False, wall_timeout_s=60)
+                    rtf=speedup, progress=False, wall_timeout_s=150)
         assert not any("already running" in note for note in r.notes), r.notes
         assert_flown(r, bag, n)
         assert any("RC_CHANNELS_OVERRIDE sent" in note for note in r.notes), r.notes

@@ -69,7 +69,7 @@ def assert_stamps_increase(bag, n: int) -> None:
 
 
 def mission3(**kw) -> Mission:
-    base = dict(uavs=3, formation="linear", distance_m=30.0, duration_s=60.0, trace=str(default_trace_path()))
+    base = dict(uavs=3, formation="linear", distance_m=30.0, duration_s=120.0, trace=str(default_trace_path()))
     return Mission(**{**base, **kw})
 
 
@@ -106,7 +106,7 @@ def test_three_vehicles_far_away(tmp_path):
 
 
 def test_pilot_takes_a_slave_over_and_hands_it_back(tmp_path):
-    r = fly(tmp_path, mission3(duration_s=90.0),
+    r = fly(tmp_path, mission3(duration_s=150.0),
             events=[{"when": "all_following", "do": "takeover", "uav": 1, "hold_s": 15.0, "delay_s": 5.0}])
     assert [e["event"] for e in r["events"]] == ["pilot took uav1 over (LOITER)", "pilot handed uav1 back (GUIDED)"]
     assert r["summary"]["ok"], (r["final_states"], r["notes"])
@@ -119,7 +119,7 @@ def test_pilot_takes_a_slave_over_and_hands_it_back(tmp_path):
 
 
 def test_slave_sitl_killed_the_others_go_on(tmp_path):
-    r = fly(tmp_path, mission3(duration_s=90.0),
+    r = fly(tmp_path, mission3(duration_s=150.0),
             events=[{"when": "all_following", "do": "kill_sitl", "uav": 2, "delay_s": 10.0}])
     assert any(x.startswith("uav2 lost at") for x in r["notes"]), r["notes"]
     assert r["final_states"]["2"] == "fault" and r["final_states"]["1"] == "landed"
@@ -128,7 +128,7 @@ def test_slave_sitl_killed_the_others_go_on(tmp_path):
 
 
 def test_master_sitl_killed_slaves_hold_then_land(tmp_path):
-    r = fly(tmp_path, mission3(duration_s=90.0),
+    r = fly(tmp_path, mission3(duration_s=150.0),
             events=[{"when": "all_following", "do": "kill_sitl", "uav": 0, "delay_s": 10.0}])
     assert any(x.startswith("uav0 lost at") for x in r["notes"]), r["notes"]
     paths = slave_paths(r["summary"]["bag"])
@@ -141,7 +141,7 @@ def test_master_sitl_killed_slaves_hold_then_land(tmp_path):
 def test_bridge_dies_autopilot_failsafe_lands(tmp_path):
     """The whole flight process dies mid-flight: ArduCopter's GCS failsafe (FS_GCS_ENABLE 5, set
     and read back by the launcher) lands every vehicle by itself."""
-    r = fly(tmp_path, mission3(duration_s=90.0), watch_s=60.0,
+    r = fly(tmp_path, mission3(duration_s=150.0), watch_s=60.0,
             events=[{"when": "all_following", "do": "exit", "delay_s": 5.0}])
     watch = r["watch"]
     assert watch, r
@@ -153,7 +153,8 @@ def test_bridge_dies_autopilot_failsafe_lands(tmp_path):
 
 
 def test_predictive_nine_vehicles_matrix(tmp_path):
-    r = fly(tmp_path, Mission(uavs=9, formation="matrix", distance_m=75.0, duration_s=120.0, controller="predictive",
+    # --duration counts from the mission start: about 40 s of set-up, then 120 s of the trace
+    r = fly(tmp_path, Mission(uavs=9, formation="matrix", distance_m=75.0, duration_s=160.0, controller="predictive",
                               trace=str(default_trace_path())), timeout_s=1800.0)
     assert r["summary"]["ok"], (r["final_states"], r["notes"])
     assert r["summary"]["collisions"] == 0

@@ -57,6 +57,20 @@ from followme_msgs_py.ros_runtime import load_params_file, overrides, params_for
 from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
 
+from .launch_common import (
+    Monitor,
+    bag_topics,
+    destroy_nodes,
+    errors_from_bag,
+    link_params,
+    master_params,
+    monitor_outcome,
+    slave_params,
+    spawn_protocol_nodes,
+    spin_to_end,
+    stop_children,
+)
+
 LAND_TIMEOUT_S = 240.0     # sim s after the pilot's time is up for every slave to land
 SETUP_ALLOWANCE_S = 300.0  # sim s for hello / take-off / slots before the pilot starts
 MASTER_LAND_WAIT_S = 60.0  # sim s to wait, once the slaves landed, for the master's vehicle to land
@@ -295,19 +309,6 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
     ``origin`` (WGS84 deg, deg, m): the mission origin; None: from the vehicles (the master's
     home), or the simulator's own origin when the simulator serves the vehicles."""
-    from .launch import (
-        _Monitor,
-        bag_topics,
-        destroy_nodes,
-        errors_from_bag,
-        link_params,
-        master_params,
-        monitor_outcome,
-        slave_params,
-        spawn_protocol_nodes,
-        spin_to_end,
-        stop_children,
-    )
     from .mavlink.connection import ConnectionError_, parse_url
 
     n = mission.uavs
@@ -449,7 +450,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
         recorder.writer.write_mission(mission_record(mission, "ros"))
         nodes.append(recorder)
-        monitor = _Monitor(mon_node, n)
+        monitor = Monitor(mon_node, n)
         monitor.attach()
         from rosgraph_msgs.msg import Clock as ClockMsg
         from std_msgs.msg import String

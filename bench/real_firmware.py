@@ -1,0 +1,111 @@
+"""The real firmware against the model, on the same missions: σ̄, ε̄ and ε max of a FollowMe flight
+on ArduCopter SITL (4.7 and 3.5.7) beside the batch and ROS engines flying the same Mission.
+
+Each SITL flight runs in its own loopback-only network namespace (``test/sitl/netns_flight.py``):
+the trace's sticks fly the master's real LOITER, the bridges carry the slaves' setpoints to real
+GUIDED, the launcher sets the parameters the model assumes (LOIT_SPEED 500 on the master, the
+profile's WPNAV speeds and acceleration on the slaves) and reads them back.  How fast SITL really
+ran (autopilot seconds per wall second, from every vehicle's time_boot_ms) is kept with each run:
+a run whose SITL fell more than 10 % behind the clock it was paced on is marked unfaithful.
+
+Run: ``.venv/bin/python -m bench.real_firmware --runs paper:1,predictive:1 [--uavs 9] [--duration 180]
+[--speedup 1] [--firmware 4.7]``; adds to ``bench/results/real_firmware.json`` (one entry per
+firmware, law, period, swarm and trace window; a new measurement replaces the old one).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pathlib
+import sys
+import tempfile
+import time
+
+from bench._common import RESULTS, ROOT, commit, machine
+from followme_sim.mission import Mission
+from followme_sim.pilot.trace import default_trace_path
+
+sys.path.insert(0, os.path.join(ROOT, "test", "sitl"))
+from netns_flight import run_in_netns  # noqa: E402
+from sitl_missions import TEST_SITE, firmware, spec  # noqa: E402
+
+OUT = os.path.join(RESULTS, "real_firmware.json")
+PROFILE = {"4.7": "arducopter-4.7", "3.5": "arducopter-3.5"}
+
+
+def figures(summary: dict) -> dict:
+    s, e = summary.get("sigma") or {}, summary.get("epsilon") or {}
+    return {"sigma_mean_m": s.get("mean"), "epsilon_mean_m": e.get("mean"), "epsilon_max_m": e.get("max"),
+            "follow_window_s": summary.get("follow_window_s"), "ok": summary.get("ok"),
+            "collisions": summary.get("collisions")}
+
+
+def the_mission(version: str, law: str, period: float, uavs: int, duration: float | None) -> Mission:
+    return Mission(uavs=uavs, formation="matrix", distance_m=75.0, period_s=period, controller=law,
+                   firmware=PROFILE[version], duration_s=duration, trace=str(default_trace_path()),
+                   start_layout="grid")
+
+
+def sim_engines(m: Mission, tmp: pathlib.Path) -> dict:
+    from followme_nodes.launch import run_ros
+    from followme_sim.batch import run_batch
+
+    out = {}
+    out["batch"] = figures(run_batch(m, tmp / "batch.mcap", progress=False).summary())
+    out["ros"] = figures(run_ros(m, tmp / "ros.mcap", progress=False).summary())
+    return out
+
+
+def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path) -> dict:
+    sp = spec(tmp, m, TEST_SITE, version=version, speedup=speedup,
+              wall_timeout_s=2.0 * ((m.duration_s or 700.0) / speedup) + 900.0)
+    load0 = os.getloadavg()[0]
+    w0 = time.monotonic()
+    r = run_in_netns(sp, tmp / "result.json", sp["wall_timeout_s"] + 300.0)
+    speeds = [v for v in (r.get("autopilot_speed") or {}).values() if v is not None]
+    out = figures(r.get("summary") or {})
+    out.update(error=r.get("error"), notes=r.get("notes"), wall_s=round(time.monotonic() - w0, 1),
+               load_before=round(load0, 2), load_after=round(os.getloadavg()[0], 2), speedup=speedup,
+               autopilot_speed_min=round(min(speeds), 3) if speeds else None,
+               faithful=bool(speeds) and min(speeds) >= 0.9 * speedup)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", default="paper:1", help="law:period,... e.g. paper:1,predictive:0.5")
+    ap.add_argument("--firmware", default="4.7", choices=("4.7", "3.5"))
+    ap.add_argument("--uavs", type=int, default=9)
+    ap.add_argument("--duration", type=float, default=180.0, help="seconds of the trace (0: all of it)")
+    ap.add_argument("--speedup", type=float, default=1.0)
+    ap.add_argument("--no-sitl", action="store_true", help="the sim engines only")
+    a = ap.parse_args(argv)
+    if not a.no_sitl and firmware(a.firmware) is None:
+        print(f"no SITL binary for {a.firmware} (FOLLOWME_SITL / FOLLOWME_SITL_35 and _PARM)", file=sys.stderr)
+        return 2
+    doc = json.load(open(OUT)) if os.path.exists(OUT) else {"benchmark": "real_firmware", "entries": []}
+    for item in a.runs.split(","):
+        law, period = item.split(":")
+        m = the_mission(a.firmware, law, float(period), a.uavs, a.duration or None)
+        key = {"firmware": a.firmware, "law": law, "period_s": float(period), "uavs": a.uavs,
+               "formation": "matrix 75 m", "trace_s": a.duration or None}
+        with tempfile.TemporaryDirectory(prefix="realfw-") as tmp:
+            t = pathlib.Path(tmp)
+            entry = dict(key, sim=sim_engines(m, t), commit=commit(), machine=machine())
+            if not a.no_sitl:
+                entry["sitl"] = sitl_flight(m, a.firmware, a.speedup, t)
+        old = [e for e in doc["entries"] if all(e.get(k) == v for k, v in key.items())]
+        if a.no_sitl and old and "sitl" in old[0]:
+            entry["sitl"] = old[0]["sitl"]
+        doc["entries"] = [e for e in doc["entries"] if e not in old] + [entry]
+        print(json.dumps({k: entry[k] for k in ("law", "period_s")}), json.dumps(entry.get("sitl", {}).get(
+            "epsilon_mean_m")), json.dumps(entry["sim"]["batch"]["epsilon_mean_m"]), flush=True)
+        with open(OUT, "w") as f:
+            json.dump(doc, f, indent=1)
+            f.write("\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
