@@ -72,6 +72,28 @@ def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path) -> 
     return out
 
 
+def table(doc: dict) -> str:
+    """The comparison as a Markdown table (σ̄, ε̄, ε max in m; SITL's real speed and load)."""
+    def f(x: float | None) -> str:
+        return "–" if x is None else f"{x:.2f}"
+
+    rows = ["| firmware | law | T (s) | UAVs, trace | SITL σ̄ / ε̄ / ε max | batch σ̄ / ε̄ / ε max | ROS σ̄ / ε̄ / ε max "
+            "| batch ε̄ vs SITL | SITL speed (load) |", "|" + " --- |" * 9]
+    for e in sorted(doc["entries"], key=lambda e: (e["firmware"], e["law"], e["period_s"])):
+        st, b, r = e.get("sitl") or {}, e["sim"]["batch"], e["sim"]["ros"]
+        gap = (f"{100.0 * (b['epsilon_mean_m'] / st['epsilon_mean_m'] - 1.0):+.0f} %"
+               if st.get("epsilon_mean_m") and b.get("epsilon_mean_m") is not None else "–")
+        speed = (f"{st['autopilot_speed_min']:.2f}x ({st['load_before']:.0f})"
+                 + ("" if st.get("faithful") else ", unfaithful") if st.get("autopilot_speed_min") else "–")
+        trace = f"{e['uavs']}, {e['trace_s']:g} s" if e.get("trace_s") else f"{e['uavs']}, whole"
+        cells = [e["firmware"], e["law"], f"{e['period_s']:g}", trace,
+                 " / ".join(f(st.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m", "epsilon_max_m")),
+                 " / ".join(f(b.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m", "epsilon_max_m")),
+                 " / ".join(f(r.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m", "epsilon_max_m")), gap, speed]
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", default="paper:1", help="law:period,... e.g. paper:1,predictive:0.5")
@@ -80,7 +102,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=180.0, help="seconds of the trace (0: all of it)")
     ap.add_argument("--speedup", type=float, default=1.0)
     ap.add_argument("--no-sitl", action="store_true", help="the sim engines only")
+    ap.add_argument("--table", action="store_true", help="print the results as a Markdown table and exit")
     a = ap.parse_args(argv)
+    if a.table:
+        print(table(json.load(open(OUT))))
+        return 0
     if not a.no_sitl and firmware(a.firmware) is None:
         print(f"no SITL binary for {a.firmware} (FOLLOWME_SITL / FOLLOWME_SITL_35 and _PARM)", file=sys.stderr)
         return 2

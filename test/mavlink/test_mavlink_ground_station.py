@@ -73,26 +73,24 @@ def test_param_sync_sets_again_once_when_the_read_back_differs():
 
 def test_sample_stamps_strictly_increase_and_skip_repeats():
     s = SampleStamps(max_lag_s=0.3)
+    assert s.stamp_ns(0.5, 0) is None                # no ROS time yet (no /clock): no stamp
     # a coarse ROS clock (0.1 s ticks, as /clock at 10 Hz) reads samples taken every 20 ms:
     # five samples share each ROS time, their stamps must not
     boot = 1.0 + 0.02 * np.arange(200)
-    ros = 9.0 + np.floor((boot + 0.005) * 10) / 10
-    stamps = [s.stamp(b, r) for b, r in zip(boot, ros)]
-    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    ros = (9_000_000_000 + np.floor((boot + 0.005) * 10) * 100_000_000).astype(np.int64)
+    stamps = [s.stamp_ns(float(b), int(r)) for b, r in zip(boot, ros)]
+    assert all(isinstance(x, int) for x in stamps) and all(b > a for a, b in zip(stamps, stamps[1:]))
     # once the least delay is known (one clock tick), the samples keep their own spacing
-    assert np.diff(stamps[10:]) == pytest.approx(0.02, abs=1e-9)
-    assert all(r - 0.3 <= t <= r for t, r in zip(stamps[10:], ros[10:]))
-    assert s.stamp(boot[-1], ros[-1] + 0.1) is None and s.repeats == 1   # the same sample again
-    t = s.stamp(30.0, 60.0)                                        # the clocks drifted apart: re-anchored
-    assert t == pytest.approx(60.0) and s.reanchored == 1
-    t2 = s.stamp(0.5, 60.1)                                        # the autopilot rebooted
-    assert t2 == pytest.approx(60.1)
-    rng = np.random.default_rng(3)
-    boot = np.cumsum(rng.uniform(0.0, 0.05, 500))
-    ros = 5.0 + np.floor((boot + rng.uniform(0.0, 0.08, 500)) * 10) / 10
-    out = [s.stamp(b, r) for b, r in zip(boot + 30.0, ros + 30.0)]
-    vals = [x for x in out if x is not None]
-    assert all(b > a for a, b in zip(vals, vals[1:]))
+    assert np.diff(stamps[10:]) == pytest.approx(20_000_000, abs=2)
+    assert all(r - 300_000_000 <= t <= r for t, r in zip(stamps[10:], ros[10:]))
+    assert s.stamp_ns(float(boot[-1]), int(ros[-1]) + 10**8) is None and s.repeats == 1   # the same sample
+    t = s.stamp_ns(30.0, 60 * 10**9)                 # the clocks drifted apart: re-anchored
+    assert t == 60 * 10**9 and s.reanchored == 1
+    assert s.stamp_ns(0.5, 60 * 10**9) == 60 * 10**9 + 1000   # rebooted, same ROS time: still later
+    # float noise never makes two stamps equal (a real 4.7 flight did: 138.2 s twice)
+    s2 = SampleStamps()
+    out = [s2.stamp_ns(0.1 * k, int(round((100.0 + 0.1 * k) * 1e9))) for k in range(1, 3000)]
+    assert all(b > a for a, b in zip(out, out[1:]))
 
 
 def test_origin_comes_from_the_vehicle_home_and_arming_waits_for_it():

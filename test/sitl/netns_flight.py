@@ -17,7 +17,6 @@ import json
 import os
 import pathlib
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -42,7 +41,8 @@ def start_sitl(spec: dict, workdir: pathlib.Path) -> list[subprocess.Popen]:
         d.mkdir(parents=True, exist_ok=True)
         defaults = d / "defaults.parm"
         extra = "".join(f"{k} {v}\n" for k, v in spec.get("sitl_params", {}).items())
-        defaults.write_text(parm + f"\nSYSID_THISMAV {i + 1}\n" + extra)
+        # the system id's name: MAV_SYSID since 4.7, SYSID_THISMAV before (3.5 refuses names it lacks)
+        defaults.write_text(parm + f"\n{spec.get('sysid_param', 'MAV_SYSID')} {i + 1}\n" + extra)
         cmd = [spec["binary"], "--model", "+", "--speedup", str(spec.get("speedup", 1)), f"-I{i}",
                "--defaults", str(defaults), "--home", ",".join(str(float(x)) for x in home)]
         log = open(d / "sitl.log", "wb")
@@ -50,18 +50,21 @@ def start_sitl(spec: dict, workdir: pathlib.Path) -> list[subprocess.Popen]:
     for i in range(len(procs)):
         port = SITL_PORT_BASE + SITL_PORT_STEP * i
         end = time.monotonic() + 30
-        while time.monotonic() < end:
-            try:
-                socket.create_connection(("127.0.0.1", port), timeout=0.5).close()
-                break
-            except OSError:
-                if procs[i].poll() is not None:
-                    log = (workdir / f"sitl{i}" / "sitl.log").read_text()
-                    raise RuntimeError(f"SITL instance {i} exited: {log}") from None
-                time.sleep(0.2)
-    # that probe connection took SITL's serial0; give it a moment to accept the bridge's
-    time.sleep(1.0)
+        while not listening(port):   # never connect to find out: SITL's serial0 takes one client
+            if procs[i].poll() is not None or time.monotonic() > end:
+                log = (workdir / f"sitl{i}" / "sitl.log").read_text()
+                raise RuntimeError(f"SITL instance {i} is not listening on {port}: {log[-1500:]}")
+            time.sleep(0.2)
     return procs
+
+
+def listening(port: int) -> bool:
+    """Is a TCP socket of this namespace listening on ``port`` (from /proc/self/net/tcp)?"""
+    for line in pathlib.Path("/proc/self/net/tcp").read_text().splitlines()[1:]:
+        f = line.split()
+        if f[3] == "0A" and int(f[1].rsplit(":", 1)[1], 16) == port:
+            return True
+    return False
 
 
 def kill(proc: subprocess.Popen) -> None:

@@ -42,4 +42,5 @@ def spec(tmp: pathlib.Path, mission: Any, site: tuple[float, float, float], vers
     heading = float(initial_heading(mission)) * 180.0 / 3.141592653589793
     return {"binary": fw[0], "parm": fw[1], "homes": homes(mission.uavs, site, heading), "speedup": speedup,
             "workdir": str(tmp / "sitl"), "mission": mission.to_dict(), "bag": str(tmp / "flight.mcap"),
-            "wall_timeout_s": wall_timeout_s, **extra}
+            "wall_timeout_s": wall_timeout_s, "sysid_param": "MAV_SYSID" if version == "4.7" else "SYSID_THISMAV",
+            **extra}

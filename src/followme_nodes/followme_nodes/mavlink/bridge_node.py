@@ -144,13 +144,12 @@ class MavlinkBridge:
                 log_text(self.node.get_logger(), a.level, a.text)
 
     def _publish_odom(self, a: Odom) -> None:
-        now = self.node.get_clock().now().nanoseconds * 1e-9
-        t = self.stamps.stamp(a.boot_s, now)
-        if t is None:   # a repeated sample: no second odometry with its time
-            self.core.stats["repeated_samples"] += 1
+        t = self.stamps.stamp_ns(a.boot_s, self.node.get_clock().now().nanoseconds)
+        if t is None:   # a repeated sample, or no ROS time yet: no odometry with a made-up time
+            self.core.stats["unstamped_samples"] += 1
             return
         m = self._Odometry()
-        m.header.stamp.sec, m.header.stamp.nanosec = divmod(int(round(t * 1e9)), 1_000_000_000)
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(t, 1_000_000_000)
         m.header.frame_id = self._frame_id
         m.child_frame_id = self._child
         p, v, q, w = a.pos_enu, a.vel_enu, a.quat_xyzw, a.ang_vel_flu
@@ -228,9 +227,9 @@ PARAMETERS: list[tuple[str, Any, str]] = [
                                          "tcpin:[HOST]:PORT or a serial device /dev/ttyACM0:BAUD (host defaults "
                                          "to 127.0.0.1)"),
     ("uav_id", 1, "FollowMe UAV id: topics under /uav{id}/"),
-    ("target_system", 0, "autopilot MAVLink system id (SYSID_THISMAV); 0 = uav_id"),
+    ("target_system", 0, "autopilot MAVLink system id (MAV_SYSID on ArduPilot 4.7, SYSID_THISMAV before); 0 = uav_id"),
     ("target_component", 1, "autopilot component id (1); 0 = take it from the heartbeat"),
-    ("source_system", 255, "our MAVLink system id (255 is ArduPilot's default SYSID_MYGCS)"),
+    ("source_system", 255, "our MAVLink system id (255: ArduPilot's default MAV_GCS_SYSID / SYSID_MYGCS)"),
     ("autopilot", "ardupilot", "ardupilot (Copter, GUIDED) or px4 (OFFBOARD)"),
     ("heartbeat_timeout_s", 3.0, "no autopilot HEARTBEAT for this long: link_ok false (VehicleFault)"),
     ("heartbeat_period_s", 1.0, "period of our own companion-computer HEARTBEAT, s"),
