@@ -34,11 +34,23 @@ OUT = os.path.join(RESULTS, "real_firmware.json")
 PROFILE = {"4.7": "arducopter-4.7", "3.5": "arducopter-3.5"}
 
 
-def figures(summary: dict) -> dict:
+def figures(summary: dict, bag: pathlib.Path | None = None) -> dict:
+    """The paper's table layout (σ̄, ε̄: mean over slaves of each one's time-mean; ε max: the largest
+    slave's time-mean), and from the bag the largest instantaneous σ and ε of any slave."""
     s, e = summary.get("sigma") or {}, summary.get("epsilon") or {}
-    return {"sigma_mean_m": s.get("mean"), "epsilon_mean_m": e.get("mean"), "epsilon_max_m": e.get("max"),
-            "follow_window_s": summary.get("follow_window_s"), "ok": summary.get("ok"),
-            "collisions": summary.get("collisions")}
+    out = {"sigma_mean_m": s.get("mean"), "epsilon_mean_m": e.get("mean"), "epsilon_max_m": e.get("max"),
+           "follow_window_s": summary.get("follow_window_s"), "ok": summary.get("ok"),
+           "collisions": summary.get("collisions")}
+    if bag is not None and bag.exists():
+        from followme_nodes.launch_common import errors_from_bag
+
+        try:
+            errs, _ = errors_from_bag(bag)
+            out["sigma_series_max_m"] = errs.series_sigma.max
+            out["epsilon_series_max_m"] = errs.series_epsilon.max
+        except ValueError:
+            pass
+    return out
 
 
 def the_mission(version: str, law: str, period: float, uavs: int, duration: float | None) -> Mission:
@@ -52,8 +64,8 @@ def sim_engines(m: Mission, tmp: pathlib.Path) -> dict:
     from followme_sim.batch import run_batch
 
     out = {}
-    out["batch"] = figures(run_batch(m, tmp / "batch.mcap", progress=False).summary())
-    out["ros"] = figures(run_ros(m, tmp / "ros.mcap", progress=False).summary())
+    out["batch"] = figures(run_batch(m, tmp / "batch.mcap", progress=False).summary(), tmp / "batch.mcap")
+    out["ros"] = figures(run_ros(m, tmp / "ros.mcap", progress=False).summary(), tmp / "ros.mcap")
     return out
 
 
@@ -64,7 +76,7 @@ def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path) -> 
     w0 = time.monotonic()
     r = run_in_netns(sp, tmp / "result.json", sp["wall_timeout_s"] + 300.0)
     speeds = [v for v in (r.get("autopilot_speed") or {}).values() if v is not None]
-    out = figures(r.get("summary") or {})
+    out = figures(r.get("summary") or {}, tmp / "flight.mcap")
     out.update(error=r.get("error"), notes=r.get("notes"), wall_s=round(time.monotonic() - w0, 1),
                load_before=round(load0, 2), load_after=round(os.getloadavg()[0], 2), speedup=speedup,
                autopilot_speed_min=round(min(speeds), 3) if speeds else None,

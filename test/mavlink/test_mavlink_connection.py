@@ -36,3 +36,46 @@ def test_serial_urls(url, dev, baud):
 def test_bad_urls(url):
     with pytest.raises(ConnectionError_):
         parse_url(url)
+
+
+def test_tcp_link_whose_autopilot_died_never_blocks_and_reconnects(monkeypatch):
+    """An autopilot gone (SITL killed) must not freeze the other bridges of the process: pymavlink's
+    own reconnect sleeps between retries inside recv."""
+    import socket
+    import time
+
+    from pymavlink import mavutil
+
+    from followme_nodes.mavlink.connection import MavlinkLink
+
+    slept = []
+    monkeypatch.setattr(mavutil.time, "sleep", lambda s: slept.append(s))
+
+    srv = socket.socket()
+    srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    port = srv.getsockname()[1]
+    link = MavlinkLink(f"tcp:127.0.0.1:{port}")
+    try:
+        c, _ = srv.accept()
+        c.close()
+        srv.close()
+        end = time.monotonic() + 3.0
+        while time.monotonic() < end:
+            assert link.poll() == []
+            link.send(None)
+            time.sleep(0.01)
+        assert link._down() and slept == []   # pymavlink alone sleeps 1 s between its retries
+        srv = socket.socket()
+        srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        srv.bind(("127.0.0.1", port))
+        srv.listen(1)
+        end = time.monotonic() + 5.0
+        while link._down() and time.monotonic() < end:
+            link.poll()
+            time.sleep(0.05)
+        assert not link._down() and link.reconnects == 1
+    finally:
+        link.close()
+        srv.close()

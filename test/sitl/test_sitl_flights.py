@@ -13,7 +13,7 @@ import os
 import numpy as np
 import pytest
 from netns_flight import run_in_netns
-from sitl_missions import FAR_AWAY, TEST_SITE, firmware, spec
+from sitl_missions import FAR_AWAY, TEST_SITE, firmware, homes, spec
 
 from followme_sim.mission import Mission
 from followme_sim.pilot.trace import default_trace_path
@@ -83,7 +83,7 @@ def assert_whole_mission(r: dict, n: int, site) -> None:
         assert st["landed"] and not st["armed"] and st["link_ok"] and st["params"] == "ok", (k, st)
     # the mission origin is the master's home, wherever that is
     lat, lon, _ = r["mission"]["origin"]
-    home = spec.__globals__["homes"](n, site)[0]
+    home = homes(n, site)[0]
     assert abs(lat - home[0]) < 1e-5 and abs(lon - home[1]) < 1e-5, (r["mission"]["origin"], home)
     assert any("(the master's home)" in x for x in r["notes"]), r["notes"]
     e = r["summary"]["epsilon"]["mean"]
@@ -103,6 +103,15 @@ def test_three_vehicles_far_away(tmp_path):
     """The same mission with the vehicles in Iceland: nothing assumes a place."""
     r = fly(tmp_path, mission3(seed=3), site=FAR_AWAY)
     assert_whole_mission(r, 3, FAR_AWAY)
+
+
+def test_three_vehicles_on_3_5_7(tmp_path):
+    """The paper's firmware: no SET_MESSAGE_INTERVAL, no MAV_CMD_DO_SET_MODE, WPNAV_LOIT_SPEED."""
+    r = fly(tmp_path, mission3(firmware="arducopter-3.5"), version="3.5")
+    assert_whole_mission(r, 3, TEST_SITE)
+    log = (tmp_path / "result.log").read_text()
+    assert "REQUEST_DATA_STREAM instead" in log and "SET_MODE instead" in log
+    assert "parameters read back: WPNAV_LOIT_SPEED=500" in log
 
 
 def test_pilot_takes_a_slave_over_and_hands_it_back(tmp_path):

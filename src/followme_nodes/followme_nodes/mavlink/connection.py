@@ -16,9 +16,11 @@ address explicitly to leave loopback):
 from __future__ import annotations
 
 import contextlib
+import io
 import os
 import re
 import sys
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,6 +28,7 @@ LOOPBACK = "127.0.0.1"
 DEFAULT_PORTS = {"udpin": 14550, "udpout": 14550, "tcp": 5760, "tcpin": 5760}
 DEFAULT_BAUD = 57600
 COMPANION_COMPONENT = 191   # MAV_COMP_ID_ONBOARD_COMPUTER
+RECONNECT_PERIOD_S = 2.0    # a TCP link that dropped is tried again this often (one quick attempt)
 
 
 class ConnectionError_(ValueError):
@@ -112,13 +115,41 @@ class MavlinkLink:
             raise OSError(f"cannot connect to {url}: {exc.strerror or exc}") from None
         if self.spec.kind == "serial":
             self.conn.port.timeout = 0
+        if self.spec.kind == "tcp":
+            # pymavlink reconnects inside recv and send, sleeping between its retries: that would
+            # freeze every bridge of the process while one autopilot is gone.  One attempt only,
+            # and at most every RECONNECT_PERIOD_S (see poll).
+            self.conn.retries = 0
         self.errors = 0
+        self.reconnects = 0
+        self._retry_at = 0.0
+
+    def _down(self) -> bool:
+        """A TCP link whose peer went away (pymavlink dropped its socket)."""
+        return self.spec.kind == "tcp" and getattr(self.conn, "port", True) is None
+
+    def _reconnect(self) -> bool:
+        now = time.monotonic()
+        if now < self._retry_at:
+            return False
+        self._retry_at = now + RECONNECT_PERIOD_S
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):   # pymavlink prints each attempt
+                self.conn.do_connect()
+        except OSError:
+            self.conn.port = None
+            return False
+        self.reconnects += 1
+        return True
 
     def poll(self, max_messages: int = 1000) -> list:
+        if self._down() and not self._reconnect():
+            return []
         out = []
         for _ in range(max_messages):
             try:
-                m = self.conn.recv_msg()
+                with contextlib.redirect_stdout(io.StringIO()):   # pymavlink prints "EOF on TCP socket"
+                    m = self.conn.recv_msg()
             except Exception:  # noqa: BLE001 - a broken frame or socket hiccup is counted, not fatal
                 self.errors += 1
                 break
@@ -128,6 +159,9 @@ class MavlinkLink:
         return out
 
     def send(self, msg: Any) -> bool:
+        if self._down():
+            self.errors += 1
+            return False
         try:
             self.conn.mav.send(msg)
             return True
