@@ -48,8 +48,8 @@ def test_tcp_link_whose_autopilot_died_never_blocks_and_reconnects(monkeypatch):
 
     from followme_nodes.mavlink.connection import MavlinkLink
 
-    slept = []
-    monkeypatch.setattr(mavutil.time, "sleep", lambda s: slept.append(s))
+    slept, real_sleep = [], time.sleep   # pymavlink's retry sleeps (1 s) recorded, not slept
+    monkeypatch.setattr(mavutil.time, "sleep", lambda s: slept.append(s) if s >= 0.5 else real_sleep(s))
 
     srv = socket.socket()
     srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
