@@ -139,6 +139,8 @@ def watch_after_exit(n: int, watch_s: float) -> list[dict]:
     out = []
     conns = [mavutil.mavlink_connection(f"tcp:127.0.0.1:{SITL_PORT_BASE + SITL_PORT_STEP * k + EXTRA_GCS_PORT}",
                                         source_system=250, source_component=190) for k in range(n)]
+    for k, c in enumerate(conns):   # SITL's serial1 streams nothing until asked
+        c.mav.request_data_stream_send(k + 1, 1, mavutil.mavlink.MAV_DATA_STREAM_POSITION, 2, 1)
     end = time.monotonic() + watch_s
     last: dict[int, dict] = {}
     while time.monotonic() < end:
