@@ -2,7 +2,7 @@
 sweep, and the end of a flight at its first collision.
 
 Times come from the bag (``fm_state`` and ``protocol_rx`` log times, sim seconds).  The ROS
-engine passes time to a follower's state machine every ``tick_period`` (0.1 s) on a /clock
+engine passes time to a follower's state machine every ``tick_period_s`` (0.1 s) on a /clock
 published every 0.1 s, so its state changes may come up to TICK_SLACK_S after the deadline; the
 batch engine wakes every machine at its deadline, on the next world step (0.02 s).
 """
@@ -18,7 +18,7 @@ import pytest
 from followme_sim.mission import Mission
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
-from faults import dead_after, radio_fault  # noqa: E402
+from faults import dead_after, dies_before_joining, operator_proceeds_on_report, radio_fault  # noqa: E402
 
 pytestmark = [pytest.mark.slow]
 ENGINES = ["batch", pytest.param("ros", marks=pytest.mark.ros)]
@@ -27,7 +27,7 @@ LINK_TIMEOUT_S, ABORT_TIMEOUT_S = 3.0, 8.0
 # The pilot flies straight legs and the slaves fly abreast of the master (linear): a slave that
 # holds is left beside the master's track, not in it.  (The master does not know where a silent
 # slave is: a pilot flying blind into a holding slave's place would hit it.)
-BASE = Mission(uavs=5, formation="linear", distance_m=50.0, pilot="straight", duration_s=60.0, loss="unrestricted",
+BASE = Mission(uavs=5, formation="linear", distance_m=50.0, pilot="straight", duration_s=70.0, loss="unrestricted",
                seed=11, link_timeout_s=LINK_TIMEOUT_S, abort_timeout_s=ABORT_TIMEOUT_S,
                follow_altitude_m=8.0)  # the scripted climb levels off near 10 m
 FAULT_AT_S = 40.0  # sim s, in Follow me
@@ -145,12 +145,34 @@ def test_one_slave_dies_the_others_fly_on(engine, tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("engine", ENGINES)
+def test_slave_dead_at_setup_is_reported_and_the_others_fly(engine, tmp_path, monkeypatch):
+    """A slave that said Hello and died before it was Ready: the master reports it missing (after
+    its slave timeout), the operator proceeds, and the swarm flies without it."""
+    dead = 3
+    reports = operator_proceeds_on_report(monkeypatch, engine)
+    dies_before_joining(monkeypatch, dead)
+    bag = tmp_path / "dead_at_setup.mcap"
+    r = fly(engine, BASE.with_(duration_s=120.0), bag)  # the report comes after the 60 s slave timeout
+    assert [ids for _t, ids in reports] == [(dead,)], reports
+    st = states(bag)
+    assert r.final_states[dead] == "hello" and "taking_off" not in [s for _t, s in st[dead]]
+    for uid in range(1, BASE.uavs):
+        if uid != dead:
+            assert first(st[uid], "following") is not None and r.final_states[uid] == "landed", (uid, st[uid])
+    assert not r.collisions
+    t, pos = track(bag, dead)
+    assert pos[:, 2].max() < 1.0  # it never took off
+
+
+@pytest.mark.parametrize("engine", ENGINES)
 def test_loss_sweep_completes_and_errors_grow_smoothly(engine, tmp_path, monkeypatch):
     from followme_sim.world import World
 
     original = World.transmit
     eps = []
-    m = BASE.with_(abort_timeout_s=120.0)  # a lossy link holds and resumes; this sweep measures that, not aborts
+    # a lossy link holds and resumes; this sweep measures that, not aborts.  130 s: at 90 % loss the
+    # set-up (TakeOff and Ready repeated until heard) takes about a minute of the flight
+    m = BASE.with_(abort_timeout_s=120.0, duration_s=130.0)
     for loss in (0.0, 0.3, 0.6, 0.9):
         monkeypatch.setattr(World, "transmit", original)
         radio_fault(monkeypatch, senders=tuple(range(BASE.uavs)), loss=loss)

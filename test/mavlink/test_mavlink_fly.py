@@ -183,7 +183,7 @@ def test_fly_sitl_like_swarm_radio_from_the_launcher(tmp_path):
 
     n, speedup = 3, 8.0
     base = free_base_port(n)
-    m = Mission(uavs=n, formation="linear", duration_s=70.0, seed=7, start_layout="grid",
+    m = Mission(uavs=n, formation="linear", duration_s=100.0, seed=7, start_layout="grid",
                 trace=str(default_trace_path()))
     script = tmp_path / "fake_sitl.py"
     script.write_text(FAKE_SITL)

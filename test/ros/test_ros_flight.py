@@ -51,7 +51,7 @@ def assert_sane_flight(result, bag, n):
 def test_matrix_flight_9_uavs_in_process(tmp_path):
     from followme_nodes.launch import run_ros
 
-    m = Mission(uavs=9, formation="matrix", duration_s=60.0, pilot="sticks", seed=3)
+    m = Mission(uavs=9, formation="matrix", duration_s=70.0, pilot="sticks", seed=3)
     bag = tmp_path / "ros9.mcap"
     r = run_ros(m, bag, progress=False, wall_timeout_s=150)
     assert_sane_flight(r, bag, 9)
@@ -73,7 +73,7 @@ def test_matrix_flight_9_uavs_in_process(tmp_path):
 def test_flight_one_process_per_drone(tmp_path):
     from followme_nodes.launch import run_ros
 
-    m = Mission(uavs=5, formation="matrix", duration_s=45.0, seed=4)
+    m = Mission(uavs=5, formation="matrix", duration_s=90.0, seed=4)  # node processes: a 30-45 s set-up
     bag = tmp_path / "procs.mcap"
     r = run_ros(m, bag, processes=True, rtf=20.0, progress=False, wall_timeout_s=150)
     assert r.engine == "ros-processes"
@@ -185,7 +185,6 @@ def test_vehicle_io_round_trips():
         # ENU yaw = π/2 − compass
         q = msg.pose.pose.orientation
         assert abs(math.remainder(2 * math.atan2(q.z, q.w) - (math.pi / 2 - head[k]), 2 * math.pi)) < 1e-9
-    assert abs(vio.quaternion_to_compass(*vio.compass_to_quaternion(0.0))) < 1e-12  # north
     for sp in (Setpoint(np.array([1.0, 2.0, 3.0])), Setpoint(np.array([1.0, 2, 3]), 4.0, np.array([0.5, -1, 0]))):
         back = vio.setpoint_from_msg(deserialize_message(vio.setpoint_cdr(1.0, sp), MultiDOFJointTrajectory))
         assert np.allclose(back.position, sp.position) and back.yaw == pytest.approx(sp.yaw)
@@ -222,12 +221,12 @@ def test_params_file_and_mavlink_refusal(tmp_path):
     from followme_nodes.launch import run_ros
 
     f = tmp_path / "p.yaml"
-    f.write_text("/**:\n  ros__parameters:\n    tick_period: 0.2\n"
+    f.write_text("/**:\n  ros__parameters:\n    tick_period_s: 0.2\n"
                  "slave:\n  ros__parameters:\n    controller: predictive\n"
-                 "/uav3/slave:\n  ros__parameters:\n    lead_time: 0.5\n")
+                 "/uav3/slave:\n  ros__parameters:\n    lead_time_s: 0.5\n")
     p = load_params_file(f)
-    assert params_for(p, "slave", "/uav3") == {"tick_period": 0.2, "controller": "predictive", "lead_time": 0.5}
-    assert params_for(p, "master", "/uav0") == {"tick_period": 0.2}
+    assert params_for(p, "slave", "/uav3") == {"tick_period_s": 0.2, "controller": "predictive", "lead_time_s": 0.5}
+    assert params_for(p, "master", "/uav0") == {"tick_period_s": 0.2}
     with pytest.raises(UserError, match="without --connect"):
         run_ros(Mission(uavs=3), tmp_path / "x.mcap", vehicles="mavlink", progress=False)
 

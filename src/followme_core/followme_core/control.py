@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .headings import body_to_map, wrap_2pi
+from .messages import Coordinates
 
 
 @dataclass(frozen=True)
@@ -152,6 +153,27 @@ class PredictiveLaw:
         return SetpointBatch(position=target, yaw=np.full(k, float(wrap_2pi(heading))), velocity=ff)
 
 
+def leader_of(msg: Coordinates) -> LeaderState:
+    """The leader state a Coordinates message carries (ENU m, m/s; compass rad, rad/s)."""
+    return LeaderState(position=np.asarray(msg.position, float), heading=float(msg.heading),
+                       velocity=np.asarray(msg.velocity, float), yaw_rate=float(msg.yaw_rate), stamp=float(msg.stamp),
+                       acceleration=np.zeros(3) if msg.acceleration is None else np.asarray(msg.acceleration, float))
+
+
+def extrapolate_leader(leader: LeaderState, t: float, accel_horizon_s: float = 1.0,
+                       max_extrapolation_s: float = 3.0) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """Where the leader is at time ``t`` (s) from its state at ``leader.stamp``: ENU position (3,)
+    m, ENU velocity (3,) m/s, compass heading rad (unwrapped).  Constant acceleration for at most
+    ``accel_horizon_s``, then constant velocity; constant turn rate; at most
+    ``max_extrapolation_s`` ahead.  The master uses it to know what its slaves predict."""
+    dt = min(max(t - leader.stamp, 0.0), max_extrapolation_s)
+    da = min(dt, accel_horizon_s)
+    acc = np.asarray(leader.acceleration, float)
+    v0 = np.asarray(leader.velocity, float)
+    pos = np.asarray(leader.position, float) + v0 * dt + acc * (da * dt - 0.5 * da * da)
+    return pos, v0 + acc * da, leader.heading + leader.yaw_rate * dt
+
+
 @dataclass
 class FormationLaw:
     """The recommended follower: holds the slot through turns, starts and stops, and never flies
@@ -160,14 +182,13 @@ class FormationLaw:
     * **Leader motion**: the leader is extrapolated from its stamp with its acceleration (for at
       most ``accel_horizon_s``; LOITER does not accelerate for ever) and its turn rate, so the
       slot leads the master's starts and stops instead of lagging them.
-    * **Feasible slot paths**: around the predicted master, the slot's bearing may move only as
-      fast as the vehicle can fly round the master given the master's velocity
-      (``speed_limit_mps``), once it is ``free_bearing_rad`` ahead of the commanded bearing (a
-      smaller lag is closed straight, the shortest way).  A slot that jumps further (a heading
-      step) is approached along the circle of its radius, at full speed, never across the formation; the
-      velocity feed-forward never asks more than ``speed_limit_mps``.
+    * **Feasible slot paths**: the velocity feed-forward never asks more than
+      ``speed_limit_mps``.  A slot whose bearing about the master jumps by more than
+      ``free_bearing_rad`` in one evaluation (a heading step) is approached along the circle of
+      its radius, as fast as the vehicle can fly round the master given the master's velocity,
+      never across the formation.
     * **Separation guard**: the target keeps ``guard_fraction`` × the slot's radius from the
-      master's predicted path over ``guard_horizon_s``.
+      master over the next ``guard_horizon_s``, both extrapolated at their velocities.
     * ``resend_period_s``: how often the slave should re-evaluate the law between Coordinates
       (the setpoint then moves on smoothly, as the leader's extrapolation does).
 
@@ -179,7 +200,7 @@ class FormationLaw:
     accel_horizon_s: float = 1.0
     max_extrapolation_s: float = 3.0
     lead_time_s: float = 0.0
-    free_bearing_rad: float = 0.5
+    free_bearing_rad: float = 0.3
     guard_fraction: float = 0.5
     guard_horizon_s: float = 5.0
     resend_period_s: float = 0.1
@@ -193,13 +214,7 @@ class FormationLaw:
 
     def _predict(self, leader: LeaderState, now: float) -> tuple[NDArray, NDArray, float]:
         """Leader position (3,), velocity (3,) and compass heading at ``now`` (+ lead time)."""
-        dt = min(max(now - leader.stamp, 0.0) + self.lead_time_s, self.max_extrapolation_s)
-        da = min(dt, self.accel_horizon_s)
-        acc = np.asarray(leader.acceleration, float)
-        vel = np.asarray(leader.velocity, float) + acc * da
-        v0 = np.asarray(leader.velocity, float)
-        pos = np.asarray(leader.position, float) + v0 * dt + acc * (da * dt - 0.5 * da * da)
-        return pos, vel, leader.heading + leader.yaw_rate * dt
+        return extrapolate_leader(leader, now + self.lead_time_s, self.accel_horizon_s, self.max_extrapolation_s)
 
     def _bearings(self, keys: list[bytes], ideal: NDArray, radius: NDArray, vel_xy: NDArray, now: float
                   ) -> tuple[NDArray, NDArray, NDArray]:
@@ -251,7 +266,7 @@ class FormationLaw:
         speed = np.hypot(ff[:, 0], ff[:, 1])
         scale = np.minimum(1.0, self.speed_limit_mps / np.maximum(speed, 1e-9))
         ff[:, :2] *= scale[:, None]
-        self._guard(target, pos, vel, radius)
+        self._guard(target, ff, pos, vel, radius)
         z = pos[2] + self.altitude_offset_m
         vz = vel[2]
         if z < self.min_altitude_m:
@@ -260,22 +275,26 @@ class FormationLaw:
         ff[:, 2] = vz
         return SetpointBatch(position=target, yaw=np.full(k, float(wrap_2pi(heading))), velocity=ff)
 
-    def _guard(self, target: NDArray, pos: NDArray, vel: NDArray, radius: NDArray) -> None:
-        """Push targets out to ``guard_fraction`` × radius from the master's predicted path
-        (the segment it flies over ``guard_horizon_s`` at its velocity), in place."""
-        a = pos[:2]
-        seg = vel[:2] * self.guard_horizon_s
-        L2 = float(seg @ seg)
-        rel = target[:, :2] - a
-        s = np.clip(rel @ seg / L2, 0.0, 1.0) if L2 > 1e-9 else np.zeros(len(rel))
-        closest = a + s[:, None] * seg
-        away = target[:, :2] - closest
-        dist = np.hypot(away[:, 0], away[:, 1])
+    def _guard(self, target: NDArray, ff: NDArray, pos: NDArray, vel: NDArray, radius: NDArray) -> None:
+        """Push targets out to ``guard_fraction`` × radius from the master over the next
+        ``guard_horizon_s``, both moving on at their velocities (the target at its feed-forward):
+        a slot that keeps its place round the master is never pushed, one the master is closing
+        on is moved aside in time.  In place."""
+        rel = target[:, :2] - pos[:2]
+        dv = ff[:, :2] - vel[:2]
+        dv2 = np.einsum("ij,ij->i", dv, dv)
+        s = np.clip(-np.einsum("ij,ij->i", rel, dv) / np.maximum(dv2, 1e-12), 0.0, self.guard_horizon_s)
+        closest = rel + dv * s[:, None]
+        dist = np.hypot(closest[:, 0], closest[:, 1])
         need = self.guard_fraction * radius
         push = dist < need
         if push.any():
-            unit = away[push] / np.maximum(dist[push], 1e-9)[:, None]
-            target[push, :2] = closest[push] + unit * need[push, None]
+            # out along the closest approach; one straight at the master goes to the right of its travel
+            speed = float(np.hypot(vel[0], vel[1]))
+            right = np.array([vel[1], -vel[0]]) / speed if speed > 1e-9 else np.array([1.0, 0.0])
+            on_path = dist[push] < 1e-6
+            unit = np.where(on_path[:, None], right, closest[push] / np.maximum(dist[push], 1e-9)[:, None])
+            target[push, :2] += unit * (need[push] - dist[push])[:, None]
 
 
 CONTROL_LAWS = {"paper": PaperLaw, "predictive": PredictiveLaw, "formation": FormationLaw}

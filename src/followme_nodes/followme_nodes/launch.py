@@ -80,7 +80,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
             probe: Any = None, slave_group: bool | None = None, block_size: int | None = None,
             block_domain: int | None = None, key_file: str | os.PathLike | None = None,
-            insecure: bool = False, origin: Sequence[float] | None = None) -> FlightResult:
+            insecure: bool = False, origin: Sequence[float] | None = None,
+            node_host: Any = None) -> FlightResult:
     """Fly ``mission`` through the ROS graph, record ``bag``, return the FlightResult.
 
     ``probe``: optional callable(context) → node added to the executor (benchmarks, tests).
@@ -101,7 +102,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     that vehicle's interface; it may return one node or a list of nodes.
 
     ``key_file``: the swarm key (default: an ephemeral key of this flight); ``insecure``: the
-    protocol frames are neither signed nor verified.
+    protocol frames are neither signed nor verified.  ``node_host`` (with ``processes``): see
+    :func:`spawn_protocol_nodes`.
     """
     if vehicles == "mavlink":
         return run_mavlink(mission, bag, connect=connect, processes=processes, rtf=rtf, progress=progress,
@@ -142,6 +144,13 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     children: list[subprocess.Popen] = []
     log_dir = pathlib.Path(tempfile.mkdtemp(prefix="followme-ros-"))
     link = link_params(log_dir, key_file, insecure)
+    if processes and not insecure:
+        # stamps are sim time: at rtf k a frame d wall seconds late is k·d sim seconds old, so the
+        # age limit scales with rtf (node processes run free of the sim's steps; as fast as
+        # possible, k is unbounded: a minute of sim time)
+        from followme_core.protocol.admission import DEFAULT_MAX_AGE_S
+
+        link["max_age_s"] = DEFAULT_MAX_AGE_S * max(1.0, rtf) if rtf > 0 else 60.0
     recorder = None
     bar = None
     notes: list[str] = []
@@ -176,7 +185,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         # /clock subscribers to wait for: each child's own, the shared one, the recorder's bag topic
         wait_subs = (n + 2) if processes else 2
         sim_over = {**params_for(params, "sim", "/"), "rtf": float(rtf), "wait_subscribers": wait_subs,
-                    "clock_period": float(clock_period), **lean}
+                    "clock_period_s": float(clock_period), **lean}
         sim = SimNode(mission=mission, context=ctx, parameter_overrides=overrides(sim_over),
                       interface_node=lambda i: (block_of(i) or (None, None))[1], **node_kw)
         nodes.append(sim)
@@ -216,7 +225,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         monitor = Monitor(mon_node, n)
         if processes:
             monitor.attach()
-            children.extend(spawn_protocol_nodes(mission, params_file, log_dir, link))
+            children.extend(spawn_protocol_nodes(mission, params_file, log_dir, link, node_host))
         else:
             mp = {**params_for(params, "master", "/uav0"), **master_params(mission), **link, **own_clock, **lean}
             master = MasterNode(context=ctx, parameter_overrides=overrides(mp), tap=node_tap, **node_kw)

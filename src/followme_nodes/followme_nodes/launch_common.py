@@ -16,6 +16,7 @@ import pathlib
 import signal
 import subprocess
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -23,6 +24,9 @@ import numpy as np
 
 from followme_msgs_py.env import ensure_localhost_discovery
 from followme_sim.mission import Mission
+
+from .master_node import master_parameters
+from .slave_node import slave_parameters
 
 
 def bag_topics(n: int) -> list[str]:
@@ -38,24 +42,13 @@ def bag_topics(n: int) -> list[str]:
 
 
 def master_params(mission: Mission) -> dict[str, Any]:
-    p: dict[str, Any] = {
-        "formation": mission.formation, "distance": float(mission.distance_m), "altitude": float(mission.altitude_m),
-        "follow_altitude": float(mission.follow_altitude_m), "period": float(mission.period_s),
-        "expected_slaves": int(mission.n_slaves), "discovery_timeout": float(mission.discovery_timeout_s),
-        "origin": [float(x) for x in mission.origin],
-        "use_sim_time": True}
-    if mission.custom_formation:
-        from followme_core.formations import load_custom_offsets
-
-        p["custom_offsets"] = [float(v) for v in np.asarray(load_custom_offsets(mission.custom_formation)).ravel()]
-    return p
+    """The master node's parameters for a mission (its MasterConfig fields, built by the Mission)."""
+    return {**master_parameters(mission.master_fields()), "use_sim_time": True}
 
 
 def slave_params(mission: Mission, uav_id: int) -> dict[str, Any]:
-    return {"uav_id": int(uav_id), "controller": mission.controller, "lead_time": float(mission.lead_time_s),
-            "link_timeout": float(mission.link_timeout_s),
-            "abort_timeout": float(mission.abort_timeout_s), "abort_action": mission.abort_action,
-            "use_sim_time": True}
+    """Follower ``uav_id``'s node parameters for a mission (built by the Mission)."""
+    return {"uav_id": int(uav_id), **slave_parameters(mission.slave_fields()), "use_sim_time": True}
 
 
 @dataclass
@@ -120,8 +113,8 @@ def _ros_arg_value(v: Any) -> str:
 
 
 def _spawn(module: str, ns: str, name: str, params: dict[str, Any], params_file: str | None,
-           env: dict, log_dir: pathlib.Path) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", module, "--ros-args", "-r", f"__ns:={ns}", "-r", f"__node:={name}",
+           env: dict, log_dir: pathlib.Path, prefix: Sequence[str] = ()) -> subprocess.Popen:
+    cmd = [*prefix, sys.executable, "-m", module, "--ros-args", "-r", f"__ns:={ns}", "-r", f"__node:={name}",
            "--disable-rosout-logs"]
     if params_file:
         cmd += ["--params-file", str(params_file)]
@@ -147,17 +140,25 @@ def link_params(log_dir: Any, key_file: str | os.PathLike | None = None, insecur
     return {"key_file": str(path)}
 
 
-def spawn_protocol_nodes(mission: Mission, params_file: Any, log_dir: Any, link: dict[str, Any] | None = None) -> list:
+def spawn_protocol_nodes(mission: Mission, params_file: Any, log_dir: Any, link: dict[str, Any] | None = None,
+                         host: Any = None) -> list:
     """Start the master and every slave node as processes of their own (DDS on loopback).
-    ``link``: :func:`link_params` (default: an ephemeral key)."""
+    ``link``: :func:`link_params` (default: an ephemeral key).  ``host(uav_id)`` → (command prefix,
+    environment overrides): run each node on a host of its own (e.g. a network namespace)."""
     env = dict(os.environ)
     ensure_localhost_discovery(env)
     link = link_params(log_dir) if link is None else link
-    children = [_spawn("followme_nodes.master_node", "/uav0", "master", {**master_params(mission), **link},
-                       params_file, env, log_dir)]
-    for i in range(1, mission.uavs):
-        children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave", {**slave_params(mission, i), **link},
-                               params_file, env, log_dir))
+    children = []
+    for i in range(mission.uavs):
+        prefix, extra = host(i) if host is not None else ((), {})
+        node_env = {**env, **extra}
+        ensure_localhost_discovery(node_env)
+        if i == 0:
+            children.append(_spawn("followme_nodes.master_node", "/uav0", "master", {**master_params(mission), **link},
+                                   params_file, node_env, log_dir, prefix))
+        else:
+            children.append(_spawn("followme_nodes.slave_node", f"/uav{i}", "slave",
+                                   {**slave_params(mission, i), **link}, params_file, node_env, log_dir, prefix))
     return children
 
 

@@ -6,7 +6,9 @@ import os
 import pathlib
 import sys
 
-from . import UserError
+import yaml
+
+from . import UserError, fly
 
 AXIS_FLAGS = (("formation", "linear,matrix,circle"), ("uavs", "3,5,9"), ("distance", "50,75"),
               ("period", "0.25,1"), ("controller", "paper,predictive"), ("loss", "wifi_5ghz"),
@@ -40,7 +42,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="any other `followme fly` option for every run, e.g. --set altitude=30 (repeatable)")
     r = p.add_argument_group("run")
     r.add_argument("--out", help="output folder (default: the YAML's 'out', else sweeps/<grid name>)")
-    r.add_argument("--jobs", "-j", type=int, default=None, help="parallel runs (default: the number of cores)")
+    r.add_argument("--jobs", "-j", type=int, default=None,
+                   help="parallel runs (default: the number of cores); with --executor dask and no --scheduler, "
+                        "the local cluster's workers")
+    r.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="local: subprocesses of this host; dask: tasks on a Dask distributed cluster "
+                        "(docs/cluster.md)")
+    r.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="--executor dask: the scheduler, e.g. tcp://10.0.0.5:8786 (default: $DASK_SCHEDULER_ADDRESS, "
+                        "else a local cluster of --jobs workers on 127.0.0.1); OUT must be shared with the workers")
     r.add_argument("--engine", choices=("batch", "ros"), default=None, help="engine of every run (default batch)")
     r.add_argument("--print-commands", action="store_true",
                    help="print one `followme fly` command per pending run (for a cluster scheduler) and exit")
@@ -55,8 +65,6 @@ class _RaisingParser(argparse.ArgumentParser):
 
 def _fly_validator():
     """Checks a run's ``followme fly`` arguments exactly as fly would parse them."""
-    from . import fly
-
     top = _RaisingParser(prog="followme", add_help=False)
     sub = top.add_subparsers(dest="command", parser_class=_RaisingParser)
     fly.add_parser(sub)
@@ -82,13 +90,13 @@ def _parse_set(items: list[str]) -> dict:
 
 
 def build(args: argparse.Namespace):
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from followme_sim.sweep import Grid, SweepError, expand
 
     try:
         if args.grid:
             path = pathlib.Path(args.grid)
             grid = Grid.load(path)
-            import yaml
 
             data = yaml.safe_load(path.read_text()) or {}
             out_default = data.get("out") if isinstance(data, dict) else None
@@ -117,12 +125,22 @@ def build(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    # lazy: loaded when this command runs, so followme and its other commands start without it
     from ..sweep_runner import Campaign, command_line
 
     if args.jobs is not None and args.jobs < 1:
         raise UserError(f"--jobs must be at least 1, got {args.jobs}")
     grid, runs, out = build(args)
-    campaign = Campaign(runs, out, jobs=args.jobs, title=f"{grid.name}", progress=not args.no_progress)
+    if args.scheduler and args.executor != "dask":
+        raise UserError("--scheduler goes with --executor dask")
+    if args.executor == "dask":
+        from ..sweep_dask import DaskCampaign
+
+        scheduler = args.scheduler or os.environ.get("DASK_SCHEDULER_ADDRESS") or None
+        campaign = DaskCampaign(runs, out, jobs=args.jobs, scheduler=scheduler, title=f"{grid.name}",
+                                progress=not args.no_progress)
+    else:
+        campaign = Campaign(runs, out, jobs=args.jobs, title=f"{grid.name}", progress=not args.no_progress)
     if args.print_commands:
         todo = runs if args.all else campaign.pending()[0]
         (out / "runs").mkdir(parents=True, exist_ok=True)  # fly wants the bag's folder to exist
