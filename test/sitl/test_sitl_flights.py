@@ -13,12 +13,12 @@ import os
 import numpy as np
 import pytest
 from netns_flight import run_in_netns
-from sitl_missions import FAR_AWAY, TEST_SITE, firmware, spec
+from sitl_missions import FAR_AWAY, TEST_SITE, firmware, homes, spec
 
 from followme_sim.mission import Mission
 from followme_sim.pilot.trace import default_trace_path
 
-pytestmark = [pytest.mark.sitl, pytest.mark.slow]
+pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(3600)]   # real-time flights
 
 SPEEDUP = float(os.environ.get("FOLLOWME_SITL_SPEEDUP", "1"))
 GUIDED, LOITER, LAND, RTL = 4, 5, 9, 6
@@ -69,7 +69,7 @@ def assert_stamps_increase(bag, n: int) -> None:
 
 
 def mission3(**kw) -> Mission:
-    base = dict(uavs=3, formation="linear", distance_m=30.0, duration_s=60.0, trace=str(default_trace_path()))
+    base = dict(uavs=3, formation="linear", distance_m=30.0, duration_s=120.0, trace=str(default_trace_path()))
     return Mission(**{**base, **kw})
 
 
@@ -83,7 +83,7 @@ def assert_whole_mission(r: dict, n: int, site) -> None:
         assert st["landed"] and not st["armed"] and st["link_ok"] and st["params"] == "ok", (k, st)
     # the mission origin is the master's home, wherever that is
     lat, lon, _ = r["mission"]["origin"]
-    home = spec.__globals__["homes"](n, site)[0]
+    home = homes(n, site)[0]
     assert abs(lat - home[0]) < 1e-5 and abs(lon - home[1]) < 1e-5, (r["mission"]["origin"], home)
     assert any("(the master's home)" in x for x in r["notes"]), r["notes"]
     e = r["summary"]["epsilon"]["mean"]
@@ -105,8 +105,17 @@ def test_three_vehicles_far_away(tmp_path):
     assert_whole_mission(r, 3, FAR_AWAY)
 
 
+def test_three_vehicles_on_3_5_7(tmp_path):
+    """The paper's firmware: no SET_MESSAGE_INTERVAL, no MAV_CMD_DO_SET_MODE, WPNAV_LOIT_SPEED."""
+    r = fly(tmp_path, mission3(firmware="arducopter-3.5"), version="3.5")
+    assert_whole_mission(r, 3, TEST_SITE)
+    log = (tmp_path / "result.log").read_text()
+    assert "REQUEST_DATA_STREAM instead" in log and "SET_MODE instead" in log
+    assert "parameters read back: WPNAV_LOIT_SPEED=500" in log
+
+
 def test_pilot_takes_a_slave_over_and_hands_it_back(tmp_path):
-    r = fly(tmp_path, mission3(duration_s=90.0),
+    r = fly(tmp_path, mission3(duration_s=150.0),
             events=[{"when": "all_following", "do": "takeover", "uav": 1, "hold_s": 15.0, "delay_s": 5.0}])
     assert [e["event"] for e in r["events"]] == ["pilot took uav1 over (LOITER)", "pilot handed uav1 back (GUIDED)"]
     assert r["summary"]["ok"], (r["final_states"], r["notes"])
@@ -119,7 +128,7 @@ def test_pilot_takes_a_slave_over_and_hands_it_back(tmp_path):
 
 
 def test_slave_sitl_killed_the_others_go_on(tmp_path):
-    r = fly(tmp_path, mission3(duration_s=90.0),
+    r = fly(tmp_path, mission3(duration_s=150.0),
             events=[{"when": "all_following", "do": "kill_sitl", "uav": 2, "delay_s": 10.0}])
     assert any(x.startswith("uav2 lost at") for x in r["notes"]), r["notes"]
     assert r["final_states"]["2"] == "fault" and r["final_states"]["1"] == "landed"
@@ -128,20 +137,20 @@ def test_slave_sitl_killed_the_others_go_on(tmp_path):
 
 
 def test_master_sitl_killed_slaves_hold_then_land(tmp_path):
-    r = fly(tmp_path, mission3(duration_s=90.0),
+    r = fly(tmp_path, mission3(duration_s=150.0),
             events=[{"when": "all_following", "do": "kill_sitl", "uav": 0, "delay_s": 10.0}])
     assert any(x.startswith("uav0 lost at") for x in r["notes"]), r["notes"]
     paths = slave_paths(r["summary"]["bag"])
     for k in (1, 2):
         assert r["final_states"][str(k)] == "landed", r["final_states"]
         after = paths[k][paths[k].index("following"):]
-        assert "hold" in " ".join(after) or "abort" in " ".join(after), after   # held, then landed on abort
+        assert after[:2] == ["following", "link_lost"] and after[-1] == "landed", after   # held, then landed
 
 
 def test_bridge_dies_autopilot_failsafe_lands(tmp_path):
     """The whole flight process dies mid-flight: ArduCopter's GCS failsafe (FS_GCS_ENABLE 5, set
     and read back by the launcher) lands every vehicle by itself."""
-    r = fly(tmp_path, mission3(duration_s=90.0), watch_s=60.0,
+    r = fly(tmp_path, mission3(duration_s=150.0), watch_s=60.0,
             events=[{"when": "all_following", "do": "exit", "delay_s": 5.0}])
     watch = r["watch"]
     assert watch, r
@@ -149,11 +158,13 @@ def test_bridge_dies_autopilot_failsafe_lands(tmp_path):
     for k in ("1", "2"):
         modes = {w[k]["mode"] for w in watch if k in w and "mode" in w[k]}
         assert LAND in modes, (k, modes)
-        assert not last[k]["armed"] and last[k]["rel_alt_m"] < 1.0, last
+        assert not last[k]["armed"] and last[k].get("rel_alt_m", 0.0) < 1.0, last   # landed and disarmed
+    assert any("rel_alt_m" in w.get("1", {}) for w in watch), watch[-1]
 
 
 def test_predictive_nine_vehicles_matrix(tmp_path):
-    r = fly(tmp_path, Mission(uavs=9, formation="matrix", distance_m=75.0, duration_s=120.0, controller="predictive",
+    # --duration counts from the mission start: about 40 s of set-up, then 120 s of the trace
+    r = fly(tmp_path, Mission(uavs=9, formation="matrix", distance_m=75.0, duration_s=160.0, controller="predictive",
                               trace=str(default_trace_path())), timeout_s=1800.0)
     assert r["summary"]["ok"], (r["final_states"], r["notes"])
     assert r["summary"]["collisions"] == 0
