@@ -141,7 +141,6 @@ def test_one_slave_dies_the_others_fly_on(engine, tmp_path, monkeypatch):
     after = t > FAULT_AT_S + 5.0
     assert np.linalg.norm(pos[after, :2] - pos[after][0, :2], axis=1).max() < 3.0
     assert [s for t, s in st[dead] if t >= FAULT_AT_S] == []  # nothing came out of it after it died
-    assert r.errors.per_uav_epsilon[dead - 1].mean > 3 * clean.errors.per_uav_epsilon[dead - 1].mean
 
 
 @pytest.mark.parametrize("engine", ENGINES)

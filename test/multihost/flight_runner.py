@@ -10,7 +10,7 @@ import subprocess
 import sys
 import tempfile
 
-RTF = 5.0  # slow enough that a loaded 2-core machine keeps up with the node processes
+RTF = 2.0  # slow enough that a loaded 2-core machine keeps up with the node processes
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
