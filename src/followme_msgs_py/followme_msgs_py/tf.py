@@ -18,8 +18,10 @@ from typing import Any
 
 import numpy as np
 
+from followme_core.headings import compass_to_quaternion
+
 from . import topics
-from .bag.cdr import ENCAPSULATION, _pad, _stamped_rows, _string, heading_to_quaternion
+from .bag.cdr import ENCAPSULATION, _pad, _stamped_rows, _string
 
 MAP_FRAME = "map"
 TF_TYPE = topics.TYPES[topics.TF]
@@ -81,7 +83,7 @@ def vehicle_tf_batch(stamp_ns: np.ndarray, uav_ids: Sequence[int], position: np.
     ``position`` (T, N, 3) ENU m; ``heading`` (T, N) compass rad (0 = north, clockwise)."""
     ids = list(uav_ids)
     return encode_tf_batch(stamp_ns, [MAP_FRAME] * len(ids), [base_link(i) for i in ids], position,
-                           heading_to_quaternion(heading))
+                           compass_to_quaternion(heading))
 
 
 def vehicle_tf(stamp_ns: int, uav_ids: Sequence[int], position: np.ndarray, heading: np.ndarray) -> bytes:
@@ -112,6 +114,7 @@ def static_tf(uav_ids: Sequence[int], stamp_ns: int = 0) -> bytes:
 def tf_message_class() -> Any | None:
     """tf2_msgs' TFMessage class where tf2_msgs is installed, else None."""
     try:
+        # lazy: tf2_msgs is optional (not in every ROS install)
         from tf2_msgs.msg import TFMessage  # type: ignore[import-not-found]
     except ImportError:
         return None
@@ -124,7 +127,7 @@ def tf_publishers(node: Any) -> tuple[Any, Any] | None:
     cls = tf_message_class()
     if cls is None:
         return None
-    from . import qos
+    from . import qos  # lazy: qos loads rclpy; the bag path writes transforms without it
 
     return node.create_publisher(cls, topics.TF, qos.TF_QOS), node.create_publisher(cls, topics.TF_STATIC,
                                                                                      qos.TF_STATIC_QOS)

@@ -12,20 +12,24 @@ Topics (relative, so a namespace and remaps place them):
   pilot trace ends), touches down after flying, or disarms (the pilot landed with the sticks);
   the master machine then lands the swarm — parameter ``land_on_vehicle_land``;
 * sub ``protocol_rx`` (UInt8MultiArray) → Received once its tag verifies with the swarm key
-  (``key_file``) and it is fresh (stamp within ``max_age``, sequence inside the anti-replay window,
+  (``key_file``) and it is fresh (stamp within ``max_age_s``, sequence inside the anti-replay window,
   current epoch); refused frames are counted by reason and dropped (``insecure:=true``: no tags);
 * sub ``~/land``, ``~/setup``, ``~/start``, ``~/proceed`` (std_msgs/Empty) → the operator's buttons;
 * pub ``protocol_tx`` (UInt8MultiArray) ← Send; ``fm_state`` (String, latched) ← StateChanged;
   ``~/counters`` (String JSON, latched) ← the machine's counters plus ``dropped_frames``.
+
+Parameters: :data:`PARAMETERS` (turned into the core's MasterConfig by :func:`master_config`).
 
 Real swarm: ``protocol_tx:=/followme/downlink protocol_rx:=/followme/uplink``.
 """
 from __future__ import annotations
 
 import json
+from typing import Any
 
+from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from std_msgs.msg import Empty, String
+from std_msgs.msg import Empty, String, UInt8MultiArray
 
 from followme_core.governor import GovernorConfig, SlaveLimits
 from followme_core.protocol import (
@@ -51,8 +55,80 @@ from followme_msgs_py.auth import VERIFY_REASONS, Refused, Signer, Verifier, lin
 from followme_msgs_py.bag.cdr import encode_string, encode_uint8_multiarray
 from followme_msgs_py.carrier import carrier_payload
 from followme_msgs_py.codec import encode
-from followme_msgs_py.ros_runtime import declare, log_text, node_main
+from followme_msgs_py.ros_runtime import Param, config_fields, declare_parameters, log_text, node_main, parameters_of
 from followme_msgs_py.vehicle_io import VehicleStatus, odometry_events
+
+_D = MasterConfig()
+PARAMETERS: tuple[Param, ...] = (
+    Param("uav_id", 0, "this UAV's id (the master is conventionally 0)", field="uav_id"),
+    Param("formation", _D.formation, "formation: linear, matrix, circle or custom", field="formation"),
+    Param("distance_m", _D.distance_m, "formation distance d between neighbours, m", field="distance_m"),
+    Param("altitude_m", _D.altitude_m, "the slaves' take-off / flight altitude, m above the origin",
+          field="altitude_m"),
+    Param("follow_altitude_m", 0.0, "master altitude at which Follow me starts, m (0: 90 % of altitude_m)",
+          field="follow_altitude_m", none=0.0),
+    Param("period_s", _D.period_s, "Coordinates broadcast period, s", field="period_s"),
+    Param("setup_period_s", _D.setup_period_s, "TakeOff repeat period, s", field="setup_period_s"),
+    Param("land_period_s", _D.land_period_s, "Land repeat period, s", field="land_period_s"),
+    Param("land_repeats", _D.land_repeats, "how many times Land is sent", field="land_repeats"),
+    Param("slave_timeout_s", _D.slave_timeout_s, "a slave silent this long during setup is reported missing, s",
+          field="slave_timeout_s"),
+    Param("auto_setup", False, "start the setup by itself (once expected_slaves said Hello, or after "
+          "discovery_timeout_s); off: wait for ~/setup", field="auto_setup"),
+    Param("expected_slaves", 0, "with auto_setup: start the setup once this many slaves said Hello (0: no count)",
+          field="expected_slaves", none=0),
+    Param("discovery_timeout_s", 0.0, "with auto_setup: go on with the slaves heard after this long, s "
+          "(0: wait for expected_slaves)", field="discovery_timeout_s", none=0.0),
+    Param("auto_start", _D.auto_start, "start Taking off as soon as every slave is Ready", field="auto_start"),
+    Param("origin", [0.0, 0.0, 0.0], "mission origin WGS84 [lat deg, lon deg, alt m]", field="origin"),
+    Param("custom_offsets_m", [], "custom formation: flat [x0, y0, x1, y1, ...] body offsets (x right, "
+          "y forward), m", field="custom_offsets", array_of=float),
+    Param("send_motion", _D.send_motion, "Coordinates carry the master's filtered acceleration and yaw rate "
+          "(what the formation law uses)", field="send_motion"),
+    Param("early_update_m", 0.0, "send Coordinates early once the slaves' extrapolation is this far off, m "
+          "(0: never)", field="update_threshold_m", none=0.0),
+    Param("governor", False, "bound the pilot to what the formation can follow (cmd/params)"),
+    Param("governor_slave_speed_mps", 10.0, "governor: the slaves' speed (WPNAV_SPEED), m/s"),
+    Param("governor_slave_accel_mps2", 2.5, "governor: the slaves' acceleration (WPNAV_ACCEL), m/s²"),
+    Param("governor_max_speed_mps", 5.0, "governor: the master's own speed limit (LOIT_SPEED), m/s"),
+    Param("tick_period_s", 0.05, "how often time is passed to the state machine (Tick), s"),
+    Param("land_on_vehicle_land", True, "land the swarm when the master's vehicle comes down: LAND or RTL mode, "
+          "touch-down after flying, or disarm"),
+    Param("key_file", "", "swarm key file (followme keys new FILE; mode 0600)"),
+    Param("insecure", False, "no authentication: frames neither signed nor verified"),
+    Param("max_age_s", DEFAULT_MAX_AGE_S, "refuse an uplink message stamped further than this from now, s"),
+    Param("replay_window", DEFAULT_WINDOW, "anti-replay window, sequence numbers (count)"),
+)
+
+
+def master_config(values: dict[str, Any]) -> MasterConfig:
+    """The core's MasterConfig from the declared parameter values of :data:`PARAMETERS`."""
+    f = config_fields(PARAMETERS, values)
+    flat = [float(v) for v in f["custom_offsets"]]
+    f["custom_offsets"] = tuple((flat[i], flat[i + 1]) for i in range(0, len(flat) - 1, 2))
+    f["origin"] = tuple(float(x) for x in f["origin"])
+    if values["governor"]:
+        f["governor"] = GovernorConfig(slave=SlaveLimits(float(values["governor_slave_speed_mps"]),
+                                                         float(values["governor_slave_accel_mps2"])),
+                                       max_speed_mps=float(values["governor_max_speed_mps"]))
+    return MasterConfig(**f)
+
+
+def master_parameters(fields: dict[str, Any]) -> dict[str, Any]:
+    """Parameter values for some MasterConfig ``fields`` (e.g. :meth:`followme_sim.mission.Mission.master_fields`)."""
+    fields = dict(fields)
+    flat = [float(c) for off in fields.pop("custom_offsets", ()) for c in off]
+    if flat:  # none: the declared (typed) empty default; an empty override would have no type
+        fields["custom_offsets"] = flat
+    out = parameters_of(PARAMETERS, fields)
+    if "governor" in fields:
+        g = fields["governor"]
+        out["governor"] = g is not None
+        if g is not None:
+            out.update(governor_slave_speed_mps=float(g.slave.speed_mps),
+                       governor_slave_accel_mps2=float(g.slave.accel_mps2),
+                       governor_max_speed_mps=float(g.max_speed_mps))
+    return out
 
 
 class MasterNode(Node):
@@ -60,76 +136,31 @@ class MasterNode(Node):
         """``tap(topic, cdr)``: called with every ``fm_state`` published (an in-process recorder)."""
         super().__init__(node_name, namespace=namespace or "/uav0", **kwargs)
         self.tap = tap
-        d = MasterConfig()
-        uav_id = declare(self, "uav_id", 0, "this UAV's id (the master is conventionally 0)")
-        formation = declare(self, "formation", d.formation, "formation: linear, matrix, circle or custom")
-        distance = declare(self, "distance", d.distance_m, "formation distance d between neighbours, m")
-        altitude = declare(self, "altitude", d.altitude_m, "the slaves' take-off / flight altitude, m above the origin")
-        follow_alt = declare(self, "follow_altitude", -1.0,
-                             "master altitude (m) at which Follow me starts; < 0: 90% of altitude")
-        period = declare(self, "period", d.period_s, "Coordinates broadcast period, s")
-        setup_period = declare(self, "setup_period", d.setup_period_s, "TakeOff repeat period, s")
-        land_period = declare(self, "land_period", d.land_period_s, "Land repeat period, s")
-        land_repeats = declare(self, "land_repeats", d.land_repeats, "how many times Land is sent")
-        slave_timeout = declare(self, "slave_timeout", d.slave_timeout_s,
-                                "a slave silent this long during setup is reported missing, s")
-        expected = declare(self, "expected_slaves", -1,
-                           "start the setup automatically once this many slaves said Hello (< 0: wait for ~/setup)")
-        discovery = declare(self, "discovery_timeout", -1.0,
-                            "with expected_slaves: go on with the slaves heard after this long, s (< 0: wait)")
-        auto_start = declare(self, "auto_start", True, "start Taking off as soon as every slave is Ready")
-        origin = declare(self, "origin", [0.0, 0.0, 0.0], "mission origin WGS84 [lat deg, lon deg, alt m]")
-        custom = declare(self, "custom_offsets", [0.0], "custom formation: flat [x0, y0, x1, y1, ...] body offsets, m")
-        tick = declare(self, "tick_period", 0.05, "how often time is passed to the state machine (Tick), s")
-        send_motion = declare(self, "send_motion", False,
-                              "Coordinates carry the filtered acceleration and yaw rate (formation law)")
-        early = declare(self, "early_update", -1.0,
-                        "send Coordinates early once the slaves' extrapolation is this far off, m (< 0: never)")
-        governor = declare(self, "governor", False, "bound the pilot to what the formation can follow (cmd/params)")
-        gov_speed = declare(self, "governor_slave_speed", 10.0, "governor: the slaves' speed (WPNAV_SPEED), m/s")
-        gov_accel = declare(self, "governor_slave_accel", 2.5, "governor: the slaves' acceleration (WPNAV_ACCEL), m/s²")
-        gov_max = declare(self, "governor_max_speed", 5.0, "governor: the master's own speed limit (LOIT_SPEED), m/s")
-        self._land_on_vehicle = declare(self, "land_on_vehicle_land", True,
-                                        "land the swarm when the master's vehicle comes down: LAND or RTL mode, "
-                                        "touch-down after flying, or disarm")
-        key_file = declare(self, "key_file", "", "swarm key file (followme keys new FILE; mode 0600)")
-        insecure = declare(self, "insecure", False, "no authentication: frames neither signed nor verified")
-        max_age = declare(self, "max_age", DEFAULT_MAX_AGE_S,
-                          "refuse an uplink message stamped further than this from now, s")
-        window = declare(self, "replay_window", DEFAULT_WINDOW, "anti-replay window, sequence numbers (count)")
-        self._verifier = Verifier(link_key(str(key_file), bool(insecure)))
+        values = declare_parameters(self, PARAMETERS)
+        self._land_on_vehicle = bool(values["land_on_vehicle_land"])
+        tick = float(values["tick_period_s"])
+        self._verifier = Verifier(link_key(str(values["key_file"]), bool(values["insecure"])))
         self._encode = Signer(self._verifier.key).encode if self._verifier.secure else encode
-        self.admission = Admission(float(max_age), int(window), counters={})
+        self.admission = Admission(float(values["max_age_s"]), int(values["replay_window"]), counters={})
         self.refused = dict.fromkeys(VERIFY_REASONS, 0)
         if not self._verifier.secure:
             self.get_logger().warning("INSECURE: protocol frames are neither signed nor verified")
-        offsets = tuple((float(custom[i]), float(custom[i + 1])) for i in range(0, len(custom) - 1, 2))
-        self.config = MasterConfig(
-            uav_id=int(uav_id), formation=str(formation), distance_m=float(distance), altitude_m=float(altitude),
-            period_s=float(period), setup_period_s=float(setup_period), land_period_s=float(land_period),
-            land_repeats=int(land_repeats), slave_timeout_s=float(slave_timeout),
-            expected_slaves=None if expected < 0 else int(expected), auto_setup=expected >= 0,
-            discovery_timeout_s=None if discovery <= 0 else float(discovery),
-            auto_start=bool(auto_start), follow_altitude_m=None if follow_alt < 0 else float(follow_alt),
-            origin=tuple(float(x) for x in origin), custom_offsets=offsets, send_motion=bool(send_motion),
-            update_threshold_m=None if early < 0 else float(early),
-            governor=GovernorConfig(slave=SlaveLimits(float(gov_speed), float(gov_accel)),
-                                    max_speed_mps=float(gov_max)) if governor else None)
+        self.config = master_config(values)
         self.machine = MasterMachine(self.config)
         self._params_pub = self.create_publisher(String, topics.CMD_PARAMS, qos.COMMAND_QOS)
         self._fm_state_topic = self.resolve_topic_name(topics.FM_STATE)
         self.dropped_frames = 0
         self._status: VehicleStatus | None = None
         self._ready_sent = False
-        self._tx = self.create_publisher(_carrier_type(), topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
+        self._tx = self.create_publisher(UInt8MultiArray, topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
         self._state_pub = self.create_publisher(String, topics.FM_STATE, qos.FM_STATE_QOS)
         self._counters_pub = self.create_publisher(String, "~/counters", qos.ORIGIN_QOS)
-        self.create_subscription(_odom_type(), topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
+        self.create_subscription(Odometry, topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
         self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
         # Every slave's Hello/Ready can arrive in one burst: PROTOCOL_QOS with its depth raised to the
         # swarm size, else a keep-last-10 history drops all but 10 of them (the same 10 every time).
         rx_qos = qos.uplink_rx_qos(self.config.expected_slaves or 0)
-        self.create_subscription(_carrier_type(), topics.PROTOCOL_RX, self._on_rx, rx_qos, raw=True)
+        self.create_subscription(UInt8MultiArray, topics.PROTOCOL_RX, self._on_rx, rx_qos, raw=True)
         for name, event in (("~/land", OperatorLand), ("~/setup", OperatorSetup), ("~/start", OperatorStart),
                             ("~/proceed", OperatorProceed)):
             self.create_subscription(Empty, name, lambda _m, ev=event: self._handle(ev(now=self._now())),
@@ -224,18 +255,6 @@ def vehicle_down(prev: VehicleStatus | None, st: VehicleStatus) -> str:
     if not prev.landed and st.landed:
         return "touched down"
     return ""
-
-
-def _carrier_type():
-    from std_msgs.msg import UInt8MultiArray
-
-    return UInt8MultiArray
-
-
-def _odom_type():
-    from nav_msgs.msg import Odometry
-
-    return Odometry
 
 
 def main(argv=None) -> int:

@@ -10,15 +10,14 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import json
 import math
 import pathlib
 import time
 
 import numpy as np
+from tqdm import tqdm
 
-from followme_core.control import make_control_law
-from followme_core.formations import FormationKind, load_custom_offsets, make_formation
-from followme_core.governor import GovernorConfig, SlaveLimits
 from followme_core.messages import Coordinates
 from followme_core.metrics import flight_errors
 from followme_core.protocol import (
@@ -28,14 +27,12 @@ from followme_core.protocol import (
     LandNow,
     LimitPilot,
     Log,
-    MasterConfig,
     MasterMachine,
     MissingSlaves,
     OperatorLand,
     Received,
     ReturnToLaunch,
     Send,
-    SlaveConfig,
     SlaveMachine,
     StateChanged,
     TakeOffTo,
@@ -57,37 +54,19 @@ from .result import FlightResult
 from .world import World
 
 VEHICLE_STATE_PERIOD_S = 0.2   # how often watching slaves hear their own vehicle's state
-EARLY_UPDATE_M = 0.5           # formation law: the master updates early once its slaves' extrapolation is this far off
 LANDING_GRACE_S = 180.0        # after the pilot ends, how long the swarm may take to land
 MAX_ADVANCE_S = 0.1            # while the master climbs, its state is read at least this often
 MAX_SEGMENT_S = 5.0            # the loop comes back at least this often (progress, time limits)
 
 
-def custom_offsets(mission: Mission) -> np.ndarray | None:
-    if FormationKind.parse(mission.formation) is FormationKind.CUSTOM:
-        return load_custom_offsets(mission.custom_formation)
-    return None
-
-
 def mission_record(mission: Mission, engine: str) -> dict:
     """The bag's mission record: everything needed to analyse and to repeat the run."""
     ids = list(range(1, mission.uavs))
-    formation = make_formation(mission.formation, len(ids), mission.distance_m, custom_offsets=custom_offsets(mission))
+    formation = mission.formation_layout()
     return {"mission": mission.to_dict(), "slave_ids": ids, "offsets": formation.offsets.tolist(),
             "origin": list(mission.origin), "engine": engine, "version": __version__,
             "formation": mission.formation, "distance_m": mission.distance_m, "period_s": mission.period_s,
             "controller": mission.controller, "loss": mission.loss, "seed": mission.seed}
-
-
-def governor_config(mission: Mission) -> GovernorConfig:
-    """The governor's inputs for a mission: the slaves' WPNAV_SPEED / WPNAV_ACCEL (profile or
-    ``speed_mps``) and the master's LOIT_SPEED."""
-    from .vehicle import load_profile
-
-    prof = load_profile(mission.firmware)
-    speed = mission.speed_mps if mission.speed_mps is not None else prof.p("WPNAV_SPEED") / 100.0
-    loit = (mission.loit_speed_cms if mission.loit_speed_cms is not None else prof.p("LOIT_SPEED")) / 100.0
-    return GovernorConfig(slave=SlaveLimits(speed, prof.p("WPNAV_ACCEL") / 100.0), max_speed_mps=loit)
 
 
 class BatchEngine:
@@ -100,20 +79,9 @@ class BatchEngine:
         self.mission = m = mission
         self.world = World(m)
         self.land_command_s: float | None = None
-        offsets = custom_offsets(m)
-        self.master = MasterMachine(MasterConfig(
-            uav_id=0, formation=m.formation, distance_m=m.distance_m, altitude_m=m.altitude_m, period_s=m.period_s,
-            expected_slaves=m.n_slaves, discovery_timeout_s=m.discovery_timeout_s, auto_setup=True, auto_start=True,
-            follow_altitude_m=m.follow_altitude_m,
-            origin=tuple(m.origin), custom_offsets=tuple(map(tuple, offsets)) if offsets is not None else (),
-            send_motion=m.controller == "formation",
-            update_threshold_m=EARLY_UPDATE_M if m.controller == "formation" else None,
-            governor=governor_config(m) if m.governor else None))
-        law = make_control_law(m.controller, **({"lead_time_s": m.lead_time_s} if m.controller != "paper" else {}))
-        self.slaves = [SlaveMachine(SlaveConfig(uav_id=i, link_timeout_s=m.link_timeout_s,
-                                                abort_timeout_s=m.abort_timeout_s, abort_action=m.abort_action,
-                                                resend_period_s=getattr(law, "resend_period_s", None)),
-                                    law=law) for i in range(1, m.uavs)]
+        self.master = MasterMachine(m.master_config())
+        law = m.control_law()
+        self.slaves = [SlaveMachine(m.slave_config(i), law=law) for i in range(1, m.uavs)]
         self.machines = [self.master, *self.slaves]
         self.key = None if insecure else (key or ephemeral_key())
         self._encoders = ([encode] * m.uavs if self.key is None
@@ -352,8 +320,6 @@ class BatchEngine:
                               notes=notes + [line for line in self.logs if "timed out" in line or "stopped" in line],
                               land_command_s=self.land_command_s)
         if self.recorder:
-            import json
-
             write_counters(self.recorder.writer, int(round(w.time * 1e9)), self.counters())
             self.recorder.close({"summary": json.dumps(result.summary())})
         return result
@@ -376,7 +342,6 @@ def _no_cyclic_gc():
 def _progress(enabled: bool, total: float):
     if not enabled:
         return None
-    from tqdm import tqdm
 
     return tqdm(total=round(total, 1), unit="s", desc="flight (sim time)",
                 bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s [{elapsed}<{remaining}]")

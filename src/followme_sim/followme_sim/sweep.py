@@ -25,6 +25,10 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+import yaml
+
+from followme_core.formations import make_formation
+
 from .mission import Mission, MissionError
 
 # axis -> (fly flag, Mission field, type)
@@ -123,7 +127,9 @@ class Run:
                 args.append(f"--{k}")
             elif v is not False and v is not None:
                 args += [f"--{k}", _fmt(v)]
-        return ["fly", *args, "--engine", self.engine, "--bag", str(bag), "--json", "--no-progress"]
+        # --insecure: a sweep reproduces the paper's protocol, and each run's bag bit for bit (an
+        # authenticated flight signs with a key of its own, new at every run)
+        return ["fly", *args, "--engine", self.engine, "--insecure", "--bag", str(bag), "--json", "--no-progress"]
 
 
 @dataclass
@@ -152,8 +158,6 @@ class Grid:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Grid:
-        import yaml
-
         p = pathlib.Path(path)
         try:
             text = p.read_text()
@@ -216,8 +220,6 @@ def expand(grid: Grid, validate: bool = True) -> list[Run]:
 
 
 def validate_run(run: Run) -> None:
-    from followme_core.formations import make_formation
-
     try:
         m = run.mission()
         if m.formation != "custom":
