@@ -28,7 +28,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from .common import BridgeCore, command_name, compass_of_enu_yaw, enu_to_ned, type_mask
+from followme_core.headings import enu_to_ned
+
+from .common import BridgeCore, command_name, compass_of_enu_yaw, type_mask
 
 # ArduCopter flight modes (HEARTBEAT custom_mode).
 COPTER_MODES: dict[str, int] = {
@@ -134,7 +136,7 @@ class ArduPilotBridge(BridgeCore):
     def _send_setpoint(self, now: float, pos: tuple, vel: tuple | None, yaw: float | None) -> str | None:
         assert self.frame is not None
         lat, lon, _ = self.frame.enu_to_wgs84([pos[0], pos[1], pos[2]])
-        vn, ve, vd = enu_to_ned(vel) if vel is not None else (0.0, 0.0, 0.0)
+        vn, ve, vd = enu_to_ned(vel).tolist() if vel is not None else (0.0, 0.0, 0.0)
         self.send(mav2.MAVLink_set_position_target_global_int_message(
             self.boot_ms(now), self.cfg.target_system, self.target_component,
             mav2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, type_mask(vel is not None, yaw is not None),

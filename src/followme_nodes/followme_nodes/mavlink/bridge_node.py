@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from followme_core.headings import quaternion_to_enu_yaw
 from followme_msgs_py import tf, topics
 from followme_msgs_py.command_services import VehicleCommands, create_command_services
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
@@ -45,7 +46,7 @@ def yaw_of_quaternion(x: float, y: float, z: float, w: float) -> float | None:
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if n < 0.5 or not math.isfinite(n):
         return None
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    return float(quaternion_to_enu_yaw(x, y, z, w))
 
 
 class MavlinkBridge:

@@ -24,7 +24,7 @@ from typing import Any
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from followme_core.geodesy import MissionFrame
-from followme_core.headings import enu_yaw_to_compass
+from followme_core.headings import enu_yaw_to_compass, ned_euler_to_enu_quaternion, ned_to_enu, wrap_pi
 
 from .params import ParamSync
 
@@ -186,28 +186,9 @@ def type_mask(with_velocity: bool, with_yaw: bool) -> int:
     return mask
 
 
-def ned_to_enu(v: Sequence[float]) -> tuple[float, float, float]:
-    return (float(v[1]), float(v[0]), -float(v[2]))
-
-
-def enu_to_ned(v: Sequence[float]) -> tuple[float, float, float]:
-    return (float(v[1]), float(v[0]), -float(v[2]))
-
-
 def compass_of_enu_yaw(yaw_enu: float) -> float:
     """ENU yaw to a MAVLink yaw (compass, wrapped to [-pi, pi))."""
-    c = float(enu_yaw_to_compass(yaw_enu))
-    return c - 2 * math.pi if c >= math.pi else c
-
-
-def quat_enu_from_ned_euler(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """Quaternion (x, y, z, w) of the ENU/FLU attitude from MAVLink NED/FRD Euler angles."""
-    r, p, y = roll, -pitch, math.pi / 2 - yaw
-    cr, sr = math.cos(r / 2), math.sin(r / 2)
-    cp, sp = math.cos(p / 2), math.sin(p / 2)
-    cy, sy = math.cos(y / 2), math.sin(y / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+    return float(wrap_pi(enu_yaw_to_compass(yaw_enu)))
 
 
 def msg_id(name: str) -> int:
@@ -615,16 +596,16 @@ class BridgeCore:
         e = self.frame.wgs84_to_enu(lat, lon, self.frame.alt_m + z)
         self.pos_enu = (float(e[0]), float(e[1]), z)
         if self.lpn is not None and now - self.lpn[0] < 0.5:
-            vel = ned_to_enu(self.lpn[4:7])
+            vel = tuple(ned_to_enu(self.lpn[4:7]).tolist())
         else:
-            vel = ned_to_enu((m.vx / 100.0, m.vy / 100.0, m.vz / 100.0))
+            vel = tuple(ned_to_enu((m.vx / 100.0, m.vy / 100.0, m.vz / 100.0)).tolist())
         if self.att is not None:
             roll, pitch, yaw, p, q, r = self.att
-            quat = quat_enu_from_ned_euler(roll, pitch, yaw)
+            quat = tuple(ned_euler_to_enu_quaternion(roll, pitch, yaw).tolist())
             rates = (p, -q, -r)
         else:
             yaw = math.radians(m.hdg / 100.0) if m.hdg != 65535 else 0.0
-            quat = quat_enu_from_ned_euler(0.0, 0.0, yaw)
+            quat = tuple(ned_euler_to_enu_quaternion(0.0, 0.0, yaw).tolist())
             rates = (0.0, 0.0, 0.0)
         self._out.append(Odom(self.pos_enu, vel, quat, rates, boot_s))
         self._on_position(now)

@@ -25,7 +25,9 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-from .common import BridgeCore, command_name, compass_of_enu_yaw, enu_to_ned, ned_to_enu, type_mask
+from followme_core.headings import enu_to_ned, ned_to_enu
+
+from .common import BridgeCore, command_name, compass_of_enu_yaw, type_mask
 
 PX4_MAIN_MODES = {"MANUAL": 1, "ALTCTL": 2, "POSCTL": 3, "AUTO": 4, "ACRO": 5, "OFFBOARD": 6, "STABILIZED": 7,
                   "RATTITUDE": 8}
@@ -97,7 +99,7 @@ class Px4Bridge(BridgeCore):
             return
         if abs(self.lpn_boot_ms - self.gpi_boot_ms) > 60:
             return
-        local = ned_to_enu(self.lpn[1:4])
+        local = tuple(ned_to_enu(self.lpn[1:4]).tolist())
         off = tuple(p - q for p, q in zip(self.pos_enu, local))
         if self.local_origin_enu is None:
             self.local_origin_enu = off
@@ -107,7 +109,7 @@ class Px4Bridge(BridgeCore):
     def _to_local_ned(self, pos_enu: tuple) -> tuple | None:
         if self.local_origin_enu is None:
             return None
-        return enu_to_ned(tuple(p - o for p, o in zip(pos_enu, self.local_origin_enu)))
+        return tuple(enu_to_ned(tuple(p - o for p, o in zip(pos_enu, self.local_origin_enu))).tolist())
 
     def _hold_here(self, now: float, z_ned: float | None = None) -> bool:
         if self.lpn is None:
@@ -193,7 +195,7 @@ class Px4Bridge(BridgeCore):
         ned = self._to_local_ned(pos)
         if ned is None:
             return "PX4 local origin not known yet (needs GLOBAL_POSITION_INT and LOCAL_POSITION_NED)"
-        self._sp = (now, ned, enu_to_ned(vel) if vel is not None else None, yaw)
+        self._sp = (now, ned, tuple(enu_to_ned(vel).tolist()) if vel is not None else None, yaw)
         if self.phase == "taking_off":
             self.phase = "flying"
         self._emit_stream(now)
