@@ -95,7 +95,7 @@ def test_bridge_example_matches_the_bridge_parameters():
     from followme_nodes.mavlink.bridge_node import PARAMETERS
 
     values = params_for(load_params_file(CONFIG / "bridge.yaml"), "bridge1", "/")
-    declared = {name: default for name, default, _text in PARAMETERS}
+    declared = {p.name: p.default for p in PARAMETERS}
     assert values and set(values) <= set(declared), sorted(set(values) - set(declared))
     for k, v in values.items():  # the type each parameter was declared with
         assert type(v) is type(declared[k]) or (isinstance(declared[k], float) and isinstance(v, int)), k

@@ -53,7 +53,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from followme_msgs_py.env import ensure_localhost_discovery
-from followme_msgs_py.ros_runtime import load_params_file, overrides, params_for
+from followme_msgs_py.ros_runtime import load_params_file, overrides, params_for, table_defaults
 from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
 
@@ -237,7 +237,7 @@ def _bridge_values(params: dict, k: int, url: str, mission: Mission | None) -> d
     """Bridge k's parameters; ``mission`` None: no origin yet (it comes from the vehicles)."""
     from .mavlink.bridge_node import PARAMETERS
 
-    vals: dict[str, Any] = {name: default for name, default, _ in PARAMETERS}
+    vals: dict[str, Any] = table_defaults(PARAMETERS)
     vals["target_system"] = k + 1
     vals["origin"] = [float(x) for x in mission.origin] if mission is not None else [0.0]
     vals.update(params_for(params, BRIDGE_NODE, f"/uav{k}"))

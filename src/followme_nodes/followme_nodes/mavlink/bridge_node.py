@@ -26,7 +26,7 @@ from followme_core.headings import quaternion_to_enu_yaw
 from followme_msgs_py import tf, topics
 from followme_msgs_py.command_services import VehicleCommands, create_command_services
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
-from followme_msgs_py.ros_runtime import log_text
+from followme_msgs_py.ros_runtime import Param, declare_parameters, log_text
 
 from .autopilots import make_core
 from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status
@@ -234,33 +234,28 @@ class MavlinkBridge:
 
 # ---------------------------------------------------------------------------------- parameters
 
-def _descriptor(text: str):
-    from rcl_interfaces.msg import ParameterDescriptor
-    return ParameterDescriptor(description=text)
-
-
-PARAMETERS: list[tuple[str, Any, str]] = [
-    ("connection", "tcp:127.0.0.1:5760", "pymavlink URL: udpin:[HOST]:PORT, udpout:HOST:PORT, tcp:HOST:PORT, "
-                                         "tcpin:[HOST]:PORT or a serial device /dev/ttyACM0:BAUD (host defaults "
-                                         "to 127.0.0.1)"),
-    ("uav_id", 1, "FollowMe UAV id: topics under /uav{id}/"),
-    ("target_system", 0, "autopilot MAVLink system id (MAV_SYSID on ArduPilot 4.7, SYSID_THISMAV before); 0 = uav_id"),
-    ("target_component", 1, "autopilot component id (1); 0 = take it from the heartbeat"),
-    ("source_system", 255, "our MAVLink system id (255: ArduPilot's default MAV_GCS_SYSID / SYSID_MYGCS)"),
-    ("autopilot", "ardupilot", "ardupilot (Copter, GUIDED) or px4 (OFFBOARD)"),
-    ("heartbeat_timeout_s", 3.0, "no autopilot HEARTBEAT for this long: link_ok false (VehicleFault)"),
-    ("heartbeat_period_s", 1.0, "period of our own companion-computer HEARTBEAT, s"),
-    ("arm_retry_s", 2.0, "arming (and the mode request) is retried this often while pre-arm checks fail, s"),
-    ("arm_timeout_s", 60.0, "give up arming after this long, s"),
-    ("command_retry_s", 1.0, "an unacknowledged command is resent after this long, s"),
-    ("command_attempts", 5, "attempts per command"),
-    ("origin", [0.0], "mission origin [lat deg, lon deg, alt m]; leave [0.0] to take it from /followme/origin"),
-    ("home_alt_m", 0.0, "the vehicle's home height above the mission origin, m"),
-    ("setpoint_rate_hz", 10.0, "PX4: OFFBOARD setpoint stream rate, Hz (> 2)"),
-    ("poll_period_s", 0.01, "link poll period, s"),
-] + [(f"rate.{name.lower()}", hz, f"{name} stream rate requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz "
-                                  "(0 = leave the autopilot's own rate)")
-     for name, hz in DEFAULT_STREAMS.items()]
+PARAMETERS: tuple[Param, ...] = (
+    Param("connection", "tcp:127.0.0.1:5760", "pymavlink URL: udpin:[HOST]:PORT, udpout:HOST:PORT, "
+          "tcp:HOST:PORT, tcpin:[HOST]:PORT or a serial device /dev/ttyACM0:BAUD (host defaults to 127.0.0.1)"),
+    Param("uav_id", 1, "FollowMe UAV id: topics under /uav{id}/"),
+    Param("target_system", 0, "autopilot MAVLink system id (MAV_SYSID on ArduPilot 4.7, SYSID_THISMAV before); "
+          "0 = uav_id"),
+    Param("target_component", 1, "autopilot component id (1); 0 = take it from the heartbeat"),
+    Param("source_system", 255, "our MAVLink system id (255: ArduPilot's default MAV_GCS_SYSID / SYSID_MYGCS)"),
+    Param("autopilot", "ardupilot", "ardupilot (Copter, GUIDED) or px4 (OFFBOARD)"),
+    Param("heartbeat_timeout_s", 3.0, "no autopilot HEARTBEAT for this long: link_ok false (VehicleFault)"),
+    Param("heartbeat_period_s", 1.0, "period of our own companion-computer HEARTBEAT, s"),
+    Param("arm_retry_s", 2.0, "arming (and the mode request) is retried this often while pre-arm checks fail, s"),
+    Param("arm_timeout_s", 60.0, "give up arming after this long, s"),
+    Param("command_retry_s", 1.0, "an unacknowledged command is resent after this long, s"),
+    Param("command_attempts", 5, "attempts per command"),
+    Param("origin", [0.0], "mission origin [lat deg, lon deg, alt m]; leave [0.0] to take it from /followme/origin"),
+    Param("home_alt_m", 0.0, "the vehicle's home height above the mission origin, m"),
+    Param("setpoint_rate_hz", 10.0, "PX4: OFFBOARD setpoint stream rate, Hz (> 2)"),
+    Param("poll_period_s", 0.01, "link poll period, s"),
+) + tuple(Param(f"rate.{name.lower()}", hz, f"{name} stream rate requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz "
+                                        "(0 = leave the autopilot's own rate)")
+                  for name, hz in DEFAULT_STREAMS.items())
 
 
 def config_from_parameters(get: Callable[[str], Any]) -> tuple[BridgeConfig, str, float, int]:
@@ -296,9 +291,8 @@ def _node_class():
 
         def __init__(self, node_name: str = "mavlink_bridge", **kwargs: Any) -> None:
             super().__init__(node_name, **kwargs)
-            for name, default, text in PARAMETERS:
-                self.declare_parameter(name, default, _descriptor(text))
-            cfg, url, period, src = config_from_parameters(lambda n: self.get_parameter(n).value)
+            values = declare_parameters(self, PARAMETERS)
+            cfg, url, period, src = config_from_parameters(values.__getitem__)
             self.get_logger().info(f"bridge uav{cfg.uav_id} ({cfg.autopilot}, system {cfg.target_system}) "
                                    f"on {url}")
             self.bridge = MavlinkBridge(self, cfg, url, poll_period_s=period, source_system=src)
