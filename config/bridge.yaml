@@ -8,5 +8,5 @@
     autopilot: ardupilot         # ardupilot (Copter, GUIDED) or px4 (OFFBOARD)
     heartbeat_timeout_s: 3.0     # no autopilot HEARTBEAT for this long: link lost
     origin: [0.0]                # mission origin [lat deg, lon deg, alt m]; [0.0]: from /followme/origin
-    rate:
+    rate_hz:
       global_position_int: 10.0  # stream rate requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz

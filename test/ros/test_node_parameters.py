@@ -9,6 +9,7 @@ import pytest
 from followme_msgs_py.ros_runtime import Param, overrides, table_defaults
 from followme_nodes import master_node, recorder_node, slave_group, slave_node
 from followme_nodes.launch import master_params, slave_params
+from followme_nodes.mavlink import bridge_node
 from followme_sim import sim_node
 from followme_sim.mission import Mission
 
@@ -16,7 +17,7 @@ pytestmark = [pytest.mark.ros]
 
 TABLES = {"master": master_node.PARAMETERS, "slave": (slave_node.UAV_ID, *slave_node.PARAMETERS),
           "slave_group": slave_group.GROUP_PARAMETERS, "recorder": recorder_node.PARAMETERS,
-          "sim": sim_node.PARAMETERS}
+          "sim": sim_node.PARAMETERS, "bridge": bridge_node.PARAMETERS}
 # float parameters without a unit: a factor, or an id
 UNITLESS_FLOATS = {"rtf"}
 
@@ -36,7 +37,7 @@ def test_every_parameter_is_described_and_float_ones_carry_their_unit(name):
     for p in table:
         assert isinstance(p, Param) and len(p.description) > 10, p
         if isinstance(p.default, float) and p.name not in UNITLESS_FLOATS:
-            assert re.search(r"_(s|m|hz|mps|mps2)$", p.name), f"{name}.{p.name} has no unit suffix"
+            assert re.search(r"(_(s|m|hz|mps|mps2)$)|^rate_hz\.", p.name), f"{name}.{p.name} has no unit suffix"
 
 
 @pytest.mark.parametrize("custom", [False, True])

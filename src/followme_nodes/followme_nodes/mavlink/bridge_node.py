@@ -253,7 +253,7 @@ PARAMETERS: tuple[Param, ...] = (
     Param("home_alt_m", 0.0, "the vehicle's home height above the mission origin, m"),
     Param("setpoint_rate_hz", 10.0, "PX4: OFFBOARD setpoint stream rate, Hz (> 2)"),
     Param("poll_period_s", 0.01, "link poll period, s"),
-) + tuple(Param(f"rate.{name.lower()}", hz, f"{name} stream rate requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz "
+) + tuple(Param(f"rate_hz.{name.lower()}", hz, f"{name} stream rate requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz "
                                         "(0 = leave the autopilot's own rate)")
                   for name, hz in DEFAULT_STREAMS.items())
 
@@ -262,7 +262,7 @@ def config_from_parameters(get: Callable[[str], Any]) -> tuple[BridgeConfig, str
     """(config, connection URL, poll period, source system) from a parameter getter."""
     uid = int(get("uav_id"))
     origin = [float(x) for x in get("origin")]
-    rates = {name: float(get(f"rate.{name.lower()}")) for name in DEFAULT_STREAMS}
+    rates = {name: float(get(f"rate_hz.{name.lower()}")) for name in DEFAULT_STREAMS}
     cfg = BridgeConfig(
         uav_id=uid, target_system=int(get("target_system")) or uid, target_component=int(get("target_component")),
         autopilot=str(get("autopilot")).strip().lower(),
