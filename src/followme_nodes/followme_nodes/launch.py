@@ -14,6 +14,7 @@ clock), the tracks from ``/uav{id}/odom`` (header stamps), through followme_core
 """
 from __future__ import annotations
 
+import inspect
 import os
 import pathlib
 import subprocess
@@ -22,10 +23,20 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.task import Future
+from tqdm import tqdm
+
+from followme_core.protocol.admission import DEFAULT_MAX_AGE_S
+from followme_msgs_py import topics as T
+from followme_msgs_py.drops import write_counters
 from followme_msgs_py.env import ensure_localhost_discovery
-from followme_msgs_py.ros_runtime import SharedSimTime, load_params_file, overrides, params_for
+from followme_msgs_py.ros_runtime import SharedSimTime, load_params_file, make_executor, overrides, params_for
+from followme_sim.batch import mission_record
 from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
+from followme_sim.sim_node import SimNode
 
 from .launch_common import (
     Monitor,
@@ -41,6 +52,10 @@ from .launch_common import (
     stop_children,
 )
 from .launch_mavlink import run_mavlink
+from .master_node import MasterNode
+from .recorder_node import RecorderNode
+from .slave_group import SlaveGroupNode
+from .slave_node import SlaveNode
 
 # Above BLOCK_ABOVE vehicles an in-process flight puts the vehicle interfaces and followers of each
 # BLOCK_SIZE followers in their own rclpy Context on their own DDS domain (see run_ros): Fast DDS
@@ -112,18 +127,12 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     if origin is not None:   # the simulated swarm flies where it is told
         mission = mission.with_(origin=tuple(float(x) for x in origin))
     if vehicles != "sim":
-        from .cli import UserError
+        from .cli import UserError  # lazy: the command line imports this module, not the other way round
 
         raise UserError(f"--vehicles {vehicles} is not supported by the ROS engine (sim or mavlink)")
     ensure_localhost_discovery()
-    import rclpy
 
-    from followme_msgs_py.ros_runtime import make_executor
-    from followme_sim.sim_node import SimNode
 
-    from .master_node import MasterNode
-    from .recorder_node import RecorderNode
-    from .slave_node import SlaveNode
 
     bag = pathlib.Path(bag)
     params = load_params_file(params_file)
@@ -148,7 +157,6 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         # stamps are sim time: at rtf k a frame d wall seconds late is k·d sim seconds old, so the
         # age limit scales with rtf (node processes run free of the sim's steps; as fast as
         # possible, k is unbounded: a minute of sim time)
-        from followme_core.protocol.admission import DEFAULT_MAX_AGE_S
 
         link["max_age_s"] = DEFAULT_MAX_AGE_S * max(1.0, rtf) if rtf > 0 else 60.0
     recorder = None
@@ -193,7 +201,6 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                     "use_sim_time": True, **own_clock, **lean}
         # odom and fix go from the sim straight into the bag (same bytes, log time = the sim time
         # they are published at, as a subscribed recorder sees them); processes too: the sim is here
-        from followme_msgs_py import topics as T
 
         # odom, fix, protocol_rx (published by the sim), protocol_tx and setpoint (received by it) and,
         # in-process, every fm_state go straight into the bag: no recorder subscription per vehicle
@@ -202,7 +209,6 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         tapped = [T.uav_topic(i, x) for i in range(n) for x in per_uav] + [T.TF, T.TF_STATIC]
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), tapped=tapped, **node_kw)
         sim.tap = recorder.write_tapped
-        from followme_sim.batch import mission_record
 
         recorder.writer.write_mission(mission_record(mission, "ros"))
         nodes.append(recorder)
@@ -214,8 +220,6 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         mon_node = rclpy.create_node("followme_launch", context=ctx, parameter_overrides=overrides(lean), **node_kw)
         nodes.append(mon_node)
         if probe is not None:
-            import inspect
-
             try:  # probe(context) as before, or probe(context, context_of)
                 two = len(inspect.signature(probe).parameters) >= 2
             except (TypeError, ValueError):
@@ -242,8 +246,6 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                 slave_group = big and same
             watched: dict[int, Any] = {0: master}
             if (slave_group or blocks) and n > 1:
-                from .slave_group import SlaveGroupNode
-
                 groups = [(c, chunk) for c, _nd, chunk in blocks] or [(ctx, list(range(1, n)))]
                 for k, (c, chunk) in enumerate(groups):
                     gp = {**params_for(params, "slaves", "/"), **common[0], "uav_ids": chunk,
@@ -269,12 +271,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
 
         pilot_len = sim.pilot_length_s
         if progress:
-            from tqdm import tqdm
-
             total = pilot_len if mission.duration_s is not None else pilot_len + 60.0  # (+ set-up)
             bar = tqdm(total=round(total), unit="sim s", desc=f"ROS flight ({n} UAVs)", leave=False)
-        from rclpy.clock import Clock, ClockType
-        from rclpy.task import Future
 
         done = Future()
         state = {"reason": ""}
@@ -323,7 +321,6 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         land_command = sim.pilot_ended_at
         collisions = list(sim.collisions)
         final_states, counters = monitor_outcome(monitor)
-        from followme_msgs_py.drops import write_counters
 
         write_counters(recorder.writer, int(round(sim_time * 1e9)), monitor.counters)  # the master's too
     finally:

@@ -21,7 +21,17 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from std_msgs.msg import String
 
+from followme_core.formations import FormationKind, make_formation
+from followme_core.messages import Coordinates, Land, TakeOff
+from followme_core.metrics import flight_errors
+from followme_msgs_py import qos, topics
+from followme_msgs_py import topics as T
+from followme_msgs_py.auth import load_key, write_key
+from followme_msgs_py.bag import BagReader
+from followme_msgs_py.carrier import carrier_payload
+from followme_msgs_py.codec import DecodeError, decode
 from followme_msgs_py.env import ensure_localhost_discovery
 from followme_sim.mission import Mission
 
@@ -31,7 +41,6 @@ from .slave_node import slave_parameters
 
 def bag_topics(n: int) -> list[str]:
     """The bag layout shared with the batch engine, as ``name:type`` specs."""
-    from followme_msgs_py import topics as T
 
     out = []
     for i in range(n):
@@ -62,10 +71,6 @@ class Monitor:
     state_times: dict[int, list] = field(default_factory=dict)
 
     def attach(self) -> None:
-        from std_msgs.msg import String
-
-        from followme_msgs_py import qos, topics
-
         for i in range(self.n):
             self.node.create_subscription(String, topics.uav_topic(i, topics.FM_STATE),
                                           lambda m, i=i: self._state(i, m.data), qos.ORIGIN_QOS)
@@ -128,7 +133,6 @@ def link_params(log_dir: Any, key_file: str | os.PathLike | None = None, insecur
     """The protocol nodes' link parameters for one flight: ``insecure``, or the swarm key file
     (``key_file``, checked now; default: an ephemeral key of this flight, written 0600 into
     ``log_dir``, a private temporary folder)."""
-    from followme_msgs_py.auth import load_key, write_key
 
     if insecure:
         return {"insecure": True}
@@ -205,12 +209,6 @@ def destroy_nodes(nodes: list) -> None:
 
 def errors_from_bag(bag: str | os.PathLike):
     """(FormationErrors, (t_start, t_end)) of a recorded flight (either engine's bag layout)."""
-    from followme_core.formations import FormationKind, make_formation
-    from followme_core.messages import Coordinates, Land, TakeOff
-    from followme_core.metrics import flight_errors
-    from followme_msgs_py.bag import BagReader
-    from followme_msgs_py.carrier import carrier_payload
-    from followme_msgs_py.codec import DecodeError, decode
 
     takeoff, t0, t1 = None, None, None
     with BagReader(bag) as r:

@@ -52,10 +52,33 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import rclpy
+from pymavlink.dialects.v20 import ardupilotmega as mav2
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import String
+from tqdm import tqdm
+
+from followme_core.geodesy import MissionFrame
+from followme_core.protocol.admission import DEFAULT_MAX_AGE_S
+from followme_msgs_py import qos, topics
 from followme_msgs_py.env import ensure_localhost_discovery
-from followme_msgs_py.ros_runtime import load_params_file, overrides, params_for, table_defaults
+from followme_msgs_py.ros_runtime import (
+    load_params_file,
+    log_text,
+    make_executor,
+    overrides,
+    params_for,
+    table_defaults,
+)
+from followme_sim.batch import mission_record
 from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
+from followme_sim.sim_node import SimNode
+from followme_sim.vehicle.params import load_profile
+from followme_sim.world import make_pilot
 
 from .launch_common import (
     Monitor,
@@ -70,6 +93,12 @@ from .launch_common import (
     spin_to_end,
     stop_children,
 )
+from .master_node import MasterNode
+from .mavlink.ardupilot import COPTER_MODES
+from .mavlink.bridge_node import PARAMETERS, MavlinkBridge, config_from_parameters
+from .mavlink.connection import ConnectionError_, parse_url
+from .recorder_node import RecorderNode
+from .slave_node import SlaveNode
 
 LAND_TIMEOUT_S = 240.0     # sim s after the pilot's time is up for every slave to land
 SETUP_ALLOWANCE_S = 300.0  # sim s for hello / take-off / slots before the pilot starts
@@ -95,7 +124,7 @@ FAILSAFE_PARAMS = {"arducopter-4.7": {"FS_GCS_ENABLE": 5.0}, "arducopter-3.5": {
 
 
 def _user_error(text: str) -> Exception:
-    from .cli import UserError
+    from .cli import UserError  # lazy: the command line imports this module, not the other way round
 
     return UserError(text)
 
@@ -104,7 +133,6 @@ def mission_autopilot_params(mission: Mission, master: bool) -> dict[str, float]
     """The ArduCopter parameters (firmware names and units) that ``mission`` assumes of the
     master's (``master``) or a slave's autopilot: its firmware profile with the mission's own
     speeds on top, as the simulator flies them."""
-    from followme_sim.vehicle.params import load_profile
 
     override: dict[str, float] = {}
     if mission.speed_mps is not None:
@@ -136,8 +164,6 @@ class MasterRemote:
 
     def __init__(self, bridge: Any, pilot: Any, duration_s: float, now: Callable[[], float],
                  log: Callable[[str, str], None], ends_at: Callable[[float], float] | None = None) -> None:
-        from .mavlink.ardupilot import COPTER_MODES
-
         self.bridge, self.pilot, self.duration_s, self.now, self.log = bridge, pilot, float(duration_s), now, log
         # when the pilot lands, from the replay's start (default: after duration_s of sticks)
         self.ends_at = ends_at or (lambda start: start + self.duration_s)
@@ -160,8 +186,6 @@ class MasterRemote:
         self.bridge.link.send(msg)
 
     def _sticks(self, pwm: Sequence[float], t: float, force: bool = False) -> None:
-        from pymavlink.dialects.v20 import ardupilotmega as mav2
-
         ch = tuple(int(round(float(x))) for x in pwm[:4])
         if not force and ch == self._last_rc and t - self._last_rc_t < RC_SEND_PERIOD_S:
             return
@@ -173,8 +197,6 @@ class MasterRemote:
         self.overrides_sent += 1
 
     def _release(self) -> None:
-        from pymavlink.dialects.v20 import ardupilotmega as mav2
-
         self._send(mav2.MAVLink_rc_channels_override_message(
             self.core.cfg.target_system, self.core.target_component or 1, 0, 0, 0, 0, 65535, 65535, 65535, 65535,
             *([0] * 10)))
@@ -228,14 +250,12 @@ class MasterRemote:
 
 def _bridge_host(context: Any) -> Any:
     """The node every bridge of this process attaches to (use_sim_time: stamps on the sim clock)."""
-    from rclpy.node import Node
 
     return Node("mavlink_bridges", context=context, parameter_overrides=overrides({"use_sim_time": True}))
 
 
 def _bridge_values(params: dict, k: int, url: str, mission: Mission | None) -> dict[str, Any]:
     """Bridge k's parameters; ``mission`` None: no origin yet (it comes from the vehicles)."""
-    from .mavlink.bridge_node import PARAMETERS
 
     vals: dict[str, Any] = table_defaults(PARAMETERS)
     vals["target_system"] = k + 1
@@ -247,7 +267,6 @@ def _bridge_values(params: dict, k: int, url: str, mission: Mission | None) -> d
 
 def _external_clock(node: Any, executor: Any, wait_s: float) -> bool:
     """Is some other node (a running ``followme_sim sim``) already publishing /clock?"""
-    from followme_msgs_py import topics
 
     end = time.monotonic() + wait_s
     while time.monotonic() < end:
@@ -309,7 +328,6 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
     ``origin`` (WGS84 deg, deg, m): the mission origin; None: from the vehicles (the master's
     home), or the simulator's own origin when the simulator serves the vehicles."""
-    from .mavlink.connection import ConnectionError_, parse_url
 
     n = mission.uavs
     connect = list(connect)
@@ -332,17 +350,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                           "simulator's own MAVLink vehicles)")
 
     ensure_localhost_discovery()
-    import rclpy
-    from rclpy.clock import Clock, ClockType
-    from rclpy.task import Future
 
-    from followme_msgs_py.ros_runtime import make_executor
-    from followme_sim.sim_node import SimNode
 
-    from .master_node import MasterNode
-    from .mavlink.bridge_node import MavlinkBridge, config_from_parameters
-    from .recorder_node import RecorderNode
-    from .slave_node import SlaveNode
 
     bag = pathlib.Path(bag)
     wall0 = time.monotonic()
@@ -427,12 +436,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
             executor.add_node(sim)
         remote = None
         if replay:
-            from followme_core.geodesy import MissionFrame
-            from followme_sim.world import make_pilot
-
             pilot = make_pilot(mission, MissionFrame(*mission.origin))
             duration = float(mission.duration_s if mission.duration_s is not None else pilot.duration_s)
-            from followme_msgs_py.ros_runtime import log_text
 
             lg = bnode.get_logger()
             remote = MasterRemote(bridges[0], pilot, duration, sim_clock, lambda level, text: log_text(lg, level, text),
@@ -440,20 +445,16 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
             bnode.create_timer(0.05, remote.tick)
         rec_over = {**params_for(params, "recorder", "/"), "bag": str(bag), "topics": bag_topics(n), "regex": [""],
                     "use_sim_time": True}
-        from followme_msgs_py import qos, topics
 
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over),
                                 tapped=[topics.TF, topics.TF_STATIC])
         for b in bridges:  # the bridges' /tf and /tf_static go straight into the bag
             b.tap = recorder.write_tapped
-        from followme_sim.batch import mission_record
 
         recorder.writer.write_mission(mission_record(mission, "ros"))
         nodes.append(recorder)
         monitor = Monitor(mon_node, n)
         monitor.attach()
-        from rosgraph_msgs.msg import Clock as ClockMsg
-        from std_msgs.msg import String
 
         def on_clock(m: Any) -> None:
             clock_now["t"] = m.clock.sec + m.clock.nanosec * 1e-9
@@ -469,7 +470,6 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
         mon_node.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), on_master_state, qos.FM_STATE_QOS)
         link = link_params(log_dir)  # an ephemeral swarm key of this flight
-        from followme_core.protocol.admission import DEFAULT_MAX_AGE_S
 
         link["max_age_s"] = DEFAULT_MAX_AGE_S * max(1.0, float(rtf))  # stamps are sim time, paced at rtf
         if processes:
@@ -490,8 +490,6 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
         pilot_len = float(mission.duration_s) if mission.duration_s is not None else (
             remote.duration_s if remote is not None else (sim.pilot_length_s if sim is not None else 600.0))
         if progress:
-            from tqdm import tqdm
-
             bar = tqdm(total=round(pilot_len + 60.0), unit="sim s", desc=f"MAVLink flight ({n} UAVs)", leave=False)
         done = Future()
         state: dict[str, Any] = {"reason": "", "slaves_landed_at": None}

@@ -22,9 +22,21 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import rclpy
+from geometry_msgs.msg import Quaternion  # noqa: F401  (import check early)
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Joy, NavSatFix, NavSatStatus
+from std_msgs.msg import Bool, Empty, Float64, String
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
 from followme_core.headings import quaternion_to_enu_yaw
 from followme_msgs_py import tf, topics
 from followme_msgs_py.command_services import VehicleCommands, create_command_services
+from followme_msgs_py.env import ensure_localhost_discovery
 from followme_msgs_py.qos import COMMAND_QOS, ORIGIN_QOS, SETPOINT_QOS, STATE_QOS
 from followme_msgs_py.ros_runtime import Param, declare_parameters, log_text
 
@@ -35,7 +47,6 @@ from .stamps import SampleStamps
 
 
 def _status_qos():
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     # reliable + transient local offers to every kind of subscriber, and late joiners get the last one
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -64,12 +75,6 @@ class MavlinkBridge:
     def __init__(self, node: Any, cfg: BridgeConfig, link: str | MavlinkLink, poll_period_s: float = 0.01,
                  clock: Callable[[], float] = time.monotonic, source_system: int = 255,
                  takeoff_altitude_m: float = 20.0) -> None:
-        from geometry_msgs.msg import Quaternion  # noqa: F401  (import check early)
-        from nav_msgs.msg import Odometry
-        from sensor_msgs.msg import Joy, NavSatFix
-        from std_msgs.msg import Bool, Empty, Float64, String
-        from trajectory_msgs.msg import MultiDOFJointTrajectory
-
         self.node = node
         self.cfg = cfg
         self.core = make_core(cfg)
@@ -102,7 +107,6 @@ class MavlinkBridge:
             mode=lambda name: self._run(self.core.set_mode, name)))  # None: sent (vehicle_status tells)
         if cfg.origin is None:
             self._subs.append(node.create_subscription(NavSatFix, topics.ORIGIN, self._on_origin, ORIGIN_QOS))
-        from rclpy.clock import Clock, ClockType
 
         # the link is read on the wall clock: before any /clock exists, and however fast sim time runs
         self._timer = node.create_timer(poll_period_s, self.spin_once, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -190,7 +194,6 @@ class MavlinkBridge:
                 self.tap(topic, stamp_ns, data)
 
     def _publish_fix(self, a: Fix) -> None:
-        from sensor_msgs.msg import NavSatStatus
         m = self._NavSatFix()
         m.header.stamp = self.node.get_clock().now().to_msg()
         m.header.frame_id = self._child
@@ -282,7 +285,6 @@ def _node_class():
     global _NODE_CLASS
     if _NODE_CLASS is not None:
         return _NODE_CLASS
-    from rclpy.node import Node
 
     class BridgeNode(Node):
         """Per-process bridge node: declares the parameters (see :data:`PARAMETERS`) and runs one
@@ -314,10 +316,7 @@ def __getattr__(name: str) -> Any:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from followme_msgs_py.env import ensure_localhost_discovery
     ensure_localhost_discovery()
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=argv if argv is not None else sys.argv)
     node = None

@@ -24,6 +24,8 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
+from pymavlink import mavutil
+
 LOOPBACK = "127.0.0.1"
 DEFAULT_PORTS = {"udpin": 14550, "udpout": 14550, "tcp": 5760, "tcpin": 5760}
 DEFAULT_BAUD = 57600
@@ -99,7 +101,6 @@ class MavlinkLink:
     def __init__(self, url: str, source_system: int = 255, source_component: int = COMPANION_COMPONENT,
                  connect_retries: int = 3) -> None:
         os.environ["MAVLINK20"] = "1"   # the dialect module pymavlink loads: MAVLink 2
-        from pymavlink import mavutil
 
         self.spec = parse_url(url)
         kw: dict[str, Any] = dict(source_system=source_system, source_component=source_component,
