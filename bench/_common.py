@@ -18,6 +18,8 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
+from followme_msgs_py.env import ensure_localhost_discovery
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 RESULTS = os.path.join(ROOT, "bench", "results")
 MIN_RUNS = 3
@@ -44,8 +46,9 @@ def followme_command() -> list[str]:
 
 def bench_env() -> dict[str, str]:
     """The environment of a measured process: DDS discovery on loopback, no stray BLAS threads."""
-    return dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", OMP_NUM_THREADS="1",
-                OPENBLAS_NUM_THREADS="1")
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+    ensure_localhost_discovery(env)
+    return env
 
 
 @dataclass

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from bench._common import commit as _commit
+from followme_msgs_py.env import ensure_localhost_discovery
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 RESULTS = os.path.join(HERE, "results", "formation.json")
@@ -263,7 +264,7 @@ def main(argv: list[str] | None = None) -> int:
             json.dump(doc, f, indent=1)
         print(tables(doc))
         return 0
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    ensure_localhost_discovery()
     groups = {g for g in a.only.split(",") if g}
     old: list[dict] = []
     if os.path.exists(a.out):

@@ -21,6 +21,7 @@ import tempfile
 import time
 
 from bench._common import ROOT, Figure, commit, machine, write_results
+from followme_msgs_py.env import ensure_localhost_discovery
 
 sys.path.insert(0, os.path.join(ROOT, "test", "security"))
 
@@ -39,7 +40,7 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=1_000_000)
     ap.add_argument("--window", type=int, default=200)
     a = ap.parse_args(argv)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ensure_localhost_discovery()
     import rclpy
     from fuzz_frames import FrameFuzzer
     from std_msgs.msg import String, UInt8MultiArray

@@ -18,6 +18,7 @@ import tempfile
 import time
 
 from bench._common import ROOT, Figure, commit, machine, write_results
+from followme_msgs_py.env import ensure_localhost_discovery
 
 sys.path.insert(0, os.path.join(ROOT, "test", "security"))
 
@@ -27,7 +28,7 @@ def main(argv=None) -> int:
     ap.add_argument("--kills", type=int, default=20)
     ap.add_argument("--seed", type=int, default=2026)
     a = ap.parse_args(argv)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ensure_localhost_discovery()
     from recorder_kill import Heartbeat, kill_and_recover
 
     doc = {"benchmark": "recover", "commit": commit(), "machine_before": machine(),

@@ -22,6 +22,7 @@ import numpy as np
 
 from bench._common import Figure, commit, machine, write_results
 from bench.bench_fuzz import rss_mb
+from followme_msgs_py.env import ensure_localhost_discovery
 
 
 def main(argv=None) -> int:
@@ -30,7 +31,7 @@ def main(argv=None) -> int:
     ap.add_argument("--uavs", type=int, default=100)
     ap.add_argument("--sample", type=float, default=10.0, help="RSS sample period, wall s")
     a = ap.parse_args(argv)
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    ensure_localhost_discovery()
     from followme_msgs_py.bag import BagReader
     from followme_nodes.launch import run_ros
     from followme_sim.mission import Mission

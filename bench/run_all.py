@@ -20,6 +20,8 @@ import subprocess
 import sys
 import time
 
+from followme_msgs_py.env import ensure_localhost_discovery
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 RESULTS = os.path.join(HERE, "results")
@@ -39,7 +41,8 @@ def docstring(name: str) -> str:
 
 
 def run_benchmarks(names: list[str]) -> dict[str, dict]:
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONDONTWRITEBYTECODE="1")
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
+    ensure_localhost_discovery(env)
     status = {}
     for name in names:
         print(f"== {name}", flush=True)

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 from tqdm import tqdm
 
+from followme_msgs_py.env import ensure_localhost_discovery
 from followme_sim.sweep import ResultsTable, Run, bag_path, markdown_summary, row_from_summary
 
 
@@ -100,7 +101,7 @@ class Campaign:
         self.progress = progress
         self.ros_domain_base = ros_domain_base
         self.env = dict(os.environ if env is None else env)
-        self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        ensure_localhost_discovery(self.env)
         self.env.setdefault("PYTHONUNBUFFERED", "1")
         for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
             self.env.setdefault(var, "1")  # one core per run: --jobs is the parallelism
