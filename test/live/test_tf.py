@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from bridge_harness import bridge_on_sim_endpoint
 
 from followme_msgs_py import tf, topics
 from followme_msgs_py.bag.schemas import SHIPPED_SHARE, message_definition, type_hash
@@ -109,42 +110,15 @@ def test_batch_flight_records_tf_of_every_odometry(tmp_path):
 def test_mavlink_bridge_puts_each_odometry_pose_on_tf():
     """The bridge's /tf bytes (through its tap, as a launcher's recorder gets them) carry the pose of
     the Odometry it publishes, and its /tf_static comes once, first."""
-    from followme_msgs_py.env import ensure_localhost_discovery
-
-    ensure_localhost_discovery()
-    import time
-
-    import rclpy
     from nav_msgs.msg import Odometry
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
 
     from followme_msgs_py.qos import STATE_QOS
-    from followme_nodes.mavlink.bridge_node import BridgeNode
-    from followme_sim.mavlink_endpoint import MavlinkEndpoints
-    from followme_sim.mission import Mission
-    from followme_sim.world import World
 
-    world = World(Mission(uavs=2, pilot="straight", dt_s=0.02))
-    eps = MavlinkEndpoints(world, base_port=0, indices=[1])
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
     tapped, odoms = [], []
-    try:
-        bridge = BridgeNode(context=ctx, parameter_overrides=[
-            Parameter("connection", value=eps.url(0)), Parameter("uav_id", value=1),
-            Parameter("target_system", value=2), Parameter("origin", value=list(world.mission.origin))])
-        bridge.bridge.tap = lambda topic, t_ns, data: tapped.append((topic, t_ns, data))
-        probe = rclpy.create_node("probe", context=ctx)
-        probe.create_subscription(Odometry, "/uav1/odom", odoms.append, STATE_QOS)
-        ex.add_node(bridge)
-        ex.add_node(probe)
-        end = time.monotonic() + 30
-        while time.monotonic() < end and len(odoms) < 5:
-            world.step()
-            eps.poll()
-            ex.spin_once(timeout_sec=0.002)
+    with bridge_on_sim_endpoint(1) as rig:
+        rig.bridge.bridge.tap = lambda topic, t_ns, data: tapped.append((topic, t_ns, data))
+        rig.probe.create_subscription(Odometry, "/uav1/odom", odoms.append, STATE_QOS)
+        rig.step_until(lambda: len(odoms) >= 5, 30)
         assert len(odoms) >= 5
         ts = _rosbags()
         assert [t for t, _n, _d in tapped].count(topics.TF_STATIC) == 1 and tapped[0][0] == topics.TF_STATIC
@@ -163,9 +137,3 @@ def test_mavlink_bridge_puts_each_odometry_pose_on_tf():
             t = tr.transform.translation
             assert (t.x, t.y, t.z) == (p.x, p.y, p.z)
             assert (tr.transform.rotation.z, tr.transform.rotation.w) == (q.z, q.w)
-    finally:
-        ex.shutdown()
-        for nd in ex.get_nodes():
-            nd.destroy_node()
-        rclpy.shutdown(context=ctx)
-        eps.close()

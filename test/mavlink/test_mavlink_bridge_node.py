@@ -2,46 +2,25 @@
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 import pytest
-
-from followme_msgs_py.env import ensure_localhost_discovery
+from bridge_harness import bridge_on_sim_endpoint
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 
 def test_bridge_node_odom_moves_and_setpoint_drives_the_vehicle():
-    ensure_localhost_discovery()
-    import rclpy
     from geometry_msgs.msg import Transform
     from nav_msgs.msg import Odometry
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.parameter import Parameter
     from std_msgs.msg import Float64, String
     from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
     from followme_msgs_py.qos import COMMAND_QOS, SETPOINT_QOS, STATE_QOS
-    from followme_nodes.mavlink.bridge_node import BridgeNode, _status_qos
-    from followme_sim.mavlink_endpoint import MavlinkEndpoints
-    from followme_sim.mission import Mission
-    from followme_sim.world import World
+    from followme_nodes.mavlink.bridge_node import _status_qos
 
-    world = World(Mission(uavs=2, pilot="straight", dt_s=0.02))
-    eps = MavlinkEndpoints(world, base_port=0, indices=[1])
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    nodes = []
-    try:
-        bridge = BridgeNode(context=ctx, parameter_overrides=[
-            Parameter("connection", value=eps.url(0)), Parameter("uav_id", value=1),
-            Parameter("target_system", value=2), Parameter("origin", value=list(world.mission.origin))])
-        probe = rclpy.create_node("probe", context=ctx)
-        nodes += [bridge, probe]
-        ex.add_node(bridge)
-        ex.add_node(probe)
+    with bridge_on_sim_endpoint(1) as rig:
+        world, bridge, probe = rig.world, rig.bridge, rig.probe
         got: dict = {"odom": [], "status": []}
         probe.create_subscription(Odometry, "/uav1/odom", lambda m: got["odom"].append(m), STATE_QOS)
         probe.create_subscription(String, "/uav1/vehicle_status", lambda m: got["status"].append(json.loads(m.data)),
@@ -50,14 +29,8 @@ def test_bridge_node_odom_moves_and_setpoint_drives_the_vehicle():
         setpoint = probe.create_publisher(MultiDOFJointTrajectory, "/uav1/setpoint", SETPOINT_QOS)
 
         def run(cond, wall_s):
-            end = time.monotonic() + wall_s
-            while time.monotonic() < end:
-                world.step()
-                eps.poll()
-                ex.spin_once(timeout_sec=0.002)
-                if cond():
-                    return
-            raise AssertionError(f"timed out; last status {got['status'][-1:] }")
+            if not rig.step_until(cond, wall_s):
+                raise AssertionError(f"timed out; last status {got['status'][-1:] }")
 
         run(lambda: got["odom"] and got["status"] and got["status"][-1]["link_ok"], 20)
         home = world.model.pos[1].copy()
@@ -84,10 +57,3 @@ def test_bridge_node_odom_moves_and_setpoint_drives_the_vehicle():
         st = got["status"][-1]
         assert st["mode"] == "GUIDED" and st["armed"] and st["commanding"] and not st["landed"]
         assert bridge.bridge.core.stats["setpoints_sent"] == 1
-    finally:
-        for n in nodes:
-            ex.remove_node(n)
-            n.destroy_node()
-        ex.shutdown()
-        rclpy.shutdown(context=ctx)
-        eps.close()
