@@ -8,9 +8,12 @@ profile's WPNAV speeds and acceleration on the slaves) and reads them back.  How
 ran (autopilot seconds per wall second, from every vehicle's time_boot_ms) is kept with each run:
 a run whose SITL fell more than 10 % behind the clock it was paced on is marked unfaithful.
 
-Run: ``.venv/bin/python -m bench.real_firmware --runs paper:1,predictive:1 [--uavs 9] [--duration 180]
-[--speedup 1] [--firmware 4.7]``; adds to ``bench/results/real_firmware.json`` (one entry per
-firmware, law, period, swarm and trace window; a new measurement replaces the old one).
+Run: ``.venv/bin/python -m bench.real_firmware --runs paper:1,predictive:1,formation+governor:1:turns
+[--uavs 9] [--duration 180] [--speedup 1] [--firmware 4.7] [--engines batch,ros] [--keep DIR]``: each run
+is ``law[+governor]:period[:pilot]`` (``followme fly --controller law [--governor] --period T
+--pilot pilot``; pilot ``sticks`` unless given).  Adds to ``bench/results/real_firmware.json`` (one
+entry per firmware, law, governor, pilot, period, swarm and trace window; a new measurement
+replaces the old one).  ``--keep DIR`` keeps each flight's bags and SITL result in DIR/<run>/.
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ import argparse
 import json
 import os
 import pathlib
+import shutil
 import sys
 import tempfile
 import time
@@ -53,19 +57,33 @@ def figures(summary: dict, bag: pathlib.Path | None = None) -> dict:
     return out
 
 
-def the_mission(version: str, law: str, period: float, uavs: int, duration: float | None) -> Mission:
+def the_mission(version: str, law: str, period: float, uavs: int, duration: float | None,
+                governor: bool = False, pilot: str = "sticks") -> Mission:
     return Mission(uavs=uavs, formation="matrix", distance_m=75.0, period_s=period, controller=law,
-                   firmware=PROFILE[version], duration_s=duration, trace=str(default_trace_path()),
-                   start_layout="grid")
+                   governor=governor, pilot=pilot, firmware=PROFILE[version], duration_s=duration,
+                   trace=str(default_trace_path()), start_layout="grid")
 
 
-def sim_engines(m: Mission, tmp: pathlib.Path) -> dict:
+def parse_run(item: str) -> tuple[str, bool, float, str]:
+    """``law[+governor]:period[:pilot]`` → (law, governor, period s, pilot)."""
+    parts = item.split(":")
+    if len(parts) not in (2, 3):
+        raise ValueError(f"run {item!r} is not law[+governor]:period[:pilot]")
+    law, _, gov = parts[0].partition("+")
+    if gov not in ("", "governor"):
+        raise ValueError(f"run {item!r}: only '+governor' may follow the law")
+    return law, gov == "governor", float(parts[1]), parts[2] if len(parts) == 3 else "sticks"
+
+
+def sim_engines(m: Mission, tmp: pathlib.Path, engines: tuple[str, ...] = ("batch", "ros")) -> dict:
     from followme_nodes.launch import run_ros
     from followme_sim.batch import run_batch
 
-    out = {}
-    out["batch"] = figures(run_batch(m, tmp / "batch.mcap", progress=False).summary(), tmp / "batch.mcap")
-    out["ros"] = figures(run_ros(m, tmp / "ros.mcap", progress=False).summary(), tmp / "ros.mcap")
+    out: dict = {}
+    if "batch" in engines:
+        out["batch"] = figures(run_batch(m, tmp / "batch.mcap", progress=False).summary(), tmp / "batch.mcap")
+    if "ros" in engines:
+        out["ros"] = figures(run_ros(m, tmp / "ros.mcap", progress=False).summary(), tmp / "ros.mcap")
     return out
 
 
@@ -89,16 +107,18 @@ def table(doc: dict) -> str:
     def f(x: float | None) -> str:
         return "–" if x is None else f"{x:.2f}"
 
-    rows = ["| firmware | law | T (s) | UAVs, trace | SITL σ̄ / ε̄ / ε max | batch σ̄ / ε̄ / ε max | ROS σ̄ / ε̄ / ε max "
-            "| batch ε̄ vs SITL | SITL speed (load) |", "|" + " --- |" * 9]
-    for e in sorted(doc["entries"], key=lambda e: (e["firmware"], e["law"], e["period_s"])):
-        st, b, r = e.get("sitl") or {}, e["sim"]["batch"], e["sim"]["ros"]
+    rows = ["| firmware | law | pilot | T (s) | UAVs, trace | SITL σ̄ / ε̄ / ε max | batch σ̄ / ε̄ / ε max "
+            "| ROS σ̄ / ε̄ / ε max | batch ε̄ vs SITL | SITL speed (load) |", "|" + " --- |" * 10]
+    for e in sorted(doc["entries"], key=lambda e: (e["firmware"], e["law"], e.get("governor", False),
+                                                   e.get("pilot", "sticks"), e["period_s"])):
+        st, b, r = e.get("sitl") or {}, e["sim"].get("batch") or {}, e["sim"].get("ros") or {}
         gap = (f"{100.0 * (b['epsilon_mean_m'] / st['epsilon_mean_m'] - 1.0):+.0f} %"
                if st.get("epsilon_mean_m") and b.get("epsilon_mean_m") is not None else "–")
         speed = (f"{st['autopilot_speed_min']:.2f}x ({st['load_before']:.0f})"
                  + ("" if st.get("faithful") else ", unfaithful") if st.get("autopilot_speed_min") else "–")
         trace = f"{e['uavs']}, {e['trace_s']:g} s" if e.get("trace_s") else f"{e['uavs']}, whole"
-        cells = [e["firmware"], e["law"], f"{e['period_s']:g}", trace,
+        law = e["law"] + ("+governor" if e.get("governor") else "")
+        cells = [e["firmware"], law, e.get("pilot", "sticks"), f"{e['period_s']:g}", trace,
                  " / ".join(f(st.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m", "epsilon_max_m")),
                  " / ".join(f(b.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m", "epsilon_max_m")),
                  " / ".join(f(r.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m", "epsilon_max_m")), gap, speed]
@@ -108,7 +128,10 @@ def table(doc: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", default="paper:1", help="law:period,... e.g. paper:1,predictive:0.5")
+    ap.add_argument("--runs", default="paper:1",
+                    help="law[+governor]:period[:pilot],... e.g. paper:1,formation+governor:1:turns")
+    ap.add_argument("--engines", default="batch,ros", help="simulated engines flown beside SITL (batch, ros)")
+    ap.add_argument("--keep", default=None, help="keep each run's bags and SITL result in this folder")
     ap.add_argument("--firmware", default="4.7", choices=("4.7", "3.5"))
     ap.add_argument("--uavs", type=int, default=9)
     ap.add_argument("--duration", type=float, default=180.0, help="seconds of the trace (0: all of it)")
@@ -123,22 +146,34 @@ def main(argv: list[str] | None = None) -> int:
         print(f"no SITL binary for {a.firmware} (FOLLOWME_SITL / FOLLOWME_SITL_35 and _PARM)", file=sys.stderr)
         return 2
     doc = json.load(open(OUT)) if os.path.exists(OUT) else {"benchmark": "real_firmware", "entries": []}
+    engines = tuple(x for x in a.engines.split(",") if x)
     for item in a.runs.split(","):
-        law, period = item.split(":")
-        m = the_mission(a.firmware, law, float(period), a.uavs, a.duration or None)
-        key = {"firmware": a.firmware, "law": law, "period_s": float(period), "uavs": a.uavs,
-               "formation": "matrix 75 m", "trace_s": a.duration or None}
+        try:
+            law, governor, period, pilot = parse_run(item)
+            m = the_mission(a.firmware, law, period, a.uavs, a.duration or None, governor, pilot)
+        except ValueError as exc:
+            print(f"bad run: {exc}", file=sys.stderr)
+            return 2
+        key = {"firmware": a.firmware, "law": law, "governor": governor, "pilot": pilot, "period_s": period,
+               "uavs": a.uavs, "formation": "matrix 75 m", "trace_s": a.duration or None}
+        defaults = {"governor": False, "pilot": "sticks"}   # entries measured before these keys existed
         with tempfile.TemporaryDirectory(prefix="realfw-") as tmp:
             t = pathlib.Path(tmp)
-            entry = dict(key, sim=sim_engines(m, t), commit=commit(), machine=machine())
+            entry = dict(key, sim=sim_engines(m, t, engines), commit=commit(), machine=machine())
             if not a.no_sitl:
                 entry["sitl"] = sitl_flight(m, a.firmware, a.speedup, t)
-        old = [e for e in doc["entries"] if all(e.get(k) == v for k, v in key.items())]
+            if a.keep:
+                dest = pathlib.Path(a.keep) / f"{a.firmware}-{item.replace(':', '_')}-{a.duration or 'whole'}"
+                shutil.copytree(t, dest, dirs_exist_ok=True, ignore=shutil.ignore_patterns("eeprom.bin", "*.tlog"))
+        old = [e for e in doc["entries"] if all(e.get(k, defaults.get(k)) == v for k, v in key.items())]
+        if old:   # an engine not flown this time keeps its previous figures
+            entry["sim"] = {**old[0].get("sim", {}), **entry["sim"]}
         if a.no_sitl and old and "sitl" in old[0]:
             entry["sitl"] = old[0]["sitl"]
         doc["entries"] = [e for e in doc["entries"] if e not in old] + [entry]
-        print(json.dumps({k: entry[k] for k in ("law", "period_s")}), json.dumps(entry.get("sitl", {}).get(
-            "epsilon_mean_m")), json.dumps(entry["sim"]["batch"]["epsilon_mean_m"]), flush=True)
+        print(json.dumps({k: entry[k] for k in ("law", "governor", "pilot", "period_s")}),
+              json.dumps(entry.get("sitl", {}).get("epsilon_mean_m")),
+              json.dumps((entry["sim"].get("batch") or {}).get("epsilon_mean_m")), flush=True)
         with open(OUT, "w") as f:
             json.dump(doc, f, indent=1)
             f.write("\n")

@@ -43,6 +43,7 @@ vehicle comes down (LAND/RTL, touch-down or disarm, as its bridge reports in veh
 """
 from __future__ import annotations
 
+import json
 import math
 import os
 import pathlib
@@ -469,6 +470,17 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                     remote.start()
 
         mon_node.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), on_master_state, qos.FM_STATE_QOS)
+
+        def on_master_params(m: Any) -> None:
+            # the governor's PILOT_Y_RATE: a turning pilot replans its sticks for the master's new yaw rate
+            try:
+                rate = json.loads(m.data).get("PILOT_Y_RATE")
+            except (ValueError, AttributeError):
+                return
+            if remote is not None and rate is not None and hasattr(remote.pilot, "set_pilot_y_rate"):
+                remote.pilot.set_pilot_y_rate(float(rate))
+
+        mon_node.create_subscription(String, topics.uav_topic(0, topics.CMD_PARAMS), on_master_params, qos.COMMAND_QOS)
         link = link_params(log_dir)  # an ephemeral swarm key of this flight
 
         link["max_age_s"] = DEFAULT_MAX_AGE_S * max(1.0, float(rtf))  # stamps are sim time, paced at rtf
