@@ -9,7 +9,8 @@ interface: outside such a namespace this script refuses to start it.
 
 SPEC keys: ``binary``, ``parm``, ``homes`` ([[lat, lon, alt, heading_deg], ...], master first),
 ``speedup``, ``workdir``, ``mission`` (Mission fields), ``bag``, ``wall_timeout_s``,
-``origin`` (optional), ``events`` (optional list, see :class:`Scenario`).
+``origin`` (optional), ``events`` (optional list, see :class:`Scenario`), ``clock_period_s``
+(optional, the /clock tick, default :data:`CLOCK_PERIOD_S`).
 """
 from __future__ import annotations
 
@@ -24,6 +25,10 @@ from typing import Any
 
 SITL_PORT_BASE, SITL_PORT_STEP = 5760, 10
 EXTRA_GCS_PORT = 2   # SITL instance I also serves MAVLink on TCP 5760 + 10 I + 2 (its SERIAL1)
+# /clock tick, s of sim time.  Real autopilots sample on their own clocks: every ROS time (the
+# odometry stamps' anchor, the followers' extrapolation to "now") is this coarse, so one model
+# step (0.02 s) rather than the simulated flights' 0.1 s.
+CLOCK_PERIOD_S = 0.02
 
 
 def only_loopback() -> bool:
@@ -220,6 +225,7 @@ def main(spec_path: str, out_path: str) -> int:
         r = run_ros(mission, spec["bag"], vehicles="mavlink", progress=False,
                     connect=[f"tcp:127.0.0.1:{SITL_PORT_BASE + SITL_PORT_STEP * k}" for k in range(n)],
                     rtf=float(spec.get("speedup", 1)), wall_timeout_s=float(spec["wall_timeout_s"]),
+                    clock_period=float(spec.get("clock_period_s", CLOCK_PERIOD_S)),
                     probe=probe, origin=spec.get("origin"))
         out.update(summary=r.summary(), notes=r.notes, final_states=r.final_states,
                    vehicle_status=r.vehicle_status, bridge_stats=r.bridge_stats,

@@ -202,6 +202,17 @@ class MasterRemote:
             self.core.cfg.target_system, self.core.target_component or 1, 0, 0, 0, 0, 65535, 65535, 65535, 65535,
             *([0] * 10)))
 
+    def limits_changed(self, params_json: str) -> None:
+        """The master's autopilot takes new parameters (``cmd/params`` JSON, firmware names and
+        units): a turning pilot replans its sticks for a new PILOT_Y_RATE (deg/s), so a 90° turn
+        stays 90° at whatever yaw rate the governor allows."""
+        try:
+            rate = json.loads(params_json).get("PILOT_Y_RATE")
+        except (ValueError, AttributeError):
+            return
+        if rate is not None and hasattr(self.pilot, "set_pilot_y_rate"):
+            self.pilot.set_pilot_y_rate(float(rate))
+
     def start(self) -> None:
         if self.phase == "waiting":
             self.phase = "arming"
@@ -471,16 +482,9 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
         mon_node.create_subscription(String, topics.uav_topic(0, topics.FM_STATE), on_master_state, qos.FM_STATE_QOS)
 
-        def on_master_params(m: Any) -> None:
-            # the governor's PILOT_Y_RATE: a turning pilot replans its sticks for the master's new yaw rate
-            try:
-                rate = json.loads(m.data).get("PILOT_Y_RATE")
-            except (ValueError, AttributeError):
-                return
-            if remote is not None and rate is not None and hasattr(remote.pilot, "set_pilot_y_rate"):
-                remote.pilot.set_pilot_y_rate(float(rate))
-
-        mon_node.create_subscription(String, topics.uav_topic(0, topics.CMD_PARAMS), on_master_params, qos.COMMAND_QOS)
+        if remote is not None:   # the governor's PILOT_Y_RATE reaches the pilot as it reaches the autopilot
+            mon_node.create_subscription(String, topics.uav_topic(0, topics.CMD_PARAMS),
+                                         lambda m: remote.limits_changed(m.data), qos.COMMAND_QOS)
         link = link_params(log_dir)  # an ephemeral swarm key of this flight
 
         link["max_age_s"] = DEFAULT_MAX_AGE_S * max(1.0, float(rtf))  # stamps are sim time, paced at rtf
