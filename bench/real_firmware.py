@@ -26,21 +26,29 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 from bench._common import RESULTS, ROOT, commit, machine
 from followme_sim.mission import Mission
 from followme_sim.pilot.trace import default_trace_path
 
 sys.path.insert(0, os.path.join(ROOT, "test", "sitl"))
-from netns_flight import run_in_netns  # noqa: E402
+from netns_flight import CLOCK_PERIOD_S, run_in_netns  # noqa: E402
 from sitl_missions import TEST_SITE, firmware, spec  # noqa: E402
 
 OUT = os.path.join(RESULTS, "real_firmware.json")
 PROFILE = {"4.7": "arducopter-4.7", "3.5": "arducopter-3.5"}
 
 
+SETTLE_S = 5.0          # the instantaneous ε max is also given from this long after Follow me starts
+ODOM_GAP_S = 0.3        # an odometry gap longer than this (10 Hz streams) means the flight process starved
+
+
 def figures(summary: dict, bag: pathlib.Path | None = None) -> dict:
     """The paper's table layout (σ̄, ε̄: mean over slaves of each one's time-mean; ε max: the largest
-    slave's time-mean), and from the bag the largest instantaneous σ and ε of any slave."""
+    slave's time-mean), and from the bag the largest instantaneous σ and ε of any slave over the
+    Follow-me window (``epsilon_series_max_m``: from its first Coordinates;
+    ``epsilon_series_max_settled_m``: from ``SETTLE_S`` later) and when it happened."""
     s, e = summary.get("sigma") or {}, summary.get("epsilon") or {}
     out = {"sigma_mean_m": s.get("mean"), "epsilon_mean_m": e.get("mean"), "epsilon_max_m": e.get("max"),
            "follow_window_s": summary.get("follow_window_s"), "ok": summary.get("ok"),
@@ -49,12 +57,38 @@ def figures(summary: dict, bag: pathlib.Path | None = None) -> dict:
         from followme_nodes.launch_common import errors_from_bag
 
         try:
-            errs, _ = errors_from_bag(bag)
-            out["sigma_series_max_m"] = errs.series_sigma.max
-            out["epsilon_series_max_m"] = errs.series_epsilon.max
+            errs, (t0, _t1) = errors_from_bag(bag)
         except ValueError:
-            pass
+            return out
+        worst = errs.epsilon.max(axis=1)
+        k = int(worst.argmax())
+        settled = errs.t >= t0 + SETTLE_S
+        out.update(sigma_series_max_m=errs.series_sigma.max, epsilon_series_max_m=errs.series_epsilon.max,
+                   epsilon_series_max_after_s=round(float(errs.t[k] - t0), 1),
+                   epsilon_series_max_settled_m=float(worst[settled].max()) if settled.any() else None)
     return out
+
+
+def delivery(bag: pathlib.Path) -> dict:
+    """How well the flight process kept up, from the bag: every vehicle's largest gap between
+    odometry samples (autopilot stamps, s) and how many exceed ``ODOM_GAP_S``."""
+    from followme_msgs_py.bag import BagReader
+
+    with BagReader(bag) as r:
+        odo = r.odometry_arrays(r"/uav[0-9]+/odom")
+    gaps = {topic: np.diff(o.stamp_ns) * 1e-9 for topic, o in odo.items() if len(o.stamp_ns) > 1}
+    return {"odom_gap_max_s": round(float(max(g.max() for g in gaps.values())), 2) if gaps else None,
+            "odom_gaps_over_limit": int(sum(int((g > ODOM_GAP_S).sum()) for g in gaps.values()))}
+
+
+def flight_events(log: pathlib.Path) -> list[str]:
+    """The flight log's lines that explain an early end: the master's vehicle coming down, failsafes,
+    lost links."""
+    keys = ("master vehicle down", "ailsafe", " lost", "crash", "Crash")
+    if not log.exists():
+        return []
+    lines = log.read_text(errors="replace").splitlines()
+    return [ln.split("]: ", 1)[-1][:200] for ln in lines if any(k in ln for k in keys)][:20]
 
 
 def the_mission(version: str, law: str, period: float, uavs: int, duration: float | None,
@@ -98,7 +132,15 @@ def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path) -> 
     out.update(error=r.get("error"), notes=r.get("notes"), wall_s=round(time.monotonic() - w0, 1),
                load_before=round(load0, 2), load_after=round(os.getloadavg()[0], 2), speedup=speedup,
                autopilot_speed_min=round(min(speeds), 3) if speeds else None,
-               faithful=bool(speeds) and min(speeds) >= 0.9 * speedup)
+               clock_period_s=sp.get("clock_period_s", CLOCK_PERIOD_S),
+               events=flight_events(tmp / "result.log"))
+    if (tmp / "flight.mcap").exists():
+        out.update(delivery(tmp / "flight.mcap"))
+    # faithful: SITL kept its clock's pace and the flight process kept up with every autopilot
+    out["faithful"] = bool(speeds) and min(speeds) >= 0.9 * speedup and out.get("odom_gaps_over_limit", 1) == 0
+    planned_end = m.duration_s
+    window = out.get("follow_window_s")
+    out["cut_short"] = bool(window and planned_end and window[1] < planned_end - 2.0)
     return out
 
 
@@ -115,7 +157,8 @@ def table(doc: dict) -> str:
         gap = (f"{100.0 * (b['epsilon_mean_m'] / st['epsilon_mean_m'] - 1.0):+.0f} %"
                if st.get("epsilon_mean_m") and b.get("epsilon_mean_m") is not None else "–")
         speed = (f"{st['autopilot_speed_min']:.2f}x ({st['load_before']:.0f})"
-                 + ("" if st.get("faithful") else ", unfaithful") if st.get("autopilot_speed_min") else "–")
+                 + ("" if st.get("faithful") else ", unfaithful")
+                 + (", cut short" if st.get("cut_short") else "") if st.get("autopilot_speed_min") else "–")
         trace = f"{e['uavs']}, {e['trace_s']:g} s" if e.get("trace_s") else f"{e['uavs']}, whole"
         law = e["law"] + ("+governor" if e.get("governor") else "")
         cells = [e["firmware"], law, e.get("pilot", "sticks"), f"{e['period_s']:g}", trace,
