@@ -208,6 +208,8 @@ def main(argv: list[str] | None = None) -> int:
             if a.keep:
                 dest = pathlib.Path(a.keep) / f"{a.firmware}-{item.replace(':', '_')}-{a.duration or 'whole'}"
                 shutil.copytree(t, dest, dirs_exist_ok=True, ignore=shutil.ignore_patterns("eeprom.bin", "*.tlog"))
+        if os.path.exists(OUT):   # what other runs wrote meanwhile (a SITL flight takes minutes)
+            doc = json.load(open(OUT))
         old = [e for e in doc["entries"] if all(e.get(k, defaults.get(k)) == v for k, v in key.items())]
         if old:   # an engine not flown this time keeps its previous figures
             entry["sim"] = {**old[0].get("sim", {}), **entry["sim"]}
