@@ -14,6 +14,9 @@ is ``law[+governor]:period[:pilot]`` (``followme fly --controller law [--governo
 --pilot pilot``; pilot ``sticks`` unless given).  Adds to ``bench/results/real_firmware.json`` (one
 entry per firmware, law, governor, pilot, period, swarm and trace window; a new measurement
 replaces the old one).  ``--keep DIR`` keeps each flight's bags and SITL result in DIR/<run>/.
+SITL and the flight process run in real time, at niceness ``--nice`` (default -5, where
+allowed) so that other jobs on the machine cannot starve them; each run records its niceness
+and whether the flight process kept up with every autopilot (odometry gaps).
 """
 from __future__ import annotations
 
@@ -121,9 +124,9 @@ def sim_engines(m: Mission, tmp: pathlib.Path, engines: tuple[str, ...] = ("batc
     return out
 
 
-def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path) -> dict:
+def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path, nice: int = 0) -> dict:
     sp = spec(tmp, m, TEST_SITE, version=version, speedup=speedup,
-              wall_timeout_s=2.0 * ((m.duration_s or 700.0) / speedup) + 900.0)
+              wall_timeout_s=2.0 * ((m.duration_s or 700.0) / speedup) + 900.0, nice=nice)
     load0 = os.getloadavg()[0]
     w0 = time.monotonic()
     r = run_in_netns(sp, tmp / "result.json", sp["wall_timeout_s"] + 300.0)
@@ -133,7 +136,7 @@ def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path) -> 
                load_before=round(load0, 2), load_after=round(os.getloadavg()[0], 2), speedup=speedup,
                autopilot_speed_min=round(min(speeds), 3) if speeds else None,
                clock_period_s=sp.get("clock_period_s", CLOCK_PERIOD_S),
-               events=flight_events(tmp / "result.log"))
+               events=flight_events(tmp / "result.log"), niceness=r.get("niceness"))
     if (tmp / "flight.mcap").exists():
         out.update(delivery(tmp / "flight.mcap"))
     # faithful: SITL kept its clock's pace and the flight process kept up with every autopilot
@@ -174,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", default="paper:1",
                     help="law[+governor]:period[:pilot],... e.g. paper:1,formation+governor:1:turns")
     ap.add_argument("--engines", default="batch,ros", help="simulated engines flown beside SITL (batch, ros)")
+    ap.add_argument("--nice", type=int, default=-5,
+                    help="niceness added to SITL and the flight (both run in real time; negative needs root)")
     ap.add_argument("--keep", default=None, help="keep each run's bags and SITL result in this folder")
     ap.add_argument("--firmware", default="4.7", choices=("4.7", "3.5"))
     ap.add_argument("--uavs", type=int, default=9)
@@ -204,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
             t = pathlib.Path(tmp)
             entry = dict(key, sim=sim_engines(m, t, engines), commit=commit(), machine=machine())
             if not a.no_sitl:
-                entry["sitl"] = sitl_flight(m, a.firmware, a.speedup, t)
+                entry["sitl"] = sitl_flight(m, a.firmware, a.speedup, t, a.nice)
             if a.keep:
                 dest = pathlib.Path(a.keep) / f"{a.firmware}-{item.replace(':', '_')}-{a.duration or 'whole'}"
                 shutil.copytree(t, dest, dirs_exist_ok=True, ignore=shutil.ignore_patterns("eeprom.bin", "*.tlog"))

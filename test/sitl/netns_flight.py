@@ -10,7 +10,8 @@ interface: outside such a namespace this script refuses to start it.
 SPEC keys: ``binary``, ``parm``, ``homes`` ([[lat, lon, alt, heading_deg], ...], master first),
 ``speedup``, ``workdir``, ``mission`` (Mission fields), ``bag``, ``wall_timeout_s``,
 ``origin`` (optional), ``events`` (optional list, see :class:`Scenario`), ``clock_period_s``
-(optional, the /clock tick, default :data:`CLOCK_PERIOD_S`).
+(optional, the /clock tick, default :data:`CLOCK_PERIOD_S`), ``nice`` (optional, added to this
+process's niceness, and so SITL's: a negative value needs the privilege to raise priority).
 """
 from __future__ import annotations
 
@@ -174,6 +175,12 @@ def main(spec_path: str, out_path: str) -> int:
     workdir = pathlib.Path(spec["workdir"])
     events_log: list = []
     out: dict[str, Any] = {"events": events_log}
+    if spec.get("nice"):   # SITL and the flight run in real time: other jobs must not starve them
+        try:
+            os.nice(int(spec["nice"]))
+        except PermissionError:
+            out["nice_refused"] = True
+    out["niceness"] = os.nice(0)   # inherited by every SITL instance
     procs: list = []
     t_start = time.monotonic()
     try:
