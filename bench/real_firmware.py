@@ -72,14 +72,21 @@ def figures(summary: dict, bag: pathlib.Path | None = None) -> dict:
     return out
 
 
-def delivery(bag: pathlib.Path) -> dict:
-    """How well the flight process kept up, from the bag: every vehicle's largest gap between
-    odometry samples (autopilot stamps, s) and how many exceed ``ODOM_GAP_S``."""
+def delivery(bag: pathlib.Path, window: tuple[float, float] | None = None) -> dict:
+    """How well the flight process kept up, from the bag: over the Follow-me ``window`` (s; the
+    whole bag if None), every vehicle's largest gap between odometry samples (autopilot stamps, s)
+    and how many exceed ``ODOM_GAP_S``."""
     from followme_msgs_py.bag import BagReader
 
     with BagReader(bag) as r:
         odo = r.odometry_arrays(r"/uav[0-9]+/odom")
-    gaps = {topic: np.diff(o.stamp_ns) * 1e-9 for topic, o in odo.items() if len(o.stamp_ns) > 1}
+    gaps = {}
+    for topic, o in odo.items():
+        t = o.stamp_ns * 1e-9
+        if window is not None:
+            t = t[(t >= window[0]) & (t <= window[1])]
+        if len(t) > 1:
+            gaps[topic] = np.diff(t)
     return {"odom_gap_max_s": round(float(max(g.max() for g in gaps.values())), 2) if gaps else None,
             "odom_gaps_over_limit": int(sum(int((g > ODOM_GAP_S).sum()) for g in gaps.values()))}
 
@@ -138,7 +145,7 @@ def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path, nic
                clock_period_s=sp.get("clock_period_s", CLOCK_PERIOD_S),
                events=flight_events(tmp / "result.log"), niceness=r.get("niceness"))
     if (tmp / "flight.mcap").exists():
-        out.update(delivery(tmp / "flight.mcap"))
+        out.update(delivery(tmp / "flight.mcap", out.get("follow_window_s")))
     # faithful: SITL kept its clock's pace and the flight process kept up with every autopilot
     out["faithful"] = bool(speeds) and min(speeds) >= 0.9 * speedup and out.get("odom_gaps_over_limit", 1) == 0
     planned_end = m.duration_s
