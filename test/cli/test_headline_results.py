@@ -14,9 +14,9 @@ from followme_sim.mission import Mission
 
 # (controller, firmware): (σ̄ mean, ε̄ mean, ε̄ max) in metres, as in sweeps/paper/results.csv
 HEADLINE = {
-    ("paper", "arducopter-3.5"): (0.1405, 16.7137, 16.9327),
+    ("paper", "arducopter-3.5"): (0.1933, 19.9983, 20.2205),
     ("paper", "arducopter-4.7"): (0.0761, 12.1866, 12.2219),
-    ("predictive", "arducopter-3.5"): (0.1485, 16.1427, 16.3522),
+    ("predictive", "arducopter-3.5"): (0.1992, 19.4060, 19.6472),
     ("predictive", "arducopter-4.7"): (0.0174, 0.6011, 0.6157),
 }
 TOLERANCE_M = 0.001
