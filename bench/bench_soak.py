@@ -56,7 +56,7 @@ def main(argv=None) -> int:
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as d:
         bag = os.path.join(d, "soak.mcap")
-        r = run_ros(m, bag, rtf=1.0, progress=False, probe=probe, wall_timeout_s=sim_s + 900)
+        r = run_ros(m, bag, rtf=1.0, progress=False, probe=probe, wall_timeout_s=2 * sim_s + 900)
         missing, recorded = 0, 0
         with BagReader(bag) as reader:
             odo = reader.odometry_arrays(r"/uav[0-9]+/odom")

@@ -60,10 +60,17 @@ class SetpointBatch:
                         velocity=None if self.velocity is None else self.velocity[i].copy())
 
 
+def _dz(offsets: NDArray[np.float64]) -> NDArray[np.float64] | float:
+    """The altitude part of offsets (k, 2 or 3): column 2 (m above the flight altitude), else 0."""
+    return offsets[:, 2] if offsets.shape[1] > 2 else 0.0
+
+
 @runtime_checkable
 class ControlLaw(Protocol):
-    """Maps (leader state, body-frame offset (x right, y forward; m), now s) to a setpoint.
-    ``setpoints`` does the same for offsets (k, 2) at once (a swarm hearing one broadcast)."""
+    """Maps (leader state, body-frame offset (x right, y forward[, up]; m), now s) to a setpoint.
+    ``setpoints`` does the same for offsets (k, 2 or 3) at once (a swarm hearing one broadcast).
+    The optional third component lifts the target that far above the flight altitude (a slave
+    crossing the formation on its own layer during a formation change)."""
 
     name: str
 
@@ -83,15 +90,18 @@ class PaperLaw:
     name: str = "paper"
 
     def setpoint(self, leader: LeaderState, offset: NDArray[np.float64], now: float) -> Setpoint:
-        xy = np.asarray(leader.position[:2], float) + body_to_map(offset, leader.heading)
+        xy = np.asarray(leader.position[:2], float) + body_to_map(offset[:2], leader.heading)
         z = max(leader.position[2] + self.altitude_offset_m, self.min_altitude_m)
+        if len(offset) > 2:
+            z += float(offset[2])
         return Setpoint(position=np.array([xy[0], xy[1], z]))
 
     def setpoints(self, leader: LeaderState, offsets: NDArray[np.float64], now: float) -> SetpointBatch:
-        off = np.asarray(offsets, float)[:, :2]
+        full = np.asarray(offsets, float)
+        off = full[:, :2]
         out = np.empty((off.shape[0], 3))
         out[:, :2] = np.asarray(leader.position[:2], float) + body_to_map(off, leader.heading)
-        out[:, 2] = max(leader.position[2] + self.altitude_offset_m, self.min_altitude_m)
+        out[:, 2] = max(leader.position[2] + self.altitude_offset_m, self.min_altitude_m) + _dz(full)
         return SetpointBatch(position=out)
 
 
@@ -118,19 +128,22 @@ class PredictiveLaw:
         vel = np.asarray(leader.velocity, float)
         heading = leader.heading + leader.yaw_rate * dt
         pos = np.asarray(leader.position, float) + vel * dt
-        rel = body_to_map(offset, heading)
+        rel = body_to_map(offset[:2], heading)
         # d/dt of body_to_map for clockwise-positive heading rate: (Δy, −Δx)·ω
         rel_rate = np.array([rel[1], -rel[0]]) * leader.yaw_rate
         z = pos[2] + self.altitude_offset_m
         vz = vel[2]
         if z < self.min_altitude_m:
             z, vz = self.min_altitude_m, 0.0
+        if len(offset) > 2:
+            z += float(offset[2])
         target = np.array([pos[0] + rel[0], pos[1] + rel[1], z])
         ff = np.array([vel[0] + rel_rate[0], vel[1] + rel_rate[1], vz]) if self.feed_forward else None
         return Setpoint(position=target, yaw=float(wrap_2pi(heading)), velocity=ff)
 
     def setpoints(self, leader: LeaderState, offsets: NDArray[np.float64], now: float) -> SetpointBatch:
-        off = np.asarray(offsets, float)[:, :2]
+        full = np.asarray(offsets, float)
+        off = full[:, :2]
         k = off.shape[0]
         dt = min(max(now - leader.stamp, 0.0) + self.lead_time_s, self.max_extrapolation_s)
         vel = np.asarray(leader.velocity, float)
@@ -143,7 +156,7 @@ class PredictiveLaw:
             z, vz = self.min_altitude_m, 0.0
         target = np.empty((k, 3))
         target[:, :2] = pos[:2] + rel
-        target[:, 2] = z
+        target[:, 2] = z + _dz(full)
         ff = None
         if self.feed_forward:
             ff = np.empty((k, 3))
@@ -242,10 +255,13 @@ class FormationLaw:
         out = np.where(limited, prev + sign * step, ideal)
         for j, key in enumerate(keys):
             self._memory[key] = (float(out[j]), now)
+        if len(self._memory) > 4 * k + 256:  # slots that moved on (a formation change) are forgotten
+            self._memory = {key: m for key, m in self._memory.items() if now - m[1] <= 2.0}
         return out, limited, budget * sign
 
     def setpoints(self, leader: LeaderState, offsets: NDArray[np.float64], now: float) -> SetpointBatch:
-        off = np.asarray(offsets, float)[:, :2]
+        full = np.asarray(offsets, float)
+        off = full[:, :2]
         k = off.shape[0]
         pos, vel, heading = self._predict(leader, now)
         rel = body_to_map(off, heading)
@@ -271,7 +287,7 @@ class FormationLaw:
         vz = vel[2]
         if z < self.min_altitude_m:
             z, vz = self.min_altitude_m, 0.0
-        target[:, 2] = z
+        target[:, 2] = z + _dz(full)
         ff[:, 2] = vz
         return SetpointBatch(position=target, yaw=np.full(k, float(wrap_2pi(heading))), velocity=ff)
 

@@ -20,6 +20,12 @@ class MsgType(IntEnum):
     READY = 3
     COORDINATES = 4
     LAND = 5
+    STATUS = 6
+    REFORM = 7
+
+
+FREE_SLOT = 0xFFFF
+"""The id that marks a free slot in a slave list (TakeOff, Reform): no UAV has it."""
 
 
 @dataclass(frozen=True)
@@ -51,7 +57,7 @@ class TakeOff(Message):
     position (m), ``heading`` its compass heading (rad), ``formation`` the wire value of
     :class:`followme_core.formations.FormationKind`, ``distance`` d (m), ``altitude`` the
     flight altitude above the origin (m), ``slave_ids`` the ordered slot list (slave k is
-    ``slave_ids[k]``), and ``custom_offsets`` the body-frame offsets (x right, y forward; m)
+    ``slave_ids[k]``; :data:`FREE_SLOT` for a slot nobody holds), and ``custom_offsets`` the body-frame offsets (x right, y forward; m)
     when ``formation`` is custom (empty otherwise).
     """
 
@@ -108,10 +114,60 @@ class Land(Message):
     TYPE: ClassVar[MsgType] = MsgType.LAND
 
 
+@dataclass(frozen=True)
+class Status(Message):
+    """Slave → everyone, in flight (optional; the paper's slaves are silent once Ready): its ENU
+    ``position`` (m) and ``velocity`` (m/s), its protocol ``state`` (the wire code of
+    :class:`~followme_core.protocol.slave.SlaveState`, see ``STATUS_CODES`` there) and the
+    ``master`` it follows.  The master learns from it that a slave is alive, and the other
+    slaves where it is (the separation guard)."""
+
+    position: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    state: int = 0
+    master: int = 0
+
+    TYPE: ClassVar[MsgType] = MsgType.STATUS
+
+
+@dataclass(frozen=True)
+class Reform(Message):
+    """Master → slaves, in Follow me: the formation from now on, and the transition to it.
+
+    ``revision`` (uint16) grows with every change (repeats carry the same one); slot k belongs to
+    ``slave_ids[k]`` (:data:`FREE_SLOT`: nobody); ``formation``, ``distance`` (m) and
+    ``custom_offsets`` as in :class:`TakeOff`.  Every slave moves from its old slot to its new one
+    on three legs that all slaves fly at once: ``climb_s`` to its crossing layer
+    ``layers_m[k]`` (m above the flight altitude), ``cross_s`` across at that layer, ``climb_s``
+    back down over the new slot.  The transition began ``elapsed_s`` before ``stamp``.
+    """
+
+    revision: int = 1
+    formation: int = 1
+    distance: float = 1.0
+    slave_ids: tuple[int, ...] = ()
+    layers_m: tuple[float, ...] = ()
+    climb_s: float = 0.0
+    cross_s: float = 0.0
+    elapsed_s: float = 0.0
+    custom_offsets: tuple[tuple[float, float], ...] = ()
+
+    TYPE: ClassVar[MsgType] = MsgType.REFORM
+
+    def slot_of(self, uav_id: int) -> int | None:
+        """Index of ``uav_id`` in the slot list, or None if it has no slot."""
+        try:
+            return self.slave_ids.index(uav_id)
+        except ValueError:
+            return None
+
+
 MESSAGE_CLASSES: dict[MsgType, type[Message]] = {
     MsgType.HELLO: Hello,
     MsgType.TAKEOFF: TakeOff,
     MsgType.READY: Ready,
     MsgType.COORDINATES: Coordinates,
     MsgType.LAND: Land,
+    MsgType.STATUS: Status,
+    MsgType.REFORM: Reform,
 }

@@ -45,12 +45,14 @@ class FormationChange:
 
 
 def assign_slots(old_offsets: ArrayLike, new_offsets: ArrayLike) -> NDArray[np.int64]:
-    """New slot of each slave minimising the summed straight-line travel (m)."""
+    """New slot of each slave minimising the summed straight-line travel (m).  There may be more
+    new slots than slaves (the rest stay free), never fewer."""
+    # lazy: scipy.optimize costs every flight's start-up ~0.3 s, and only a formation change needs it
     from scipy.optimize import linear_sum_assignment
 
     old = np.asarray(old_offsets, float).reshape(-1, 2)
     new = np.asarray(new_offsets, float).reshape(-1, 2)
-    if old.shape != new.shape:
+    if len(new) < len(old):
         raise ValueError(f"{len(old)} slaves but {len(new)} new slots")
     cost = np.linalg.norm(old[:, None, :] - new[None, :, :], axis=-1)
     rows, cols = linear_sum_assignment(cost)
@@ -86,22 +88,19 @@ def straight_separations(old: NDArray, new: NDArray) -> NDArray:
     return d
 
 
-def plan_change(old_offsets: ArrayLike, new_offsets: ArrayLike, min_separation_m: float,
-                layer_step_m: float | None = None) -> FormationChange:
-    """Assignment and transition from ``old_offsets`` to ``new_offsets`` (n slaves each, m) that
-    never brings two vehicles closer than ``min_separation_m`` (m; a formation change to distance
-    d uses d / 2).  The old and the new slots must each be that far apart already."""
-    old = np.asarray(old_offsets, float).reshape(-1, 2)
-    new_slots = np.asarray(new_offsets, float).reshape(-1, 2)
-    sep = float(min_separation_m)
-    for name, pts in (("old", old), ("new", new_slots)):
-        full = np.vstack([[0.0, 0.0], pts])
-        gaps = _pairwise(full)
-        if len(full) > 1 and gaps.min() < sep - 1e-9:
-            raise ValueError(f"the {name} slots are {gaps.min():.1f} m apart, less than the separation {sep:g} m")
-    assignment = assign_slots(old, new_slots)
-    new = new_slots[assignment]
-    travel = float(np.linalg.norm(new - old, axis=1).sum())
+def _check_spacing(name: str, pts: NDArray, sep: float) -> None:
+    full = np.vstack([[0.0, 0.0], pts])
+    gaps = _pairwise(full)
+    if len(full) > 1 and gaps.min() < sep - 1e-9:
+        raise ValueError(f"the {name} slots are {gaps.min():.1f} m apart, less than the separation {sep:g} m")
+
+
+def crossing_layers(old: NDArray, new: NDArray, sep: float, layer_step_m: float | None = None
+                    ) -> tuple[NDArray[np.float64], float]:
+    """Crossing layers (m above the flight altitude) for slaves moving ``old`` → ``new`` (n, 2)
+    at once, and the closest approach of the straight move: all zero when it keeps ``sep``;
+    otherwise every conflicting pair on different layers ``max(sep, layer_step_m)`` apart, and
+    slaves whose path nears the master off its altitude (greedy colouring, busiest first)."""
     d = straight_separations(old, new)
     straight_min = float(d.min()) if d.size > 1 else float("inf")
     layers = np.zeros(len(old))
@@ -110,14 +109,54 @@ def plan_change(old_offsets: ArrayLike, new_offsets: ArrayLike, min_separation_m
         conflict = d[1:, 1:] < sep - 1e-9  # slave pairs (the master stays on the flight altitude, over the origin)
         master_conflict = d[0, 1:] < sep - 1e-9
         colour = np.full(len(old), -1)
-        for k in np.argsort(-conflict.sum(axis=1), kind="stable"):  # greedy colouring, busiest first
+        for k in np.argsort(-conflict.sum(axis=1), kind="stable"):
             taken = set(colour[conflict[k]].tolist())
             c = 0 if not master_conflict[k] else 1
             while c in taken or (c == 0 and master_conflict[k]):
                 c += 1
             colour[k] = c
         layers = colour.astype(float) * step
+    return layers, straight_min
+
+
+def plan_change(old_offsets: ArrayLike, new_offsets: ArrayLike, min_separation_m: float,
+                layer_step_m: float | None = None) -> FormationChange:
+    """Assignment and transition from ``old_offsets`` to ``new_offsets`` (n slaves, at least n
+    slots; m) that never brings two vehicles closer than ``min_separation_m`` (m; a formation
+    change to distance d uses d / 2).  The old and the new slots must each be that far apart already."""
+    old = np.asarray(old_offsets, float).reshape(-1, 2)
+    new_slots = np.asarray(new_offsets, float).reshape(-1, 2)
+    sep = float(min_separation_m)
+    _check_spacing("old", old, sep)
+    _check_spacing("new", new_slots, sep)
+    assignment = assign_slots(old, new_slots)
+    new = new_slots[assignment]
+    travel = float(np.linalg.norm(new - old, axis=1).sum())
+    layers, straight_min = crossing_layers(old, new, sep, layer_step_m)
     return FormationChange(assignment=assignment, layers_m=layers, total_travel_m=travel,
+                           straight_min_separation_m=straight_min)
+
+
+def plan_join(old_offsets: ArrayLike, joiner_offset: ArrayLike, new_offsets: ArrayLike, min_separation_m: float,
+              layer_step_m: float | None = None) -> FormationChange:
+    """A slave joins from ``joiner_offset`` (x, y; m, where it is now, in the master's body frame):
+    every slave (the joiner last) gets a slot of ``new_offsets`` (at least n + 1) minimising the
+    summed travel; the others cross as :func:`plan_change` plans, and the joiner on a layer of its
+    own above them all (it climbs there where it is, so it never crosses the formation's
+    altitude in the formation's way)."""
+    old = np.asarray(old_offsets, float).reshape(-1, 2)
+    joiner = np.asarray(joiner_offset, float).reshape(1, 2)
+    new_slots = np.asarray(new_offsets, float).reshape(-1, 2)
+    sep = float(min_separation_m)
+    _check_spacing("old", old, sep)
+    _check_spacing("new", new_slots, sep)
+    assignment = assign_slots(np.vstack([old, joiner]), new_slots)
+    new = new_slots[assignment]
+    layers, straight_min = crossing_layers(old, new[:-1], sep, layer_step_m)
+    step = max(sep, float(layer_step_m or sep))
+    top = float(layers.max()) if layers.size else 0.0
+    travel = float(np.linalg.norm(new - np.vstack([old, joiner]), axis=1).sum())
+    return FormationChange(assignment=assignment, layers_m=np.append(layers, top + step), total_travel_m=travel,
                            straight_min_separation_m=straight_min)
 
 

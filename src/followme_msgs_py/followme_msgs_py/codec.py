@@ -7,7 +7,8 @@ Envelope, version 1 (all little-endian)::
     off size field
     0   2    magic        b"FM"
     2   1    version      1
-    3   1    type         MsgType (1 Hello, 2 TakeOff, 3 Ready, 4 Coordinates, 5 Land)
+    3   1    type         MsgType (1 Hello, 2 TakeOff, 3 Ready, 4 Coordinates, 5 Land,
+                          6 Status, 7 Reform)
     4   1    flags        bit 0: an authentication tag follows the payload; other bits 0
     5   1    reserved     0
     6   2    sender       uint16 UAV id
@@ -27,6 +28,14 @@ Payloads (float32 unless said; positions ENU m, headings compass rad in [0, 2π)
     Coordinates  position x,y,z, heading, velocity x,y,z, yaw_rate     32 bytes (frame 54)
                  [+ acceleration x,y,z (m/s²), when the master sends it]  44 bytes (frame 66)
     Land         (empty)                                                0 bytes
+    Status       position x,y,z, velocity x,y,z, state (uint8),
+                 master id (uint16)                                     27 bytes
+    Reform       revision (uint16), formation (uint8), distance (m),
+                 climb_s, cross_s, elapsed_s (s), n (uint16),
+                 n × slave id (uint16), n × layer (m),
+                 if formation == 255 (custom): n × offset x,y (f32)     21 + 6n [+ 8n] bytes
+
+A slave id of 0xFFFF (FREE_SLOT) in a TakeOff or Reform list marks a slot nobody holds.
 
 Tag (only when flags bit 0): uint8 length L (1..64), then L bytes.  The codec checks its
 framing; :mod:`followme_msgs_py.auth` gives it its meaning: a 20-byte tag of the sender's epoch
@@ -41,7 +50,19 @@ import numbers
 import struct
 from typing import Any
 
-from followme_core.messages import MESSAGE_CLASSES, Coordinates, Hello, Land, Message, MsgType, Ready, TakeOff
+from followme_core.messages import (
+    FREE_SLOT,
+    MESSAGE_CLASSES,
+    Coordinates,
+    Hello,
+    Land,
+    Message,
+    MsgType,
+    Ready,
+    Reform,
+    Status,
+    TakeOff,
+)
 
 MAGIC = b"FM"
 VERSION = 1
@@ -50,13 +71,15 @@ _ENVELOPE = struct.Struct("<2sBBBBHIdH")
 ENVELOPE_SIZE = _ENVELOPE.size  # 22
 MAX_SLAVES = 2000
 MAX_TAG = 64
-MAX_FRAME = ENVELOPE_SIZE + 47 + 10 * MAX_SLAVES + 1 + MAX_TAG
+MAX_FRAME = ENVELOPE_SIZE + 47 + 14 * MAX_SLAVES + 1 + MAX_TAG  # the largest: a custom Reform
 
 _V3 = struct.Struct("<3f")
 _TAKEOFF_HEAD = struct.Struct("<ddf3ffBffH")
 _READY = struct.Struct("<H")
 _COORDS = struct.Struct("<3ff3ff")
 _COORDS_ACC = struct.Struct("<3ff3ff3f")
+_STATUS = struct.Struct("<3f3fBH")
+_REFORM_HEAD = struct.Struct("<HBffffH")
 FORMATION_VALUES = frozenset({0, 1, 2, 255})
 
 # Plausibility bounds: anything outside is a corrupt or hostile frame, not a flight.
@@ -65,6 +88,8 @@ MAX_ABS_SPEED_MPS = 150.0
 MAX_ABS_YAW_RATE = 20.0
 MAX_ABS_ACCEL_MPS2 = 100.0
 MAX_DISTANCE_M = 1.0e5
+MAX_TRANSITION_S = 3600.0
+MAX_LAYER_M = 1000.0
 ALTITUDE_RANGE_M = (-1000.0, 20000.0)
 _HEADING_MAX = 2.0 * math.pi + 1e-5  # float32 rounding of a value just below 2π
 
@@ -101,7 +126,7 @@ def validate(msg: Message) -> str | None:
         return f"seq {msg.seq!r} is not a uint32"
     if (err := _finite("stamp", msg.stamp)) or msg.stamp < 0:
         return err or f"stamp {msg.stamp} is negative"
-    if isinstance(msg, (Hello, TakeOff, Coordinates)):
+    if isinstance(msg, (Hello, TakeOff, Coordinates, Status)):
         if len(msg.position) != 3:
             return "position must have 3 components"
         if err := _finite("position", tuple(msg.position), MAX_ABS_POSITION_M):
@@ -109,11 +134,12 @@ def validate(msg: Message) -> str | None:
     if isinstance(msg, (TakeOff, Coordinates)):
         if (err := _finite("heading", msg.heading)) or not 0.0 <= msg.heading < _HEADING_MAX:
             return err or f"heading {msg.heading} is outside [0, 2π)"
-    if isinstance(msg, Coordinates):
+    if isinstance(msg, (Coordinates, Status)):
         if len(msg.velocity) != 3:
             return "velocity must have 3 components"
         if err := _finite("velocity", tuple(msg.velocity), MAX_ABS_SPEED_MPS):
             return err
+    if isinstance(msg, Coordinates):
         if msg.acceleration is not None:
             if len(msg.acceleration) != 3:
                 return "acceleration must have 3 components"
@@ -130,29 +156,53 @@ def validate(msg: Message) -> str | None:
             v = getattr(msg, name)
             if (err := _finite(name, v)) or not ALTITUDE_RANGE_M[0] <= v <= ALTITUDE_RANGE_M[1]:
                 return err or f"{name} {v} is outside {ALTITUDE_RANGE_M}"
-        if (err := _finite("distance", msg.distance)) or not 0.0 < msg.distance <= MAX_DISTANCE_M:
-            return err or f"distance {msg.distance} is outside (0, {MAX_DISTANCE_M:g}]"
-        if msg.formation not in FORMATION_VALUES:
-            return f"formation {msg.formation!r} is not one of {sorted(FORMATION_VALUES)}"
-        ids = msg.slave_ids
-        if len(ids) > MAX_SLAVES:
-            return f"{len(ids)} slaves is more than {MAX_SLAVES}"
-        # plain ints (every decoded frame) take the cheap exact-type test; a 999-id TakeOff is
-        # validated by every follower that decodes it
-        if any(not (type(i) is int or isinstance(i, numbers.Integral)) or not 0 <= i <= 0xFFFF for i in ids):
-            return "slave ids must be uint16"
-        if len(set(ids)) != len(ids):
-            return "slave ids must be unique"
-        if msg.formation == 255:
-            if len(msg.custom_offsets) != len(ids):
-                return "a custom formation needs one offset per slave"
-            for off in msg.custom_offsets:
-                if len(off) != 2 or (err := _finite("custom offset", tuple(off), MAX_DISTANCE_M)):
-                    return err or "custom offsets must be (x, y) pairs"
-        elif msg.custom_offsets:
-            return "custom offsets are only allowed with formation 255 (custom)"
-    if isinstance(msg, Ready) and (not isinstance(msg.master, numbers.Integral) or not 0 <= msg.master <= 0xFFFF):
+        if err := _formation_fields(msg):
+            return err
+    if isinstance(msg, Reform):
+        if not isinstance(msg.revision, numbers.Integral) or not 0 <= msg.revision <= 0xFFFF:
+            return f"revision {msg.revision!r} is not a uint16"
+        if err := _formation_fields(msg):
+            return err
+        if len(msg.layers_m) != len(msg.slave_ids):
+            return "a Reform needs one layer per slot"
+        if err := _finite("layer", tuple(msg.layers_m), MAX_LAYER_M):
+            return err
+        for name in ("climb_s", "cross_s", "elapsed_s"):
+            v = getattr(msg, name)
+            if (err := _finite(name, v)) or not 0.0 <= v <= MAX_TRANSITION_S:
+                return err or f"{name} {v} is outside [0, {MAX_TRANSITION_S:g}]"
+    if isinstance(msg, (Ready, Status)) and (not isinstance(msg.master, numbers.Integral)
+                                             or not 0 <= msg.master <= 0xFFFF):
         return f"master {msg.master!r} is not a uint16"
+    if isinstance(msg, Status) and (not isinstance(msg.state, numbers.Integral) or not 0 <= msg.state <= 0xFF):
+        return f"state {msg.state!r} is not a uint8"
+    return None
+
+
+def _formation_fields(msg: TakeOff | Reform) -> str | None:
+    """The formation a TakeOff or Reform describes: distance, kind, slot list, custom offsets."""
+    if (err := _finite("distance", msg.distance)) or not 0.0 < msg.distance <= MAX_DISTANCE_M:
+        return err or f"distance {msg.distance} is outside (0, {MAX_DISTANCE_M:g}]"
+    if msg.formation not in FORMATION_VALUES:
+        return f"formation {msg.formation!r} is not one of {sorted(FORMATION_VALUES)}"
+    ids = msg.slave_ids
+    if len(ids) > MAX_SLAVES:
+        return f"{len(ids)} slaves is more than {MAX_SLAVES}"
+    # plain ints (every decoded frame) take the cheap exact-type test; a 999-id TakeOff is
+    # validated by every follower that decodes it
+    if any(not (type(i) is int or isinstance(i, numbers.Integral)) or not 0 <= i <= 0xFFFF for i in ids):
+        return "slave ids must be uint16"
+    held = [i for i in ids if i != FREE_SLOT]
+    if len(set(held)) != len(held):
+        return "slave ids must be unique"
+    if msg.formation == 255:
+        if len(msg.custom_offsets) != len(ids):
+            return "a custom formation needs one offset per slave"
+        for off in msg.custom_offsets:
+            if len(off) != 2 or (err := _finite("custom offset", tuple(off), MAX_DISTANCE_M)):
+                return err or "custom offsets must be (x, y) pairs"
+    elif msg.custom_offsets:
+        return "custom offsets are only allowed with formation 255 (custom)"
     return None
 
 
@@ -167,6 +217,16 @@ def _payload(msg: Message) -> bytes:
         return _READY.pack(msg.master)
     if isinstance(msg, Land):
         return b""
+    if isinstance(msg, Status):
+        return _STATUS.pack(*msg.position, *msg.velocity, msg.state, msg.master)
+    if isinstance(msg, Reform):
+        n = len(msg.slave_ids)
+        out = _REFORM_HEAD.pack(msg.revision, msg.formation, msg.distance, msg.climb_s, msg.cross_s,
+                                msg.elapsed_s, n)
+        out += struct.pack(f"<{n}H{n}f", *msg.slave_ids, *msg.layers_m)
+        if msg.formation == 255:
+            out += struct.pack(f"<{2 * n}f", *(c for off in msg.custom_offsets for c in off))
+        return out
     if isinstance(msg, TakeOff):
         n = len(msg.slave_ids)
         out = _TAKEOFF_HEAD.pack(msg.origin_lat_deg, msg.origin_lon_deg, msg.origin_alt_m, *msg.position,
@@ -265,6 +325,12 @@ def _decode_payload(kind: MsgType, payload: bytes, common: dict) -> Message:
     if kind is MsgType.LAND:
         _expect(payload, 0, kind)
         return Land(**common)
+    if kind is MsgType.STATUS:
+        _expect(payload, _STATUS.size, kind)
+        px, py, pz, vx, vy, vz, state, master = _STATUS.unpack(payload)
+        return Status(**common, position=(px, py, pz), velocity=(vx, vy, vz), state=state, master=master)
+    if kind is MsgType.REFORM:
+        return _decode_reform(payload, common)
     # TakeOff
     if len(payload) < _TAKEOFF_HEAD.size:
         raise DecodeError(f"TAKEOFF payload is {len(payload)} bytes, shorter than {_TAKEOFF_HEAD.size}")
@@ -281,6 +347,22 @@ def _decode_payload(kind: MsgType, payload: bytes, common: dict) -> Message:
     return TakeOff(**common, origin_lat_deg=lat, origin_lon_deg=lon, origin_alt_m=oalt, position=(px, py, pz),
                    heading=h, formation=formation, distance=dist, altitude=alt, slave_ids=tuple(ids),
                    custom_offsets=offsets)
+
+
+def _decode_reform(payload: bytes, common: dict) -> Reform:
+    if len(payload) < _REFORM_HEAD.size:
+        raise DecodeError(f"REFORM payload is {len(payload)} bytes, shorter than {_REFORM_HEAD.size}")
+    revision, formation, dist, climb, cross, elapsed, n = _REFORM_HEAD.unpack_from(payload)
+    if n > MAX_SLAVES:
+        raise DecodeError(f"REFORM lists {n} slaves, more than {MAX_SLAVES}")
+    _expect(payload, _REFORM_HEAD.size + 6 * n + (8 * n if formation == 255 else 0), MsgType.REFORM)
+    flat = struct.unpack_from(f"<{n}H{n}f", payload, _REFORM_HEAD.size)
+    offsets: tuple = ()
+    if formation == 255:
+        xy = struct.unpack_from(f"<{2 * n}f", payload, _REFORM_HEAD.size + 6 * n)
+        offsets = tuple(zip(xy[0::2], xy[1::2]))
+    return Reform(**common, revision=revision, formation=formation, distance=dist, slave_ids=tuple(flat[:n]),
+                  layers_m=tuple(flat[n:]), climb_s=climb, cross_s=cross, elapsed_s=elapsed, custom_offsets=offsets)
 
 
 def decode(data: bytes | bytearray | memoryview) -> Message:

@@ -18,10 +18,11 @@ import time
 import numpy as np
 from tqdm import tqdm
 
-from followme_core.messages import Coordinates
+from followme_core.messages import Coordinates, Status
 from followme_core.metrics import flight_errors
 from followme_core.protocol import (
     Arm,
+    FormationChanged,
     GoTo,
     Hold,
     LandNow,
@@ -30,9 +31,11 @@ from followme_core.protocol import (
     MasterMachine,
     MissingSlaves,
     OperatorLand,
+    OperatorReform,
     Received,
     ReturnToLaunch,
     Send,
+    SlaveLost,
     SlaveMachine,
     StateChanged,
     TakeOffTo,
@@ -101,7 +104,8 @@ class BatchEngine:
         for a in actions:
             if isinstance(a, Send):
                 frame = self._encoders[uav](a.msg)
-                receivers = None if uav == 0 else np.array([0])  # uplink is addressed to the master
+                # the uplink is addressed to the master; a Status is for everyone (the separation guard)
+                receivers = None if uav == 0 or isinstance(a.msg, Status) else np.array([0])
                 w.transmit(uav, frame, receivers)
                 if rec:
                     rec.protocol(now, uav, "tx", rec.carrier(frame))
@@ -137,7 +141,7 @@ class BatchEngine:
             elif isinstance(a, LimitPilot):
                 w.limit_pilot(uav, a.params)
                 self.logs.append(f"{now:8.2f} uav{uav}: pilot limits {a.params}")
-            elif isinstance(a, (Log, MissingSlaves)):
+            elif isinstance(a, (Log, MissingSlaves, SlaveLost, FormationChanged)):
                 self.logs.append(f"{now:8.2f} uav{uav}: {a}")
         machine = self.machines[uav]
         self.deadline[uav] = machine.next_deadline()
@@ -204,6 +208,15 @@ class BatchEngine:
         for k in due:
             self._do(k, self.machines[k].handle(Tick(now)), now)
 
+    def _scripted(self, what: tuple, now: float) -> None:
+        """A scripted moment: a late slave's node starts, or the operator changes the formation."""
+        if what[0] == "ready":
+            uav = what[1]
+            self._do(uav, self.machines[uav].handle(self._vehicle_state(uav, now)), now)
+            self._do(uav, self.machines[uav].handle(VehicleReady(now)), now)
+        else:
+            self._do(0, self.master.handle(OperatorReform(now, formation=what[1], distance_m=what[2])), now)
+
     def _master_admits(self, msg, epoch: int | None, now: float) -> bool:
         """The master's freshness check of an authenticated uplink frame (the slaves' is in their machine)."""
         return epoch is None or self.master_admission.check(msg.sender, msg.seq, msg.stamp, epoch, now) is None
@@ -226,9 +239,14 @@ class BatchEngine:
         if self.recorder:
             self.recorder.mission(mission_record(m, "batch"))
             self.recorder.origin(*m.origin)
+        late = dict(m.late_slaves)  # slaves whose node starts later: VehicleReady then
         for i, machine in enumerate(self.machines):
             self._do(i, machine.handle(self._vehicle_state(i, 0.0)), 0.0)
-            self._do(i, machine.handle(VehicleReady(0.0)), 0.0)
+            if i not in late:
+                self._do(i, machine.handle(VehicleReady(0.0)), 0.0)
+        # scripted moments: (sim s, what) in time order
+        script = sorted([(t, ("ready", i)) for i, t in late.items()]
+                        + [(t, ("reform", f, d)) for t, f, d in m.reforms], key=lambda e: e[0])
         trace_len = w.pilot.duration_s
         pilot_len = m.duration_s if m.duration_s is not None else trace_len  # progress bar's total
         hard_stop = pilot_len + 600.0
@@ -253,8 +271,12 @@ class BatchEngine:
                     t_next = min(t_next, next_watch)
                 if w.pilot.start_time is not None and not land_sent:
                     t_next = min(t_next, m.pilot_end_s(w.pilot.start_time, trace_len))
+                if script:
+                    t_next = min(t_next, script[0][0])
                 w.advance_to(t_next, rec)
                 now = w.time
+                while script and script[0][0] <= now + 1e-9:
+                    self._scripted(script.pop(0)[1], now)
                 if m.stop_on_collision and w.collisions.events:
                     self.logs.append(f"{now:8.2f} stopped at the first collision")
                     break

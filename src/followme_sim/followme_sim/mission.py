@@ -107,6 +107,14 @@ class Mission:
     link_timeout_s: float = 3.0
     abort_timeout_s: float = 15.0
     abort_action: str = "land"
+    # in-flight slave Status broadcast (s between two; None: the paper's silent slaves) and the
+    # master's timeout on it (None: 4 periods, at least 2 s)
+    status_period_s: float | None = None
+    status_timeout_s: float | None = None
+    # slaves whose node starts late, (uav id, sim s), and join the flying formation
+    late_slaves: tuple[tuple[int, float], ...] = ()
+    # the operator's formation changes, (sim s, formation, distance m); applied in Follow me
+    reforms: tuple[tuple[float, str, float], ...] = ()
     version: str = __version__
     extra: dict[str, Any] = field(default_factory=dict)
 
@@ -148,6 +156,22 @@ class Mission:
             raise MissionError(f"start layout '{self.start_layout}' is not formation or grid")
         if self.abort_action not in ("land", "rtl", "hold"):
             raise MissionError(f"abort action '{self.abort_action}' is not land, rtl or hold")
+        for name in ("status_period_s", "status_timeout_s"):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise MissionError(f"{name} must be a positive number of seconds, got {v}")
+        object.__setattr__(self, "late_slaves", tuple((int(i), float(t)) for i, t in self.late_slaves))
+        for i, t in self.late_slaves:
+            if not 1 <= i < self.uavs or not (math.isfinite(t) and t >= 0):
+                raise MissionError(f"late slave {i} at {t} s: the id must be 1..{self.uavs - 1}, the time ≥ 0")
+        object.__setattr__(self, "reforms", tuple((float(t), str(f), float(d)) for t, f, d in self.reforms))
+        for t, f, d in self.reforms:
+            try:
+                FormationKind.parse(f)
+            except ValueError as exc:
+                raise MissionError(f"formation change at {t:g} s: {exc}") from None
+            if not (math.isfinite(t) and t >= 0 and math.isfinite(d) and d > 0):
+                raise MissionError(f"formation change at {t} s to {d} m: the time must be ≥ 0, the distance > 0")
 
     @property
     def n_slaves(self) -> int:
@@ -171,13 +195,21 @@ class Mission:
         offsets = self.custom_offsets()
         return {"uav_id": 0, "formation": self.formation, "distance_m": float(self.distance_m),
                 "altitude_m": float(self.altitude_m), "follow_altitude_m": float(self.follow_altitude_m),
-                "period_s": float(self.period_s), "expected_slaves": self.n_slaves, "auto_setup": True,
+                "period_s": float(self.period_s), "expected_slaves": self.n_slaves - len(self.late_slaves),
+                "auto_setup": True,
                 "auto_start": True, "discovery_timeout_s": float(self.discovery_timeout_s),
                 "origin": tuple(float(x) for x in self.origin),
                 "custom_offsets": () if offsets is None else tuple((float(x), float(y)) for x, y in offsets),
                 "send_motion": self.controller == "formation",
                 "update_threshold_m": EARLY_UPDATE_M if self.controller == "formation" else None,
-                "governor": self.governor_config() if self.governor else None}
+                "governor": self.governor_config() if self.governor else None,
+                "status_timeout_s": self.master_status_timeout_s(), "accept_joins": bool(self.late_slaves)}
+
+    def master_status_timeout_s(self) -> float | None:
+        """How long the master waits for a slave's Status before it reports it lost (s)."""
+        if self.status_period_s is None:
+            return None
+        return float(self.status_timeout_s or max(4.0 * self.status_period_s, 2.0))
 
     def master_config(self) -> MasterConfig:
         return MasterConfig(**self.master_fields())
@@ -198,7 +230,7 @@ class Mission:
         resend = getattr(self.control_law(), "resend_period_s", None)  # laws that want ticks between messages
         return {"link_timeout_s": float(self.link_timeout_s), "abort_timeout_s": float(self.abort_timeout_s),
                 "abort_action": self.abort_action, "resend_period_s": resend, "controller": self.controller,
-                "lead_time_s": float(self.lead_time_s)}
+                "lead_time_s": float(self.lead_time_s), "status_period_s": self.status_period_s}
 
     def slave_config(self, uav_id: int) -> SlaveConfig:
         f = self.slave_fields()
@@ -232,6 +264,9 @@ class Mission:
         for key in ("origin", "wind_mps"):
             if key in known and known[key] is not None:
                 known[key] = tuple(known[key])
+        for key in ("late_slaves", "reforms"):
+            if key in known and known[key] is not None:
+                known[key] = tuple(tuple(x) for x in known[key])
         try:
             return cls(**known, extra=extra)
         except TypeError as exc:

@@ -75,6 +75,17 @@ class OperatorProceed(Event):
 
 
 @dataclass(frozen=True)
+class OperatorReform(Event):
+    """Change the formation (master): ``formation`` (a :class:`~followme_core.formations.FormationKind`
+    name), ``distance_m`` d (m), ``custom_offsets`` (body frame x right, y forward; m) for a custom
+    one.  Before setup it replaces the configured formation; in Follow me the swarm moves to it."""
+
+    formation: str = "matrix"
+    distance_m: float = 50.0
+    custom_offsets: tuple[tuple[float, float], ...] = ()
+
+
+@dataclass(frozen=True)
 class VehicleLanded(Event):
     """The master's own vehicle came down or is coming down (it touched down, disarmed, or
     entered LAND/RTL): the pilot has ended the flight.  ``reason`` says which."""
@@ -158,6 +169,27 @@ class MissingSlaves(Action):
     """Slaves in the TakeOff list that stopped answering during setup (master)."""
 
     ids: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class SlaveLost(Action):
+    """A slave of the formation stopped flying in it (master, in Follow me): it went silent
+    (no Status for the status timeout), or its Status says it is landing or failed.  ``reason``
+    says which.  Its slot is free from now on."""
+
+    uav_id: int
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class FormationChanged(Action):
+    """The formation the master flies from now on (master, after a Reform): ``revision``,
+    ``formation`` name, ``distance_m`` (m), ``slave_ids`` (slot order; FREE_SLOT for a free slot)."""
+
+    revision: int
+    formation: str
+    distance_m: float
+    slave_ids: tuple[int, ...]
 
 
 @dataclass(frozen=True)

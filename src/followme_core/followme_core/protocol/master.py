@@ -5,6 +5,13 @@ Start → Wait slaves → (setup) → Wait takeoff [TakeOff repeated, Ready coll
 [Land repeated] → Finished.
 
 The master never flies its vehicle (the pilot does); it only reads its state.
+
+In Follow me, beyond the paper: an operator's :class:`OperatorReform` moves the swarm to a new
+formation (a :class:`Reform`: slots reassigned for the least travel, crossing layers that keep
+every pair apart; :mod:`followme_core.reassign`); with ``status_timeout_s``, slaves that broadcast
+:class:`Status` are watched, and one that goes silent or reports that it is landing is reported
+(:class:`SlaveLost`) and its slot freed; with ``accept_joins``, a slave that says Hello late is
+given a free slot (or a new one), a TakeOff of its own and a Reform that brings it in.
 """
 from __future__ import annotations
 
@@ -16,21 +23,26 @@ import numpy as np
 from ..control import extrapolate_leader, leader_of
 from ..formations import FormationKind, make_formation
 from ..governor import GovernorConfig, pilot_limits
-from ..headings import wrap_2pi, wrap_pi
+from ..headings import map_to_body, wrap_2pi, wrap_pi
 from ..leader import LeaderFilter
-from ..messages import Coordinates, Hello, Land, Message, Ready, TakeOff
+from ..messages import FREE_SLOT, Coordinates, Hello, Land, Message, Ready, Reform, Status, TakeOff
+from ..reassign import FormationChange, plan_change, plan_join
+from ..transition import leg_durations
 from .events import (
     Action,
     Event,
+    FormationChanged,
     LimitPilot,
     Log,
     MachineBase,
     MissingSlaves,
     OperatorLand,
     OperatorProceed,
+    OperatorReform,
     OperatorSetup,
     OperatorStart,
     Received,
+    SlaveLost,
     Send,
     Tick,
     VehicleFault,
@@ -38,6 +50,7 @@ from .events import (
     VehicleReady,
     VehicleState,
 )
+from .slave import LEAVING_CODES, STATE_OF_CODE
 
 
 class MasterState(str, Enum):
@@ -85,10 +98,19 @@ class MasterConfig:
     # last one is this far off at the outer slot (m); None: only every period_s (the paper)
     update_threshold_m: float | None = None
     min_update_gap_s: float = 0.2
+    # in Follow me, a slave with no Status for this long is reported lost and its slot freed;
+    # None: the paper (the master hears nothing from its slaves once Follow me starts)
+    status_timeout_s: float | None = None
+    accept_joins: bool = False  # a slave that says Hello in Follow me gets a slot
+    reform_speed_mps: float = 3.0  # peak horizontal speed of a slot transition, m/s
+    reform_climb_mps: float = 1.5  # peak vertical speed to and from a crossing layer, m/s
+    reform_separation_fraction: float = 0.5  # a transition keeps pairs this × the smaller distance apart
+    reform_repeats: int = 5  # each Reform (and a joiner's TakeOff) is sent this often, setup_period_s apart
 
     def __post_init__(self) -> None:
         FormationKind.parse(self.formation)
-        for name in ("distance_m", "period_s", "setup_period_s", "land_period_s", "slave_timeout_s"):
+        for name in ("distance_m", "period_s", "setup_period_s", "land_period_s", "slave_timeout_s",
+                     "reform_speed_mps", "reform_climb_mps", "reform_separation_fraction"):
             v = getattr(self, name)
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"master parameter {name} must be > 0, got {v}")
@@ -96,6 +118,10 @@ class MasterConfig:
             raise ValueError("expected_slaves must be ≥ 0")
         if self.discovery_timeout_s is not None and not self.discovery_timeout_s > 0:
             raise ValueError("discovery_timeout_s must be > 0")
+        if self.status_timeout_s is not None and not self.status_timeout_s > 0:
+            raise ValueError("status_timeout_s must be > 0")
+        if self.reform_repeats < 1:
+            raise ValueError("reform_repeats must be ≥ 1")
 
 
 @dataclass
@@ -110,7 +136,7 @@ class MasterMachine(MachineBase):
     dropped: set[int] = field(default_factory=set)
     counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
         ("received", "unknown_sender", "duplicate", "foreign_master", "unexpected", "coordinates_sent",
-         "coordinates_early"), 0))
+         "coordinates_early", "status_received", "slaves_lost", "joins", "reforms"), 0))
     _seq: int = 0
     _last_rx_seq: dict[int, int] = field(default_factory=dict)
     _vehicle: VehicleState | None = None
@@ -124,6 +150,20 @@ class MasterMachine(MachineBase):
     motion: LeaderFilter = field(default_factory=LeaderFilter)
     _last_sent: Coordinates | None = None
     _outer_radius_m: float = 0.0
+    lost: set[int] = field(default_factory=set)   # slaves reported lost in Follow me
+    revision: int = 0                              # of the formation flown (0: the TakeOff's)
+    _kind: FormationKind = FormationKind.MATRIX
+    _distance_m: float = 0.0
+    _custom: tuple[tuple[float, float], ...] = ()
+    _offsets: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # per slot, body frame m
+    _status_rx: dict[int, float] = field(default_factory=dict)   # id -> last Status (s)
+    _follow_since: float = 0.0
+    _next_status_check: float = np.inf
+    _reform_msg: Reform | None = None
+    _reform_start: float = 0.0
+    _reform_left: int = 0
+    _next_reform: float = np.inf
+    _join_takeoff: TakeOff | None = None
 
     # --- helpers ---------------------------------------------------------------------------
     @property
@@ -133,7 +173,8 @@ class MasterMachine(MachineBase):
 
     @property
     def active_slaves(self) -> tuple[int, ...]:
-        return tuple(i for i in self.slave_ids if i not in self.dropped)
+        """The slaves in the formation now, in slot order (not dropped, lost or free slots)."""
+        return tuple(i for i in self.slave_ids if i != FREE_SLOT and i not in self.dropped)
 
     def _coordinates(self, now: float) -> Coordinates:
         v = self._vehicle
@@ -151,16 +192,23 @@ class MasterMachine(MachineBase):
     def _build_takeoff(self, now: float) -> TakeOff:
         c, v = self.config, self._vehicle
         assert v is not None
-        kind = FormationKind.parse(c.formation)
-        offsets = c.custom_offsets if kind is FormationKind.CUSTOM else ()
-        if kind is FormationKind.CUSTOM:
-            make_formation(kind, len(self.slave_ids), c.distance_m, custom_offsets=np.asarray(offsets))
-            offsets = tuple(tuple(map(float, o)) for o in offsets[:len(self.slave_ids)])
         return TakeOff(sender=c.uav_id, seq=0, stamp=max(now, 0.0), origin_lat_deg=c.origin[0],
                        origin_lon_deg=c.origin[1], origin_alt_m=c.origin[2],
                        position=tuple(float(x) for x in v.position), heading=float(wrap_2pi(v.heading)),
-                       formation=int(kind), distance=c.distance_m, altitude=c.altitude_m,
-                       slave_ids=self.slave_ids, custom_offsets=offsets)
+                       formation=int(self._kind), distance=self._distance_m, altitude=c.altitude_m,
+                       slave_ids=self.slave_ids, custom_offsets=self._custom_for(self._kind, len(self.slave_ids)))
+
+    def _custom_for(self, kind: FormationKind, n: int) -> tuple[tuple[float, float], ...]:
+        """The custom offsets the wire carries for ``n`` slots (empty unless custom)."""
+        if kind is not FormationKind.CUSTOM:
+            return ()
+        return tuple(tuple(map(float, o)) for o in self._custom[:n])
+
+    def _layout(self, kind: FormationKind, n: int, distance_m: float,
+                custom: tuple[tuple[float, float], ...]) -> np.ndarray:
+        """Body-frame offsets (n, 2) m of ``n`` slots (raises ValueError if impossible)."""
+        arr = np.asarray(custom) if kind is FormationKind.CUSTOM else None
+        return make_formation(kind, max(n, 1), distance_m, custom_offsets=arr).offsets[:n]
 
     def _update_early(self, now: float, out: list[Action]) -> None:
         """Dead reckoning: the slaves extrapolate the last Coordinates; once that is
@@ -194,17 +242,127 @@ class MasterMachine(MachineBase):
             out.append(Log("setup needs the master's position: no vehicle state yet", "warn"))
             return
         self.slave_ids = tuple(sorted(self.discovered))
+        self._kind, self._distance_m = FormationKind.parse(c.formation), float(c.distance_m)
+        self._custom = tuple(tuple(map(float, o)) for o in c.custom_offsets)
+        self._offsets = self._layout(self._kind, len(self.slave_ids), self._distance_m, self._custom)
         self._takeoff_msg = self._build_takeoff(now)
         self._next_takeoff = now
-        kind = FormationKind.parse(c.formation)
-        custom = np.asarray(c.custom_offsets) if kind is FormationKind.CUSTOM else None
-        offsets = make_formation(kind, max(len(self.slave_ids), 1), c.distance_m, custom_offsets=custom).offsets
+        offsets = self._offsets if len(self._offsets) else np.zeros((1, 2))
         self._outer_radius_m = float(np.hypot(offsets[:, 0], offsets[:, 1]).max())
         if c.governor is not None:
             self._govern(offsets, out)
         out.append(Log(f"setup: {len(self.slave_ids)} slaves {list(self.slave_ids)}"))
         self._goto(MasterState.WAIT_TAKEOFF, now, out)
         self._tick(now, out)
+
+    # --- formation changes in flight ---------------------------------------------------------
+    def _slot_index(self) -> dict[int, int]:
+        return {i: k for k, i in enumerate(self.slave_ids) if i != FREE_SLOT}
+
+    def _reform(self, now: float, out: list[Action], kind: FormationKind, distance_m: float,
+                custom: tuple[tuple[float, float], ...]) -> None:
+        """The operator's formation change: the slaves now flying move to ``kind`` at ``distance_m``."""
+        ids = self.active_slaves
+        where = self._slot_index()
+        old = self._offsets[[where[i] for i in ids]] if ids else np.zeros((0, 2))
+        try:
+            new = self._layout(kind, len(ids), distance_m, custom)
+            plan = plan_change(old, new, self.config.reform_separation_fraction * min(self._distance_m, distance_m))
+        except ValueError as exc:
+            out.append(Log(f"formation change to {kind.name.lower()} {distance_m:g} m refused: {exc}", "error"))
+            return
+        self._apply(now, out, kind, distance_m, custom, new, ids, old, plan, moving=len(ids))
+
+    def _join(self, msg: Hello, now: float, out: list[Action]) -> None:
+        """A slave said Hello in Follow me: a free slot (or a new one) for it, nearest where it is."""
+        v = self._vehicle
+        if v is None:
+            return
+        joiner = msg.sender
+        ids = self.active_slaves
+        where = self._slot_index()
+        old = self._offsets[[where[i] for i in ids]] if ids else np.zeros((0, 2))
+        rel = map_to_body(np.asarray(msg.position[:2], float) - np.asarray(v.position[:2], float), float(v.heading))
+        n_slots = len(self.slave_ids) if len(ids) < len(self.slave_ids) else len(self.slave_ids) + 1
+        try:
+            new = self._layout(self._kind, n_slots, self._distance_m, self._custom)
+            plan = plan_join(old, rel, new, self.config.reform_separation_fraction * self._distance_m)
+        except ValueError as exc:
+            self.counters["unknown_sender"] += 1
+            out.append(Log(f"slave {joiner} cannot join: {exc}", "error"))
+            return
+        self.lost.discard(joiner)
+        self.dropped.discard(joiner)
+        self.discovered[joiner] = now
+        self._status_rx[joiner] = now  # its Status watch starts now
+        self.counters["joins"] += 1
+        out.append(Log(f"slave {joiner} joins at slot {int(plan.assignment[-1])}"))
+        self._apply(now, out, self._kind, self._distance_m, self._custom, new, (*ids, joiner),
+                    np.vstack([old, rel]), plan, moving=len(ids))
+        self._join_takeoff = self._build_takeoff(now)
+
+    def _apply(self, now: float, out: list[Action], kind: FormationKind, distance_m: float,
+               custom: tuple[tuple[float, float], ...], new: np.ndarray, ids: tuple[int, ...], old: np.ndarray,
+               plan: FormationChange, moving: int) -> None:
+        """Fly the planned change: the new slot list, and a Reform repeated ``reform_repeats`` times.
+        The legs are timed on the first ``moving`` slaves (a joiner times its own)."""
+        c = self.config
+        slots = [FREE_SLOT] * len(new)
+        layers = [0.0] * len(new)
+        for j, i in enumerate(ids):
+            slots[int(plan.assignment[j])] = i
+            layers[int(plan.assignment[j])] = float(plan.layers_m[j])
+        travel = np.linalg.norm(new[plan.assignment[:moving]] - old[:moving], axis=1)
+        climb_s, cross_s = leg_durations(travel, plan.layers_m[:moving], c.reform_speed_mps, c.reform_climb_mps)
+        if not travel.size or float(travel.max()) < 1e-6:
+            climb_s = cross_s = 0.0  # nobody moves
+        self.revision = (self.revision + 1) & 0xFFFF
+        self.slave_ids = tuple(slots)
+        self._kind, self._distance_m, self._custom = kind, float(distance_m), custom
+        if c.governor is not None:  # the pilot's limits hold for the old and the new slots alike
+            self._govern(np.vstack([self._offsets, new]) if len(self._offsets) else new, out)
+        self._offsets = new
+        reach = new if len(new) else np.zeros((1, 2))
+        self._outer_radius_m = float(np.hypot(reach[:, 0], reach[:, 1]).max())
+        self._reform_msg = Reform(sender=c.uav_id, seq=0, stamp=max(now, 0.0), revision=self.revision,
+                                  formation=int(kind), distance=float(distance_m), slave_ids=self.slave_ids,
+                                  layers_m=tuple(layers), climb_s=float(climb_s), cross_s=float(cross_s),
+                                  custom_offsets=self._custom_for(kind, len(new)))
+        self._reform_start, self._reform_left, self._next_reform = now, c.reform_repeats, now
+        self._join_takeoff = None
+        self.counters["reforms"] += 1
+        out.append(FormationChanged(self.revision, kind.name.lower(), float(distance_m), self.slave_ids))
+        out.append(Log(f"formation {self.revision}: {kind.name.lower()} {distance_m:g} m, {len(ids)} slaves, "
+                       f"travel {float(travel.sum()):.0f} m, {int(np.count_nonzero(plan.layers_m))} on crossing layers, "
+                       f"{2 * climb_s + cross_s:.1f} s"))
+
+    def _send_reform(self, now: float, out: list[Action]) -> None:
+        c = self.config
+        if self._join_takeoff is not None and self._vehicle is not None:
+            fresh = self._build_takeoff(now)  # where the master is now, for the joiner's first slot
+            out.append(Send(replace(fresh, seq=self._next_seq())))  # first: the joiner learns its master
+        if self._reform_msg is not None:
+            out.append(Send(replace(self._reform_msg, seq=self._next_seq(), stamp=max(now, 0.0),
+                                    elapsed_s=max(now - self._reform_start, 0.0))))
+        self._reform_left -= 1
+        self._next_reform = now + c.setup_period_s if self._reform_left > 0 else np.inf
+
+    def _lose(self, uav: int, why: str, now: float, out: list[Action]) -> None:
+        self.lost.add(uav)
+        self.dropped.add(uav)
+        self.counters["slaves_lost"] += 1
+        out.append(SlaveLost(uav, why))
+        out.append(Log(f"slave {uav} lost ({why}): its slot is free", "warn"))
+
+    def _check_status(self, now: float, out: list[Action]) -> None:
+        """Every active slave must have sent a Status within ``status_timeout_s`` (from Follow me on)."""
+        timeout = self.config.status_timeout_s
+        assert timeout is not None
+        for i in self.active_slaves:
+            last = max(self._status_rx.get(i, -np.inf), self._follow_since)
+            if now - last > timeout:
+                self._lose(i, f"no Status for {now - last:.1f} s", now, out)
+        self._next_status_check = now + min(0.25 * timeout, 0.5)
 
     @property
     def needs_vehicle_state(self) -> bool:
@@ -220,7 +378,7 @@ class MasterMachine(MachineBase):
         if st is MasterState.WAIT_TAKEOFF:
             return self._next_takeoff
         if st is MasterState.FOLLOW_ME:
-            return self._next_coords
+            return min(self._next_coords, self._next_reform, self._next_status_check)
         if st is MasterState.LANDING:
             return self._next_land
         return np.inf
@@ -243,6 +401,9 @@ class MasterMachine(MachineBase):
             if self.state is MasterState.TAKING_OFF and event.position[2] >= self.follow_altitude:
                 self._goto(MasterState.FOLLOW_ME, now, out)
                 self._next_coords = now
+                self._follow_since = now
+                if self.config.status_timeout_s is not None:
+                    self._next_status_check = now + self.config.status_timeout_s
                 self._tick(now, out)
         elif isinstance(event, Received):
             self._receive(event.msg, now, out)
@@ -255,6 +416,8 @@ class MasterMachine(MachineBase):
                 self.dropped.update(missing)
                 out.append(Log(f"going on without slaves {missing}", "warn"))
                 self._tick(now, out)
+        elif isinstance(event, OperatorReform):
+            self._operator_reform(event, out)
         elif isinstance(event, OperatorStart):
             if self.state is MasterState.READY:
                 self._goto(MasterState.TAKING_OFF, now, out)
@@ -279,21 +442,50 @@ class MasterMachine(MachineBase):
             self._tick(now, out)
         return out
 
+    def _operator_reform(self, ev: OperatorReform, out: list[Action]) -> None:
+        try:
+            kind = FormationKind.parse(ev.formation)
+            if not (np.isfinite(ev.distance_m) and ev.distance_m > 0):
+                raise ValueError(f"distance {ev.distance_m} m must be > 0")
+        except ValueError as exc:
+            out.append(Log(f"formation change refused: {exc}", "error"))
+            return
+        custom = tuple(tuple(map(float, o)) for o in ev.custom_offsets)
+        if self.state in (MasterState.START, MasterState.WAIT_SLAVES):
+            self.config = replace(self.config, formation=kind.name.lower(), distance_m=float(ev.distance_m),
+                                  custom_offsets=custom or self.config.custom_offsets)
+            out.append(Log(f"formation set to {kind.name.lower()} {ev.distance_m:g} m for the setup"))
+        elif self.state is MasterState.FOLLOW_ME:
+            self._reform(ev.now, out, kind, float(ev.distance_m), custom or self._custom)
+        else:
+            out.append(Log(f"formation change refused in {self.state.value}: only before setup or in Follow me",
+                           "warn"))
+
     def _receive(self, msg: Message, now: float, out: list[Action]) -> None:
         self.counters["received"] += 1
         if msg.sender == self.config.uav_id:
             return  # own broadcast echoed back by the medium
-        if isinstance(msg, (TakeOff, Coordinates, Land)):
+        if isinstance(msg, (TakeOff, Coordinates, Land, Reform)):
             self.counters["foreign_master"] += 1
             return
         if not self._fresh(msg):
             return
-        if isinstance(msg, Hello):
+        if isinstance(msg, Status):
+            self._on_status(msg, now, out)
+        elif isinstance(msg, Hello):
             if self.state is MasterState.WAIT_SLAVES:
                 self.discovered[msg.sender] = now
                 self._tick(now, out)
-            elif msg.sender in self.slave_ids:
+            elif (self.state is MasterState.FOLLOW_ME and self.config.accept_joins
+                  and msg.sender not in self.active_slaves):
+                self._join(msg, now, out)
+            elif msg.sender in self.active_slaves:
                 self.discovered[msg.sender] = now
+                if self._join_takeoff is None and self.state is MasterState.FOLLOW_ME and self.config.accept_joins:
+                    # a joiner that missed every TakeOff of its join says Hello again: repeat them
+                    self._join_takeoff = self._build_takeoff(now)
+                    self._reform_left, self._next_reform = self.config.reform_repeats, now
+                    self._tick(now, out)
             else:
                 self.counters["unknown_sender"] += 1
         elif isinstance(msg, Ready):
@@ -310,6 +502,19 @@ class MasterMachine(MachineBase):
                         self._tick(now, out)
         else:
             self.counters["unexpected"] += 1
+
+    def _on_status(self, msg: Status, now: float, out: list[Action]) -> None:
+        self.counters["status_received"] += 1
+        if msg.master != self.config.uav_id:
+            self.counters["foreign_master"] += 1
+            return
+        if msg.sender not in self.active_slaves:
+            self.counters["unknown_sender"] += 1
+            return
+        self._status_rx[msg.sender] = now
+        self.discovered[msg.sender] = now
+        if self.state is MasterState.FOLLOW_ME and msg.state in LEAVING_CODES:
+            self._lose(msg.sender, f"it reports {STATE_OF_CODE[msg.state]}", now, out)
 
     def _tick(self, now: float, out: list[Action]) -> None:
         c = self.config
@@ -346,6 +551,10 @@ class MasterMachine(MachineBase):
                 self.counters["coordinates_sent"] += 1
                 # keep the cadence without drift, but never burst to catch up
                 self._next_coords = max(self._next_coords + c.period_s, now + 0.5 * c.period_s)
+            if now >= self._next_reform - 1e-9:
+                self._send_reform(now, out)
+            if c.status_timeout_s is not None and now >= self._next_status_check - 1e-9:
+                self._check_status(now, out)
         elif st is MasterState.LANDING:
             if now >= self._next_land - 1e-9:
                 out.append(Send(Land(sender=c.uav_id, seq=self._next_seq(), stamp=max(now, 0.0))))

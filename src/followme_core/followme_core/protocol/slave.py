@@ -10,6 +10,14 @@ In Wait master, nothing from the master for ``wait_master_timeout_s`` (it landed
 lost, or it died before Follow me) runs the abort action too.
 A slave follows only the master whose TakeOff named it.
 
+Beyond the paper, all optional: with ``status_period_s`` the slave broadcasts a :class:`Status`
+(position, velocity, state) in flight, so the master can tell that it is alive and the other
+slaves where it is; a :class:`Reform` from its master moves it to its new slot on the planned
+legs (:class:`~followme_core.transition.SlotTransition`), or lands it if it has no slot any more;
+and a slave whose TakeOff came while its master was already in Follow me (it joined late) goes
+from its take-off straight into Following, climbing to its crossing layer, across, and down
+into its slot.
+
 Authenticated links (a :class:`Received` with an ``epoch``): a message is also refused unless
 its stamp is fresh, its sequence number inside the sender's anti-replay window and its epoch the
 current or a newer boot of the sender (:class:`~followme_core.protocol.admission.Admission`); a
@@ -22,9 +30,11 @@ from enum import Enum
 
 import numpy as np
 
-from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch, leader_of
+from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch, extrapolate_leader, leader_of
 from ..formations import FormationKind, make_formation
-from ..messages import Coordinates, Hello, Land, Message, Ready, TakeOff
+from ..headings import map_to_body
+from ..messages import Coordinates, Hello, Land, Message, Ready, Reform, Status, TakeOff
+from ..transition import SMOOTHSTEP_PEAK, SlotTransition
 from .admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
 from .events import (
     Action,
@@ -63,6 +73,21 @@ class SlaveState(str, Enum):
     FAULT = "fault"
 
 
+STATUS_CODES: dict[SlaveState, int] = {state: code for code, state in enumerate(SlaveState)}
+"""The wire code of each state in a :class:`Status` message."""
+STATE_OF_CODE: dict[int, str] = {code: state.value for state, code in STATUS_CODES.items()}
+LEAVING_CODES = frozenset(STATUS_CODES[s] for s in (SlaveState.LANDING, SlaveState.LANDED, SlaveState.RETURNING,
+                                                      SlaveState.FAULT))
+"""Status codes of a slave that has left its formation."""
+_STATUS_STATES = frozenset({SlaveState.TAKING_OFF, SlaveState.MOVING_TO_SLOT, SlaveState.WAIT_MASTER, SlaveState.FOLLOWING,
+                            SlaveState.LINK_LOST, SlaveState.LANDING, SlaveState.RETURNING})
+_REFORM_STATES = frozenset({SlaveState.MOVING_TO_SLOT, SlaveState.WAIT_MASTER, SlaveState.FOLLOWING,
+                            SlaveState.LINK_LOST})
+TRANSITION_RESEND_S = 0.2
+"""How often a slave re-evaluates its law while it moves between slots, when its law asks for no
+re-evaluation of its own (the paper's): the slot must move on between Coordinates."""
+
+
 @dataclass(frozen=True)
 class SlaveConfig:
     """Slave parameters (times s, distances m).  ``resend_period_s``: if set, the control law is
@@ -81,15 +106,23 @@ class SlaveConfig:
     max_age_s: float = DEFAULT_MAX_AGE_S
     replay_window: int = DEFAULT_WINDOW
     wait_master_timeout_s: float = 120.0  # in Wait master, nothing from the master this long → abort action
+    status_period_s: float | None = None  # broadcast a Status this often in flight; None: the paper's silence
+    transit_speed_mps: float = 3.0  # a late joiner's peak horizontal speed into its slot, m/s
+    transit_climb_mps: float = 1.5  # its peak vertical speed to and from its crossing layer, m/s
 
     def __post_init__(self) -> None:
         if self.abort_action not in ABORT_ACTIONS:
             raise ValueError(f"abort action '{self.abort_action}' is not one of {ABORT_ACTIONS}")
         if not 0 < self.link_timeout_s < self.abort_timeout_s:
             raise ValueError("need 0 < link_timeout_s < abort_timeout_s")
-        for name in ("hello_period_s", "ready_period_s", "slot_tolerance_m", "altitude_tolerance_m"):
+        for name in ("hello_period_s", "ready_period_s", "slot_tolerance_m", "altitude_tolerance_m",
+                     "transit_speed_mps", "transit_climb_mps"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"slave parameter {name} must be > 0")
+        if self.status_period_s is not None and not self.status_period_s > 0:
+            raise ValueError("slave parameter status_period_s must be > 0")
+        if not 0 <= self.uav_id < 0xFFFF:
+            raise ValueError(f"slave id {self.uav_id} must be in 0..65534")
 
 
 @dataclass
@@ -106,7 +139,8 @@ class SlaveMachine(MachineBase):
     leader: LeaderState | None = None
     counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
         ("received", "unknown_sender", "not_in_swarm", "duplicate", "foreign_master", "coordinates_received",
-         "coordinates_missed", "unexpected", "stale", "replayed", "old_epoch", "restarts"), 0))
+         "coordinates_missed", "unexpected", "stale", "replayed", "old_epoch", "restarts", "status_heard",
+         "reforms", "released"), 0))
     _seq: int = 0
     _last_coord_seq: int | None = None
     _last_rx_seq: dict[int, int] = field(default_factory=dict)
@@ -118,9 +152,37 @@ class SlaveMachine(MachineBase):
     _vehicle: VehicleState | None = None
     _aborted: bool = False
     _admission: Admission | None = None
+    revision: int = 0                          # of the formation this slave flies (0: its TakeOff's)
+    transition: SlotTransition | None = None   # the move to the current slot, while it lasts
+    neighbours: dict[int, tuple[np.ndarray, np.ndarray, float]] = field(default_factory=dict)
+    _offset3: np.ndarray | None = None         # the slot offset (x, y, 0) once there
+    _join_layer_m: float | None = None         # a late joiner's crossing layer, from its Reform
+    _next_status: float = np.inf
+    _other_rx: int = 0  # master frames other than Coordinates since the last Coordinates (their seqs are no gap)
 
     def __post_init__(self) -> None:
         self._admission = Admission(self.config.max_age_s, self.config.replay_window, counters=self.counters)
+
+    def offset_at(self, now: float) -> np.ndarray:
+        """The offset to fly at ``now``: (x right, y forward, dz up; m in the master's body frame
+        and above the flight altitude), on the transition's legs while one lasts."""
+        tr = self.transition
+        if tr is not None:
+            if not tr.done(now):
+                return tr.offset_at(now)
+            self.transition = None
+        if self._offset3 is None or self._offset3[0] != self.offset[0] or self._offset3[1] != self.offset[1]:
+            self._offset3 = np.array([self.offset[0], self.offset[1], 0.0])
+        return self._offset3
+
+    def _law_setpoint(self, now: float) -> Setpoint:
+        return self.law.setpoint(self.leader, self.offset_at(now), now)
+
+    def _schedule_resend(self, now: float) -> None:
+        period = self.config.resend_period_s
+        if self.transition is not None and not period:
+            period = TRANSITION_RESEND_S
+        self._next_resend = now + period if period else np.inf
 
     def _admit(self, msg: Message, epoch: int, now: float) -> bool:
         """Freshness of an authenticated message (counted by reason when refused); a new epoch of
@@ -153,11 +215,18 @@ class SlaveMachine(MachineBase):
 
     @property
     def needs_vehicle_state(self) -> bool:
-        """Whether :class:`VehicleState` events change anything in the current state."""
-        return self.state.value in self._WATCHING
+        """Whether :class:`VehicleState` events change anything in the current state (a slave
+        that broadcasts its Status needs its position in every state it sends one)."""
+        return self.state.value in self._WATCHING or (self.config.status_period_s is not None
+                                                      and self.state in _STATUS_STATES)
 
     def next_deadline(self) -> float:
         """Earliest time (s) at which a :class:`Tick` can produce an action; inf if none."""
+        if self.config.status_period_s is not None and self.state in _STATUS_STATES:
+            return min(self._next_status, self._deadline())
+        return self._deadline()
+
+    def _deadline(self) -> float:
         c, st = self.config, self.state
         if st is SlaveState.HELLO:
             return self._next_hello
@@ -200,6 +269,9 @@ class SlaveMachine(MachineBase):
         now, c = v.now, self.config
         if self.state is SlaveState.TAKING_OFF and self.takeoff is not None:
             if v.position[2] >= self.takeoff.altitude - c.altitude_tolerance_m:
+                if self.leader is not None:  # its master is already in Follow me: it joined late
+                    self._join_formation(v, now, out)
+                    return
                 self._goto(SlaveState.MOVING_TO_SLOT, now, out)
                 out.append(GoTo(self.slot_setpoint()))
         elif self.state is SlaveState.MOVING_TO_SLOT:
@@ -212,19 +284,60 @@ class SlaveMachine(MachineBase):
         elif self.state in (SlaveState.LANDING, SlaveState.RETURNING) and v.landed and not v.armed:
             self._goto(SlaveState.LANDED, now, out)
 
+    def _join_formation(self, v: VehicleState, now: float, out: list[Action]) -> None:
+        """A late joiner at altitude: from where it is (relative to the master now), up to its
+        crossing layer, across and down into its slot, following from the start."""
+        c = self.config
+        pos, _vel, heading = extrapolate_leader(self.leader, now)
+        rel = map_to_body(np.asarray(v.position[:2], float) - pos[:2], heading)
+        layer = self._join_layer_m if self._join_layer_m is not None else float(self.takeoff.distance)
+        travel = float(np.hypot(*(self.offset - rel)))
+        self.transition = SlotTransition(now, (float(rel[0]), float(rel[1]), 0.0), (float(self.offset[0]),
+                                         float(self.offset[1])), layer,
+                                         abs(layer) * SMOOTHSTEP_PEAK / c.transit_climb_mps,
+                                         travel * SMOOTHSTEP_PEAK / c.transit_speed_mps)
+        out.append(Log(f"joining slot {self.slot} from {rel.round(1).tolist()} m via a layer {layer:g} m up, "
+                       f"{self.transition.end_s - now:.0f} s"))
+        self._goto(SlaveState.FOLLOWING, now, out)
+        out.append(GoTo(self._law_setpoint(now)))
+        self._schedule_resend(now)
+
+    def _on_status(self, msg: Status, now: float) -> None:
+        """Another slave's Status: where it is (for the separation guard), if fresh."""
+        if abs(now - msg.stamp) > self.config.max_age_s:
+            self.counters["stale"] += 1
+            return
+        last = self.neighbours.get(msg.sender)
+        if last is not None and msg.stamp <= last[2]:
+            self.counters["duplicate"] += 1
+            return
+        self.counters["status_heard"] += 1
+        self.neighbours[msg.sender] = (np.asarray(msg.position, float), np.asarray(msg.velocity, float), msg.stamp)
+
     def _receive(self, msg: Message, now: float, out: list[Action], epoch: int | None = None) -> None:
         self.counters["received"] += 1
         if msg.sender == self.config.uav_id:
             return
         if self.state in (SlaveState.START, SlaveState.FAULT):
             return
+        if isinstance(msg, Status):
+            self._on_status(msg, now)
+            return
         if isinstance(msg, (Hello, Ready)):
             return  # other slaves' uplink, heard on a shared medium
         if self.master_id is not None and msg.sender != self.master_id:
             self.counters["foreign_master"] += 1
             return
+        if self.master_id is None and not isinstance(msg, TakeOff):
+            # nothing but a TakeOff naming it means anything before it has a master (and its
+            # sequence number must not make a TakeOff that the radio delivered later look old)
+            self.counters["unknown_sender"] += 1
+            return
         if epoch is not None and not self._admit(msg, epoch, now):
             return
+        if not isinstance(msg, Coordinates):
+            # its sequence number is no Coordinates missed, even when the radio reorders it
+            self._other_rx += 1
         if not self._fresh(msg):
             return
         self._last_master_rx = now
@@ -232,6 +345,8 @@ class SlaveMachine(MachineBase):
             self._on_takeoff(msg, now, out)
         elif isinstance(msg, Coordinates):
             self._on_coordinates(msg, now, out)
+        elif isinstance(msg, Reform):
+            self._on_reform(msg, now, out)
         elif isinstance(msg, Land):
             if self.master_id is None:
                 self.counters["unknown_sender"] += 1
@@ -261,9 +376,53 @@ class SlaveMachine(MachineBase):
         out.append(Arm())
         out.append(TakeOffTo(float(msg.altitude)))
 
+    def _on_reform(self, msg: Reform, now: float, out: list[Action]) -> None:
+        """A new formation from the master: move to the new slot on the planned legs, or land
+        when this slave has no slot in it.  Repeats (same revision) change nothing."""
+        if self.master_id is None or self.offset is None:
+            self.counters["unknown_sender"] += 1
+            return
+        if not 0 < ((msg.revision - self.revision) & 0xFFFF) < 0x8000:
+            return
+        self.revision = msg.revision
+        self.counters["reforms"] += 1
+        k = msg.slot_of(self.config.uav_id)
+        if k is None:
+            if self.state in _REFORM_STATES or self.state is SlaveState.TAKING_OFF:
+                self.counters["released"] += 1
+                out.append(Log(f"formation {msg.revision} has no slot for this UAV: landing", "warn"))
+                self._goto(SlaveState.LANDING, now, out)
+                out.append(LandNow())
+            return
+        try:
+            formation = make_formation(FormationKind.parse(msg.formation), len(msg.slave_ids), msg.distance,
+                                       custom_offsets=np.asarray(msg.custom_offsets) if msg.custom_offsets else None)
+        except ValueError as exc:
+            out.append(Log(f"ignoring Reform {msg.revision} from {msg.sender}: {exc}", "error"))
+            return
+        new = formation.offset(k)
+        if self.state is SlaveState.TAKING_OFF:  # a late joiner: it times its own way in
+            self.slot, self.offset, self._join_layer_m = k, new, float(msg.layers_m[k])
+            return
+        if self.state not in _REFORM_STATES:
+            return
+        old = self.offset_at(now)
+        start = min(now, msg.stamp - msg.elapsed_s)
+        self.transition = SlotTransition(start, (float(old[0]), float(old[1]), float(old[2])),
+                                         (float(new[0]), float(new[1])), float(msg.layers_m[k]), msg.climb_s,
+                                         msg.cross_s)
+        self.slot, self.offset = k, new
+        out.append(Log(f"formation {msg.revision}: slot {k}, offset {new.tolist()} m, layer {msg.layers_m[k]:g} m"))
+        if self.state is SlaveState.FOLLOWING and self.leader is not None:
+            out.append(GoTo(self._law_setpoint(now)))
+            self._schedule_resend(now)
+
     def _on_coordinates(self, msg: Coordinates, now: float, out: list[Action]) -> None:
         if self.master_id is None or self.offset is None:
             self.counters["unknown_sender"] += 1
+            return
+        if self.state is SlaveState.TAKING_OFF:
+            self._accept_coordinates(msg, leader_of(msg), now)  # a late joiner learns where its master is
             return
         if self.state not in (SlaveState.WAIT_MASTER, SlaveState.FOLLOWING, SlaveState.LINK_LOST):
             self.counters["unexpected"] += 1
@@ -273,18 +432,20 @@ class SlaveMachine(MachineBase):
             if self.state is SlaveState.LINK_LOST:
                 out.append(Log("Coordinates are back: following again"))
             self._goto(SlaveState.FOLLOWING, now, out)
-        out.append(GoTo(self.law.setpoint(self.leader, self.offset, now)))
+        out.append(GoTo(self._law_setpoint(now)))
 
     def _accept_coordinates(self, msg: Coordinates, leader: LeaderState, now: float) -> None:
         """The bookkeeping of an accepted Coordinates (both the one-by-one and the batched path)."""
         if self._last_coord_seq is not None:
-            self.counters["coordinates_missed"] += max(0, ((msg.seq - self._last_coord_seq) & 0xFFFFFFFF) - 1)
+            gap = ((msg.seq - self._last_coord_seq) & 0xFFFFFFFF) - 1 - self._other_rx
+            self.counters["coordinates_missed"] += max(0, gap)
         self._last_coord_seq = msg.seq
+        self._other_rx = 0
         self.counters["coordinates_received"] += 1
         self._last_coord_rx = now
         self.leader = leader
-        if self.config.resend_period_s:
-            self._next_resend = now + self.config.resend_period_s
+        if self.config.resend_period_s or self.transition is not None:
+            self._schedule_resend(now)
 
     def _plain_follow(self, msg: Coordinates, epoch: int | None = None) -> bool:
         """Whether ``msg`` only moves this slave's slot on: following its master, newer than the
@@ -299,9 +460,26 @@ class SlaveMachine(MachineBase):
         last = self._last_rx_seq.get(msg.sender)
         return last is None or seq_newer(msg.seq, last)
 
+    def _send_status(self, now: float, out: list[Action]) -> None:
+        v = self._vehicle
+        vel = (0.0, 0.0, 0.0) if v is None else tuple(float(x) for x in v.velocity)
+        out.append(Send(Status(sender=self.config.uav_id, seq=self._next_seq(), stamp=max(now, 0.0),
+                               position=self._position(), velocity=vel, state=STATUS_CODES[self.state],
+                               master=int(self.master_id or 0))))
+        self._next_status = now + float(self.config.status_period_s)
+
+    def _goto(self, new, now: float, out: list[Action]) -> None:
+        old = self.state
+        super()._goto(new, now, out)
+        if (self.config.status_period_s is not None and new is not old and new in _STATUS_STATES
+                and (old not in _STATUS_STATES or new in (SlaveState.LANDING, SlaveState.RETURNING))):
+            self._send_status(now, out)  # the first of a flight, and a landing one at once (the master frees the slot)
+
     def _tick(self, now: float, out: list[Action]) -> None:
         c = self.config
         st = self.state
+        if c.status_period_s is not None and st in _STATUS_STATES and now >= self._next_status - 1e-9:
+            self._send_status(now, out)
         if st is SlaveState.HELLO and now >= self._next_hello - 1e-9:
             out.append(Send(Hello(sender=c.uav_id, seq=self._next_seq(), stamp=max(now, 0.0),
                                   position=self._position())))
@@ -320,8 +498,8 @@ class SlaveMachine(MachineBase):
                 self._goto(SlaveState.LINK_LOST, now, out)
                 out.append(Hold())
             elif now >= self._next_resend and self.leader is not None and self.offset is not None:
-                out.append(GoTo(self.law.setpoint(self.leader, self.offset, now)))
-                self._next_resend = now + (c.resend_period_s or np.inf)
+                out.append(GoTo(self._law_setpoint(now)))
+                self._schedule_resend(now)
         elif st is SlaveState.LINK_LOST and not self._aborted and now - self._last_coord_rx > c.abort_timeout_s:
             self._abort(now, out, "link lost too long")
 
@@ -382,7 +560,7 @@ def receive_coordinates(slaves: list[SlaveMachine], msg: Coordinates, now: float
             others[k] = s.handle(Received(now, msg, epoch))
     batch = None
     if following:
-        offsets = np.stack([slaves[k].offset for k in following])
+        offsets = np.stack([slaves[k].offset_at(now) for k in following])
         batch = law.setpoints(leader, offsets, now)
     return FollowBatch(following, batch, others)
 
@@ -401,14 +579,15 @@ def resend_setpoints(slaves: list[SlaveMachine], now: float) -> tuple[list[tuple
     for k, s in enumerate(slaves):
         c = s.config
         if (s.state is SlaveState.FOLLOWING and s.leader is not None and s.offset is not None
-                and not now - s._last_coord_rx > c.link_timeout_s and now >= s._next_resend):
+                and not now - s._last_coord_rx > c.link_timeout_s and now >= s._next_resend
+                and not (c.status_period_s is not None and now >= s._next_status - 1e-9)):
             groups.setdefault((id(s.leader), id(s.law)), []).append(k)
-            s._next_resend = now + (c.resend_period_s or np.inf)
+            s._schedule_resend(now)
         else:
             rest.append(k)
     out = []
     for ks in groups.values():
         first = slaves[ks[0]]
-        offsets = np.stack([slaves[k].offset for k in ks])
+        offsets = np.stack([slaves[k].offset_at(now) for k in ks])
         out.append((ks, first.law.setpoints(first.leader, offsets, now)))
     return out, rest
