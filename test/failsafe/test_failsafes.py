@@ -58,6 +58,17 @@ def first(seq, state, after=-math.inf) -> float | None:
     return next((t for t, s in seq if s == state and t >= after), None)
 
 
+def formation_reports(bag) -> list[tuple[float, dict]]:
+    """The master's ``formation`` topic: (log time s, report)."""
+    import json
+
+    from followme_msgs_py.bag import BagReader
+
+    with BagReader(bag) as r:
+        return [(t * 1e-9, json.loads(data[8:8 + int.from_bytes(data[4:8], "little") - 1].decode()))
+                for _tp, t, data in r.raw_messages(["/uav0/formation"])]
+
+
 def rx_times(bag, uid: int) -> np.ndarray:
     from followme_msgs_py.bag import BagReader
 
@@ -120,12 +131,18 @@ def test_master_death_every_slave_lands_without_collision(engine, tmp_path, monk
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-def test_one_slave_dies_the_others_fly_on(engine, tmp_path, monkeypatch):
+def test_one_slave_dies_the_master_reports_it_and_the_others_fly_on(engine, tmp_path, monkeypatch):
+    """With the slaves' Status broadcast on, the master reports a slave that dies in Follow me
+    (once, within its Status timeout of the last Status) and frees its slot; the others fly on."""
+    from followme_msgs_py.drops import read_counters
+
     dead = 2
-    clean = fly(engine, BASE, tmp_path / "clean.mcap")
+    mission = BASE.with_(status_period_s=0.5)
+    timeout = mission.master_status_timeout_s()
+    clean = fly(engine, mission, tmp_path / "clean.mcap")
     dead_after(monkeypatch, engine, dead, FAULT_AT_S)
     bag = tmp_path / "slave_dead.mcap"
-    r = fly(engine, BASE, bag)
+    r = fly(engine, mission, bag)
     st = states(bag)
     assert not r.collisions, r.collisions[:3]
     for uid in range(1, BASE.uavs):
@@ -141,6 +158,17 @@ def test_one_slave_dies_the_others_fly_on(engine, tmp_path, monkeypatch):
     after = t > FAULT_AT_S + 5.0
     assert np.linalg.norm(pos[after, :2] - pos[after][0, :2], axis=1).max() < 3.0
     assert [s for t, s in st[dead] if t >= FAULT_AT_S] == []  # nothing came out of it after it died
+    # the master reported exactly this slave, once, within its Status timeout of the death (the
+    # last Status came at most one status period before it), and freed its slot; none when clean
+    assert read_counters(str(bag))[0]["slaves_lost"] == 1
+    assert read_counters(str(tmp_path / "clean.mcap"))[0]["slaves_lost"] == 0
+    reports = formation_reports(bag)
+    t_lost = next(t for t, rep in reports if rep["lost"])
+    assert [rep["lost"] for _t, rep in reports][-1] == [dead]
+    slack = SLACK_S[engine] + 0.05
+    assert FAULT_AT_S + timeout - mission.status_period_s - slack <= t_lost <= FAULT_AT_S + timeout + slack, t_lost
+    assert reports[-1][1]["slots"] == [i if i != dead else None for i in range(1, BASE.uavs)]
+    assert all(not rep["lost"] for _t, rep in formation_reports(tmp_path / "clean.mcap"))
 
 
 @pytest.mark.parametrize("engine", ENGINES)

@@ -57,8 +57,8 @@ class TakeOff(Message):
     position (m), ``heading`` its compass heading (rad), ``formation`` the wire value of
     :class:`followme_core.formations.FormationKind`, ``distance`` d (m), ``altitude`` the
     flight altitude above the origin (m), ``slave_ids`` the ordered slot list (slave k is
-    ``slave_ids[k]``; :data:`FREE_SLOT` for a slot nobody holds), and ``custom_offsets`` the body-frame offsets (x right, y forward; m)
-    when ``formation`` is custom (empty otherwise).
+    ``slave_ids[k]``; :data:`FREE_SLOT` for a slot nobody holds), and ``custom_offsets`` the
+    body-frame offsets (x right, y forward; m) when ``formation`` is custom (empty otherwise).
     """
 
     origin_lat_deg: float = 0.0

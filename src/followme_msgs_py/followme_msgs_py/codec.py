@@ -365,6 +365,17 @@ def _decode_reform(payload: bytes, common: dict) -> Reform:
                   layers_m=tuple(flat[n:]), climb_s=climb, cross_s=cross, elapsed_s=elapsed, custom_offsets=offsets)
 
 
+def frame_type(data: bytes | bytearray | memoryview) -> MsgType | None:
+    """The message type a frame's envelope names, without decoding it (None: no FollowMe envelope).
+    For a medium that routes by type; the receiver still decodes and checks everything."""
+    if len(data) < ENVELOPE_SIZE or bytes(data[:2]) != MAGIC:
+        return None
+    try:
+        return MsgType(data[3])
+    except ValueError:
+        return None
+
+
 def decode(data: bytes | bytearray | memoryview) -> Message:
     """Parse a frame into a message; raise :class:`DecodeError` for anything invalid."""
     return decode_frame(data)[0]

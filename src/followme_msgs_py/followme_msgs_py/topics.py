@@ -28,7 +28,10 @@ Protocol: ``protocol_tx`` (what this UAV transmits) and ``protocol_rx`` (what it
 std_msgs/msg/UInt8MultiArray carriers.  On a real swarm they are remapped onto the shared radio
 topics :data:`DOWNLINK` (master → slaves broadcast) and :data:`UPLINK` (slaves → master); in
 simulation the sim node is the medium between every ``/uav{id}/protocol_tx`` and ``protocol_rx``.
-``fm_state`` (std_msgs/msg/String, latched) is the protocol state machine's state.
+``fm_state`` (std_msgs/msg/String, latched) is the protocol state machine's state; the master's
+``formation`` (std_msgs/msg/String JSON, latched) the formation it flies (revision, formation,
+distance_m, slots: the slave id of each slot or null, lost: the slaves reported lost), published at
+setup and at every change.
 
 Transforms (:mod:`followme_msgs_py.tf`): :data:`TF` carries ``map`` → ``uav{id}/base_link`` of every
 vehicle (the pose of its ``odom``), :data:`TF_STATIC` ``uav{id}/base_link`` → ``uav{id}/gps``.
@@ -48,6 +51,7 @@ VEHICLE_STATUS = "vehicle_status"
 PROTOCOL_TX = "protocol_tx"
 PROTOCOL_RX = "protocol_rx"
 FM_STATE = "fm_state"
+FORMATION = "formation"
 
 DOWNLINK = "/followme/downlink"
 UPLINK = "/followme/uplink"
@@ -70,6 +74,7 @@ TYPES = {
     PROTOCOL_TX: "std_msgs/msg/UInt8MultiArray",
     PROTOCOL_RX: "std_msgs/msg/UInt8MultiArray",
     FM_STATE: "std_msgs/msg/String",
+    FORMATION: "std_msgs/msg/String",
     ORIGIN: "sensor_msgs/msg/NavSatFix",
     MISSION: "std_msgs/msg/String",
     CLOCK: "rosgraph_msgs/msg/Clock",

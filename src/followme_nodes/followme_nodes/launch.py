@@ -25,6 +25,7 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.parameter import Parameter
 from rclpy.task import Future
 from tqdm import tqdm
 
@@ -90,6 +91,21 @@ def _shared_slave_timers(node, slaves: list) -> None:
         node.create_timer(period, publish)
 
 
+def _script_reforms(node, master: MasterNode, reforms: list[tuple[float, str, float]]) -> None:
+    """The operator's scripted formation changes: at each sim time, the master's ``formation`` and
+    ``distance_m`` parameters set together, as ``followme formation set`` does over its service."""
+    pending = sorted(reforms)
+
+    def due() -> None:
+        now = node.get_clock().now().nanoseconds * 1e-9
+        while pending and pending[0][0] <= now:
+            _t, kind, distance = pending.pop(0)
+            master.set_parameters_atomically([Parameter("formation", value=str(kind)),
+                                              Parameter("distance_m", value=float(distance))])
+
+    node.create_timer(0.1, due)  # on the sim clock
+
+
 def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,
             progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
@@ -130,10 +146,16 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         from .cli import UserError  # lazy: the command line imports this module, not the other way round
 
         raise UserError(f"--vehicles {vehicles} is not supported by the ROS engine (sim or mavlink)")
+    if mission.late_slaves:
+        from .cli import UserError  # lazy: the command line imports this module, not the other way round
+
+        raise UserError("late-starting slaves are flown by the batch engine only (--engine batch)")
+    if mission.reforms and processes:
+        from .cli import UserError
+
+        raise UserError("scripted formation changes need the in-process ROS engine (use followme formation set "
+                        "on a running swarm)")
     ensure_localhost_discovery()
-
-
-
     bag = pathlib.Path(bag)
     params = load_params_file(params_file)
     n = mission.uavs
@@ -206,7 +228,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         # in-process, every fm_state go straight into the bag: no recorder subscription per vehicle
         # (each DDS endpoint costs bring-up time in proportion to the endpoints already there)
         per_uav = (T.ODOM, T.FIX, T.PROTOCOL_RX, T.PROTOCOL_TX, T.SETPOINT) + (() if processes else (T.FM_STATE,))
-        tapped = [T.uav_topic(i, x) for i in range(n) for x in per_uav] + [T.TF, T.TF_STATIC]
+        tapped = ([T.uav_topic(i, x) for i in range(n) for x in per_uav] + [T.TF, T.TF_STATIC]
+                  + ([] if processes else [T.uav_topic(0, T.FORMATION)]))
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), tapped=tapped, **node_kw)
         sim.tap = recorder.write_tapped
 
@@ -311,6 +334,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                 done.set_result(reason)
 
         mon_node.create_timer(0.1, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if mission.reforms and not processes:
+            _script_reforms(mon_node, master, list(mission.reforms))
         spin_to_end(executor, done, state, wall_timeout_s, notes)
         # let the last fm_state / counters arrive: one more spin, ended by check() (a spin_once loop
         # here re-collected every node's entities on each call: minutes with 1000 nodes)

@@ -44,7 +44,7 @@ def bag_topics(n: int) -> list[str]:
 
     out = []
     for i in range(n):
-        names = [T.ODOM, T.FIX, T.FM_STATE, T.PROTOCOL_TX, T.PROTOCOL_RX] + ([T.SETPOINT] if i else [])
+        names = [T.ODOM, T.FIX, T.FM_STATE, T.PROTOCOL_TX, T.PROTOCOL_RX] + ([T.SETPOINT] if i else [T.FORMATION])
         out += [f"{T.uav_topic(i, x)}:{T.TYPES[x]}" for x in names]
     out += [f"{x}:{T.TYPES[x]}" for x in (T.CLOCK, T.ORIGIN, T.TF, T.TF_STATIC)]
     return out

@@ -15,8 +15,14 @@ Topics (relative, so a namespace and remaps place them):
   (``key_file``) and it is fresh (stamp within ``max_age_s``, sequence inside the anti-replay window,
   current epoch); refused frames are counted by reason and dropped (``insecure:=true``: no tags);
 * sub ``~/land``, ``~/setup``, ``~/start``, ``~/proceed`` (std_msgs/Empty) → the operator's buttons;
+* parameters ``formation`` / ``distance_m`` / ``custom_offsets_m`` set on the running node (``ros2
+  param set``, ``followme formation set``) → OperatorReform: before setup they replace the
+  formation, in Follow me the swarm moves to the new one (refused with the reason otherwise);
 * pub ``protocol_tx`` (UInt8MultiArray) ← Send; ``fm_state`` (String, latched) ← StateChanged;
-  ``~/counters`` (String JSON, latched) ← the machine's counters plus ``dropped_frames``.
+  ``~/counters`` (String JSON, latched) ← the machine's counters plus ``dropped_frames``;
+  ``formation`` (String JSON, latched) ← the formation flown: ``revision``, ``formation``,
+  ``distance_m``, ``slots`` (slave id per slot, null for a free one) and ``lost`` (slaves reported
+  lost: no Status for ``status_timeout_s``, or a Status saying that they are landing).
 
 Parameters: :data:`PARAMETERS` (turned into the core's MasterConfig by :func:`master_config`).
 
@@ -28,11 +34,13 @@ import json
 from typing import Any
 
 from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_msgs.msg import Empty, String, UInt8MultiArray
 
 from followme_core.governor import GovernorConfig, SlaveLimits
 from followme_core.protocol import (
+    FormationChanged,
     LimitPilot,
     Log,
     MasterConfig,
@@ -40,10 +48,12 @@ from followme_core.protocol import (
     MissingSlaves,
     OperatorLand,
     OperatorProceed,
+    OperatorReform,
     OperatorSetup,
     OperatorStart,
     Received,
     Send,
+    SlaveLost,
     StateChanged,
     Tick,
     VehicleFault,
@@ -87,6 +97,14 @@ PARAMETERS: tuple[Param, ...] = (
           "(what the formation law uses)", field="send_motion"),
     Param("early_update_m", 0.0, "send Coordinates early once the slaves' extrapolation is this far off, m "
           "(0: never)", field="update_threshold_m", none=0.0),
+    Param("status_timeout_s", 0.0, "in Follow me, report a slave lost after this long without its Status, s "
+          "(0: never; the slaves need status_period_s)", field="status_timeout_s", none=0.0),
+    Param("accept_joins", _D.accept_joins, "give a slave that says Hello in Follow me a free slot",
+          field="accept_joins"),
+    Param("reform_speed_mps", _D.reform_speed_mps, "formation change: peak horizontal speed of a slot move, m/s",
+          field="reform_speed_mps"),
+    Param("reform_climb_mps", _D.reform_climb_mps, "formation change: peak vertical speed to and from a "
+          "crossing layer, m/s", field="reform_climb_mps"),
     Param("governor", False, "bound the pilot to what the formation can follow (cmd/params)"),
     Param("governor_slave_speed_mps", 10.0, "governor: the slaves' speed (WPNAV_SPEED), m/s"),
     Param("governor_slave_accel_mps2", 2.5, "governor: the slaves' acceleration (WPNAV_ACCEL), m/s²"),
@@ -133,7 +151,7 @@ def master_parameters(fields: dict[str, Any]) -> dict[str, Any]:
 
 class MasterNode(Node):
     def __init__(self, *, node_name: str = "master", namespace: str | None = None, tap=None, **kwargs) -> None:
-        """``tap(topic, cdr)``: called with every ``fm_state`` published (an in-process recorder)."""
+        """``tap(topic, cdr)``: called with every ``fm_state`` and ``formation`` published (an in-process recorder)."""
         super().__init__(node_name, namespace=namespace or "/uav0", **kwargs)
         self.tap = tap
         values = declare_parameters(self, PARAMETERS)
@@ -155,6 +173,9 @@ class MasterNode(Node):
         self._tx = self.create_publisher(UInt8MultiArray, topics.PROTOCOL_TX, qos.PROTOCOL_QOS)
         self._state_pub = self.create_publisher(String, topics.FM_STATE, qos.FM_STATE_QOS)
         self._counters_pub = self.create_publisher(String, "~/counters", qos.ORIGIN_QOS)
+        self._formation_pub = self.create_publisher(String, topics.FORMATION, qos.FM_STATE_QOS)
+        self._formation_topic = self.resolve_topic_name(topics.FORMATION)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_subscription(Odometry, topics.ODOM, self._on_odom, qos.STATE_QOS, raw=True)
         self.create_subscription(String, topics.VEHICLE_STATUS, self._on_status, qos.STATE_QOS)
         # Every slave's Hello/Ready can arrive in one burst: PROTOCOL_QOS with its depth raised to the
@@ -167,6 +188,7 @@ class MasterNode(Node):
                                      qos.COMMAND_QOS)
         self.create_timer(float(tick), lambda: self._handle(Tick(now=self._now())))
         self._publish_state(self.machine.state.value)
+        self.publish_formation()
 
     # --- plumbing -----------------------------------------------------------------------------
     def _now(self) -> float:
@@ -184,7 +206,10 @@ class MasterNode(Node):
         self._counters_pub.publish(String(data=json.dumps(c)))
 
     def _handle(self, event) -> None:
-        for a in self.machine.handle(event):
+        self._carry_out(self.machine.handle(event))
+
+    def _carry_out(self, actions: list) -> None:
+        for a in actions:
             if isinstance(a, Send):
                 self._tx.publish(encode_uint8_multiarray(self._encode(a.msg)))
             elif isinstance(a, StateChanged):
@@ -192,12 +217,40 @@ class MasterNode(Node):
                 self._publish_state(a.new)
             elif isinstance(a, MissingSlaves):
                 self.get_logger().warning(f"slaves not answering: {list(a.ids)}")
+            elif isinstance(a, (SlaveLost, FormationChanged)):
+                self.publish_formation()
+                self.publish_counters()
             elif isinstance(a, Log):
                 log_text(self.get_logger(), a.level, a.text)
             elif isinstance(a, LimitPilot):  # the governor's bounds, for the vehicle interface to set
                 self._params_pub.publish(String(data=json.dumps(a.params)))
             else:  # the master never flies its vehicle
                 self.get_logger().debug(f"ignoring vehicle action {a}")
+
+    def publish_formation(self) -> None:
+        data = encode_string(json.dumps(self.machine.formation_report()))
+        self._formation_pub.publish(data)
+        if self.tap is not None:
+            self.tap(self._formation_topic, data)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        """A formation or distance set on the running node: the operator's formation change."""
+        new = {p.name: p.value for p in params}
+        if not new.keys() & {"formation", "distance_m", "custom_offsets_m"}:
+            return SetParametersResult(successful=True)
+        m = self.machine
+        kind_now, distance_now = m.current_formation
+        kind = str(new.get("formation", kind_now))
+        distance = float(new.get("distance_m", distance_now))
+        flat = [float(x) for x in new.get("custom_offsets_m", [])]
+        custom = tuple((flat[i], flat[i + 1]) for i in range(0, len(flat) - 1, 2))
+        actions = m.handle(OperatorReform(now=self._now(), formation=kind, distance_m=distance, custom_offsets=custom))
+        refused = next((a.text for a in actions if isinstance(a, Log) and a.level in ("error", "warn")), None)
+        self._carry_out(actions)
+        if refused is None:
+            self.publish_formation()
+        # a refused change leaves the parameters as they were (the reason goes back to the caller)
+        return SetParametersResult(successful=refused is None, reason=refused or "")
 
     # --- callbacks ----------------------------------------------------------------------------
     def _on_odom(self, data: bytes) -> None:

@@ -75,6 +75,12 @@ PARAMETERS: tuple[Param, ...] = (
     Param("max_age_s", _D.max_age_s, "refuse a master message stamped further than this from now, s",
           field="max_age_s"),
     Param("replay_window", _D.replay_window, "anti-replay window, sequence numbers (count)", field="replay_window"),
+    Param("status_period_s", 0.0, "broadcast a Status (position, velocity, state) this often in flight, s "
+          "(0: never, the paper's silent slave)", field="status_period_s", none=0.0),
+    Param("transit_speed_mps", _D.transit_speed_mps, "joining late: peak horizontal speed into the slot, m/s",
+          field="transit_speed_mps"),
+    Param("transit_climb_mps", _D.transit_climb_mps, "joining late: peak vertical speed to and from the "
+          "crossing layer, m/s", field="transit_climb_mps"),
     Param("tick_period_s", 0.1, "how often time is passed to the state machine (Tick), s"),
     Param("counters_period_s", 1.0, "how often ~/counters is republished, s"),
     Param("key_file", "", "swarm key file (followme keys new FILE; mode 0600)"),

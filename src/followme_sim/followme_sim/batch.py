@@ -143,6 +143,8 @@ class BatchEngine:
                 self.logs.append(f"{now:8.2f} uav{uav}: pilot limits {a.params}")
             elif isinstance(a, (Log, MissingSlaves, SlaveLost, FormationChanged)):
                 self.logs.append(f"{now:8.2f} uav{uav}: {a}")
+                if rec and isinstance(a, (SlaveLost, FormationChanged)):
+                    rec.formation(now, json.dumps(self.master.formation_report()))
         machine = self.machines[uav]
         self.deadline[uav] = machine.next_deadline()
 

@@ -126,6 +126,8 @@ class FlightRecorder:
             w.add_topic(topics.uav_topic(i, topics.PROTOCOL_RX), topics.TYPES[topics.PROTOCOL_RX], q["PROTOCOL_QOS"])
             if i:
                 w.add_topic(topics.uav_topic(i, topics.SETPOINT), topics.TYPES[topics.SETPOINT], q["SETPOINT_QOS"])
+            else:
+                w.add_topic(topics.uav_topic(0, topics.FORMATION), topics.TYPES[topics.FORMATION], q["FM_STATE_QOS"])
         w.add_topic(topics.CLOCK, topics.TYPES[topics.CLOCK], q["CLOCK_QOS"])
         w.add_topic(topics.ORIGIN, topics.TYPES[topics.ORIGIN], q["ORIGIN_QOS"])
         w.add_topic(topics.TF, topics.TYPES[topics.TF], q["TF_QOS"])
@@ -203,6 +205,10 @@ class FlightRecorder:
     # --- events ----------------------------------------------------------------------------
     def fm_state(self, t: float, uav: int, state: str) -> None:
         self.writer.write_raw(topics.uav_topic(uav, topics.FM_STATE), _ns(t), encode_string(state))
+
+    def formation(self, t: float, report: str) -> None:
+        """The master's ``formation`` report (JSON text)."""
+        self.writer.write_raw(topics.uav_topic(0, topics.FORMATION), _ns(t), encode_string(report))
 
     def protocol(self, t: float, uav: int, direction: str, cdr: bytes) -> None:
         """``direction`` is ``tx`` or ``rx``; ``cdr`` the carrier already CDR-encoded."""

@@ -63,9 +63,11 @@ from sensor_msgs.msg import NavSatFix
 from std_msgs.msg import Bool, Empty, Float64, String, UInt8MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from followme_core.messages import MsgType
 from followme_msgs_py import qos, tf, topics
 from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_string, encode_uint8_multiarray
 from followme_msgs_py.carrier import carrier_payload
+from followme_msgs_py.codec import frame_type
 from followme_msgs_py.command_services import VehicleCommands, create_command_services
 from followme_msgs_py.ros_runtime import Param, declare_parameters, node_main, overrides
 from followme_msgs_py.vehicle_io import odometry_cdr_batch, parse_odometry_cdr, parse_setpoint_cdr
@@ -402,8 +404,10 @@ class SimNode(Node):
             frame = carrier_payload(data)
         except Exception:  # not even a carrier: nothing to put on the air
             return
-        # the master broadcasts; a slave's uplink is addressed to the master (as the batch engine does)
-        self.world.transmit(sender, frame, None if sender == 0 else self._to_master)
+        # the master broadcasts; a slave's uplink is addressed to the master, but its Status is for
+        # everyone (as the batch engine does)
+        everyone = sender == 0 or frame_type(frame) is MsgType.STATUS
+        self.world.transmit(sender, frame, None if everyone else self._to_master)
 
     def _on_setpoint(self, i: int, data: bytes) -> None:
         if self.tap is not None:

@@ -42,8 +42,8 @@ from .events import (
     OperatorSetup,
     OperatorStart,
     Received,
-    SlaveLost,
     Send,
+    SlaveLost,
     Tick,
     VehicleFault,
     VehicleLanded,
@@ -176,6 +176,25 @@ class MasterMachine(MachineBase):
         """The slaves in the formation now, in slot order (not dropped, lost or free slots)."""
         return tuple(i for i in self.slave_ids if i != FREE_SLOT and i not in self.dropped)
 
+    @property
+    def current_formation(self) -> tuple[str, float]:
+        """The formation flown (the configured one before setup): its name and distance d (m)."""
+        if self._distance_m:
+            return self._kind.name.lower(), self._distance_m
+        return FormationKind.parse(self.config.formation).name.lower(), float(self.config.distance_m)
+
+    @property
+    def slot_holders(self) -> tuple[int | None, ...]:
+        """The slave flying each slot, None for a free one (never filled, dropped or lost)."""
+        return tuple(None if i == FREE_SLOT or i in self.dropped else i for i in self.slave_ids)
+
+    def formation_report(self) -> dict:
+        """What the master's ``formation`` topic says (JSON-ready): ``revision``, ``formation``,
+        ``distance_m`` (m), ``slots`` (the slave id of each slot, None for a free one) and ``lost``."""
+        kind, distance = self.current_formation
+        return {"revision": self.revision, "formation": kind, "distance_m": distance,
+                "slots": list(self.slot_holders), "lost": sorted(self.lost)}
+
     def _coordinates(self, now: float) -> Coordinates:
         v = self._vehicle
         assert v is not None
@@ -252,6 +271,7 @@ class MasterMachine(MachineBase):
         if c.governor is not None:
             self._govern(offsets, out)
         out.append(Log(f"setup: {len(self.slave_ids)} slaves {list(self.slave_ids)}"))
+        out.append(FormationChanged(0, self._kind.name.lower(), self._distance_m, self.slave_ids))
         self._goto(MasterState.WAIT_TAKEOFF, now, out)
         self._tick(now, out)
 
@@ -333,7 +353,8 @@ class MasterMachine(MachineBase):
         self.counters["reforms"] += 1
         out.append(FormationChanged(self.revision, kind.name.lower(), float(distance_m), self.slave_ids))
         out.append(Log(f"formation {self.revision}: {kind.name.lower()} {distance_m:g} m, {len(ids)} slaves, "
-                       f"travel {float(travel.sum()):.0f} m, {int(np.count_nonzero(plan.layers_m))} on crossing layers, "
+                       f"travel {float(travel.sum()):.0f} m, "
+                       f"{int(np.count_nonzero(plan.layers_m))} on crossing layers, "
                        f"{2 * climb_s + cross_s:.1f} s"))
 
     def _send_reform(self, now: float, out: list[Action]) -> None:

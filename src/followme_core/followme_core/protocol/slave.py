@@ -79,8 +79,8 @@ STATE_OF_CODE: dict[int, str] = {code: state.value for state, code in STATUS_COD
 LEAVING_CODES = frozenset(STATUS_CODES[s] for s in (SlaveState.LANDING, SlaveState.LANDED, SlaveState.RETURNING,
                                                       SlaveState.FAULT))
 """Status codes of a slave that has left its formation."""
-_STATUS_STATES = frozenset({SlaveState.TAKING_OFF, SlaveState.MOVING_TO_SLOT, SlaveState.WAIT_MASTER, SlaveState.FOLLOWING,
-                            SlaveState.LINK_LOST, SlaveState.LANDING, SlaveState.RETURNING})
+_STATUS_STATES = frozenset({SlaveState.TAKING_OFF, SlaveState.MOVING_TO_SLOT, SlaveState.WAIT_MASTER,
+                            SlaveState.FOLLOWING, SlaveState.LINK_LOST, SlaveState.LANDING, SlaveState.RETURNING})
 _REFORM_STATES = frozenset({SlaveState.MOVING_TO_SLOT, SlaveState.WAIT_MASTER, SlaveState.FOLLOWING,
                             SlaveState.LINK_LOST})
 TRANSITION_RESEND_S = 0.2

@@ -25,6 +25,7 @@ COMMANDS = {
     "keys": "keys",
     "export": "export",
     "view": "view",
+    "formation": "formation",
 }
 
 
