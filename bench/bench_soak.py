@@ -37,8 +37,9 @@ def main(argv=None) -> int:
     from followme_sim.mission import Mission
 
     sim_s = a.minutes * 60.0
+    # the scripted pilot's climb levels off near 10 m: Follow me starts at 8 m
     m = Mission(uavs=a.uavs, formation="matrix", distance_m=75.0, pilot="figure_eight", duration_s=sim_s,
-                loss="unrestricted", seed=3)
+                loss="unrestricted", seed=3, follow_altitude_m=8.0)
     samples: list[tuple[float, float]] = []
     t0 = time.monotonic()
 
@@ -71,7 +72,8 @@ def main(argv=None) -> int:
     half = s[s[:, 0] >= s[-1, 0] / 2] if len(s) > 3 else s
     slope = float(np.polyfit(half[:, 0], half[:, 1], 1)[0] * 3600.0) if len(half) >= 3 else float("nan")
     loads = [[round(load0, 2), round(load1, 2)]]
-    detail = {"uavs": a.uavs, "minutes": a.minutes, "ok": r.ok, "collisions": len(r.collisions),
+    detail = {"uavs": a.uavs, "minutes": a.minutes, "ok": r.ok, "follow_window_s": r.follow_window_s,
+              "collisions": len(r.collisions),
               "sim_time_s": r.sim_time_s, "wall_s": round(r.wall_time_s, 1), "rss_mb": [[round(x, 1) for x in p]
                                                                                         for p in samples],
               "odom_recorded": recorded, "odom_missing": missing, "final_states": list(set(r.final_states.values()))}

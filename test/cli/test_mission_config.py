@@ -15,7 +15,9 @@ FLAGS = ["--formation", "linear", "--uavs", "5", "--distance", "42", "--period",
          "--lead-time", "0.3", "--loss", "fixed_range", "--extra-latency", "0.05", "--seed", "7", "--duration", "33",
          "--pilot", "sticks", "--firmware", "arducopter-3.5", "--altitude", "25", "--speed", "9", "--dt", "0.05",
          "--telemetry-hz", "4", "--record-rate", "5", "--start-layout", "grid", "--gps-noise", "0.2",
-         "--stop-on-collision", "--trace", str(REPO / "test" / "data" / "FollowMeRealFlight.txt")]
+         "--stop-on-collision", "--trace", str(REPO / "test" / "data" / "FollowMeRealFlight.txt"),
+         "--governor", "--status-period", "0.5", "--separation-guard", "0.5", "--reform", "20:matrix:40",
+         "--reform", "30:circle:45", "--late-slave", "4@12"]
 
 
 def _printed(capsys, argv: list[str]) -> str:
@@ -44,7 +46,12 @@ def test_print_config_round_trip(tmp_path, capsys):
     assert _mission(["--config", str(f)]) == _mission(FLAGS)  # and is the same Mission as the flags
     doc = yaml.safe_load(text)
     assert doc["formation"] == {"kind": "linear", "uavs": 5, "distance_m": 42.0, "custom_file": None,
-                                "start_layout": "grid"}
+                                "start_layout": "grid", "changes": ["20:matrix:40", "30:circle:45"],
+                                "late_slaves": ["4@12"]}
+    assert doc["law"]["governor"] is True and doc["law"]["separation_fraction"] == 0.5
+    assert doc["protocol"]["status_period_s"] == 0.5
+    m = _mission(FLAGS)
+    assert m.reforms == ((20.0, "matrix", 40.0), (30.0, "circle", 45.0)) and m.late_slaves == ((4, 12.0),)
     assert doc["law"]["controller"] == "predictive" and doc["radio"]["loss"] == "fixed_range"
     assert doc["pilot"]["duration_s"] == 33.0 and doc["simulation"]["stop_on_collision"] is True
 

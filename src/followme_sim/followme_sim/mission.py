@@ -111,6 +111,8 @@ class Mission:
     # master's timeout on it (None: 4 periods, at least 2 s)
     status_period_s: float | None = None
     status_timeout_s: float | None = None
+    # slaves keep this × d from every other slave they hear (needs status_period_s); None: off
+    separation_fraction: float | None = None
     # slaves whose node starts late, (uav id, sim s), and join the flying formation
     late_slaves: tuple[tuple[int, float], ...] = ()
     # the operator's formation changes, (sim s, formation, distance m); applied in Follow me
@@ -160,6 +162,11 @@ class Mission:
             v = getattr(self, name)
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise MissionError(f"{name} must be a positive number of seconds, got {v}")
+        if self.separation_fraction is not None:
+            if not 0 < self.separation_fraction <= 1:
+                raise MissionError(f"separation fraction must be in (0, 1], got {self.separation_fraction}")
+            if self.status_period_s is None:
+                raise MissionError("the separation guard needs the slaves' Status broadcast (--status-period)")
         object.__setattr__(self, "late_slaves", tuple((int(i), float(t)) for i, t in self.late_slaves))
         for i, t in self.late_slaves:
             if not 1 <= i < self.uavs or not (math.isfinite(t) and t >= 0):
@@ -230,7 +237,8 @@ class Mission:
         resend = getattr(self.control_law(), "resend_period_s", None)  # laws that want ticks between messages
         return {"link_timeout_s": float(self.link_timeout_s), "abort_timeout_s": float(self.abort_timeout_s),
                 "abort_action": self.abort_action, "resend_period_s": resend, "controller": self.controller,
-                "lead_time_s": float(self.lead_time_s), "status_period_s": self.status_period_s}
+                "lead_time_s": float(self.lead_time_s), "status_period_s": self.status_period_s,
+                "separation_fraction": self.separation_fraction}
 
     def slave_config(self, uav_id: int) -> SlaveConfig:
         f = self.slave_fields()

@@ -34,6 +34,7 @@ from ..control import ControlLaw, LeaderState, PaperLaw, Setpoint, SetpointBatch
 from ..formations import FormationKind, make_formation
 from ..headings import map_to_body
 from ..messages import Coordinates, Hello, Land, Message, Ready, Reform, Status, TakeOff
+from ..separation import keep_clear, predicted_neighbours
 from ..transition import SMOOTHSTEP_PEAK, SlotTransition
 from .admission import DEFAULT_MAX_AGE_S, DEFAULT_WINDOW, Admission
 from .events import (
@@ -109,6 +110,9 @@ class SlaveConfig:
     status_period_s: float | None = None  # broadcast a Status this often in flight; None: the paper's silence
     transit_speed_mps: float = 3.0  # a late joiner's peak horizontal speed into its slot, m/s
     transit_climb_mps: float = 1.5  # its peak vertical speed to and from its crossing layer, m/s
+    # keep the target this × the formation distance from every other slave heard (their Status);
+    # None: no slave-to-slave guard
+    separation_fraction: float | None = None
 
     def __post_init__(self) -> None:
         if self.abort_action not in ABORT_ACTIONS:
@@ -121,6 +125,8 @@ class SlaveConfig:
                 raise ValueError(f"slave parameter {name} must be > 0")
         if self.status_period_s is not None and not self.status_period_s > 0:
             raise ValueError("slave parameter status_period_s must be > 0")
+        if self.separation_fraction is not None and not 0 < self.separation_fraction <= 1:
+            raise ValueError("slave parameter separation_fraction must be in (0, 1]")
         if not 0 <= self.uav_id < 0xFFFF:
             raise ValueError(f"slave id {self.uav_id} must be in 0..65534")
 
@@ -140,7 +146,7 @@ class SlaveMachine(MachineBase):
     counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
         ("received", "unknown_sender", "not_in_swarm", "duplicate", "foreign_master", "coordinates_received",
          "coordinates_missed", "unexpected", "stale", "replayed", "old_epoch", "restarts", "status_heard",
-         "reforms", "released"), 0))
+         "reforms", "released", "separation_pushes"), 0))
     _seq: int = 0
     _last_coord_seq: int | None = None
     _last_rx_seq: dict[int, int] = field(default_factory=dict)
@@ -157,6 +163,7 @@ class SlaveMachine(MachineBase):
     neighbours: dict[int, tuple[np.ndarray, np.ndarray, float]] = field(default_factory=dict)
     _offset3: np.ndarray | None = None         # the slot offset (x, y, 0) once there
     _join_layer_m: float | None = None         # a late joiner's crossing layer, from its Reform
+    _reform_distance_m: float | None = None    # the formation distance of the last Reform (m)
     _next_status: float = np.inf
     _other_rx: int = 0  # master frames other than Coordinates since the last Coordinates (their seqs are no gap)
 
@@ -176,7 +183,27 @@ class SlaveMachine(MachineBase):
         return self._offset3
 
     def _law_setpoint(self, now: float) -> Setpoint:
-        return self.law.setpoint(self.leader, self.offset_at(now), now)
+        return self.guarded(self.law.setpoint(self.leader, self.offset_at(now), now), now)
+
+    @property
+    def guards(self) -> bool:
+        """Whether this slave keeps its targets clear of the other slaves it hears."""
+        return self.config.separation_fraction is not None and bool(self.neighbours)
+
+    def guarded(self, sp: Setpoint, now: float) -> Setpoint:
+        """``sp`` kept the separation from the other slaves (:mod:`followme_core.separation`)."""
+        if not self.guards:
+            return sp
+        distance = self.takeoff.distance if self.takeoff is not None else 0.0
+        if self._reform_distance_m is not None:
+            distance = self._reform_distance_m
+        own = None if self._vehicle is None else np.asarray(self._vehicle.position, float)
+        target, vel, pushed = keep_clear(sp.position, sp.velocity, predicted_neighbours(self.neighbours, now),
+                                         float(self.config.separation_fraction) * distance, own=own)
+        if not pushed:
+            return sp
+        self.counters["separation_pushes"] += 1
+        return Setpoint(position=target, yaw=sp.yaw, velocity=vel)
 
     def _schedule_resend(self, now: float) -> None:
         period = self.config.resend_period_s
@@ -401,6 +428,7 @@ class SlaveMachine(MachineBase):
             out.append(Log(f"ignoring Reform {msg.revision} from {msg.sender}: {exc}", "error"))
             return
         new = formation.offset(k)
+        self._reform_distance_m = float(msg.distance)
         if self.state is SlaveState.TAKING_OFF:  # a late joiner: it times its own way in
             self.slot, self.offset, self._join_layer_m = k, new, float(msg.layers_m[k])
             return
@@ -561,8 +589,19 @@ def receive_coordinates(slaves: list[SlaveMachine], msg: Coordinates, now: float
     batch = None
     if following:
         offsets = np.stack([slaves[k].offset_at(now) for k in following])
-        batch = law.setpoints(leader, offsets, now)
+        batch = _guard_rows([slaves[k] for k in following], law.setpoints(leader, offsets, now), now)
     return FollowBatch(following, batch, others)
+
+
+def _guard_rows(slaves: list[SlaveMachine], batch: SetpointBatch, now: float) -> SetpointBatch:
+    """Each row of ``batch`` (slave j's setpoint) through that slave's separation guard."""
+    for j, s in enumerate(slaves):
+        if s.guards:
+            sp = s.guarded(batch.row(j), now)
+            batch.position[j] = sp.position
+            if batch.velocity is not None and sp.velocity is not None:
+                batch.velocity[j] = sp.velocity
+    return batch
 
 
 
@@ -589,5 +628,5 @@ def resend_setpoints(slaves: list[SlaveMachine], now: float) -> tuple[list[tuple
     for ks in groups.values():
         first = slaves[ks[0]]
         offsets = np.stack([slaves[k].offset_at(now) for k in ks])
-        out.append((ks, first.law.setpoints(first.leader, offsets, now)))
+        out.append((ks, _guard_rows([slaves[k] for k in ks], first.law.setpoints(first.leader, offsets, now), now)))
     return out, rest

@@ -52,6 +52,43 @@ def add_mission_arguments(p: argparse.ArgumentParser) -> None:
                    help="slaves start under their slots, or on a grid behind the master")
     g.add_argument("--gps-noise", type=float, default=d.gps_noise_m, help="GPS noise std, m")
     g.add_argument("--stop-on-collision", action="store_true", help="end the flight at the first collision")
+    g.add_argument("--status-period", type=float, default=None, metavar="S",
+                   help="slaves broadcast a Status (position, velocity, state) every S s in flight, and the master "
+                        "reports a slave it stops hearing (default: never, the paper's silent slaves)")
+    g.add_argument("--separation-guard", type=float, default=None, metavar="FRACTION",
+                   help="slaves keep FRACTION × d from every other slave they hear (needs --status-period; "
+                        "e.g. 0.5)")
+    g.add_argument("--reform", action="append", default=[], metavar="T:KIND:D",
+                   help="at sim time T s the operator changes the formation to KIND at distance D m (repeatable; "
+                        "on a running swarm: followme formation set)")
+    g.add_argument("--late-slave", action="append", default=[], metavar="ID@T",
+                   help="slave ID's node starts at sim time T s and joins the flying swarm at a free slot "
+                        "(batch engine; repeatable)")
+
+
+def _reforms(texts: list[str]) -> tuple[tuple[float, str, float], ...]:
+    out = []
+    for text in texts:
+        parts = str(text).split(":")
+        try:
+            t, kind, d = float(parts[0]), parts[1], float(parts[2])
+            if len(parts) != 3:
+                raise ValueError
+        except (ValueError, IndexError):
+            raise UserError(f"--reform {text!r}: expected T:KIND:D, e.g. 120:matrix:50") from None
+        out.append((t, kind, d))
+    return tuple(out)
+
+
+def _late_slaves(texts: list[str]) -> tuple[tuple[int, float], ...]:
+    out = []
+    for text in texts:
+        try:
+            uav, t = str(text).split("@")
+            out.append((int(uav), float(t)))
+        except ValueError:
+            raise UserError(f"--late-slave {text!r}: expected ID@T, e.g. 4@60") from None
+    return tuple(out)
 
 
 def mission_from_args(args: argparse.Namespace) -> Mission:
@@ -65,7 +102,11 @@ def mission_from_args(args: argparse.Namespace) -> Mission:
                        firmware=args.firmware, altitude_m=args.altitude, speed_mps=args.speed, dt_s=args.dt,
                        gps_noise_m=args.gps_noise, stop_on_collision=args.stop_on_collision,
                        telemetry_hz=args.telemetry_hz, start_layout=args.start_layout,
-                       record_rate_hz=getattr(args, "record_rate", None))
+                       record_rate_hz=getattr(args, "record_rate", None),
+                       status_period_s=getattr(args, "status_period", None),
+                       separation_fraction=getattr(args, "separation_guard", None),
+                       reforms=_reforms(getattr(args, "reform", [])),
+                       late_slaves=_late_slaves(getattr(args, "late_slave", [])))
     except MissionError as exc:
         raise UserError(str(exc)) from None
 

@@ -2,9 +2,10 @@
 
 The file groups the mission flags of ``followme fly`` by what they describe::
 
-    formation: {kind: matrix, uavs: 9, distance_m: 75.0, custom_file: null, start_layout: formation}
-    protocol:  {period_s: 1.0}
-    law:       {controller: paper, lead_time_s: 0.0}
+    formation: {kind: matrix, uavs: 9, distance_m: 75.0, custom_file: null, start_layout: formation,
+                changes: ["120:matrix:50"], late_slaves: ["4@60"]}
+    protocol:  {period_s: 1.0, status_period_s: null}
+    law:       {controller: paper, governor: false, lead_time_s: 0.0, separation_fraction: null}
     radio:     {loss: wifi_5ghz, extra_latency_s: 0.0}
     pilot:     {kind: sticks, trace: null, duration_s: null}
     vehicles:  {firmware: arducopter-4.7, altitude_m: 20.0, speed_mps: null, gps_noise_m: 0.0}
@@ -31,8 +32,10 @@ from . import UserError
 LAYOUT: dict[tuple[str | None, str], str] = {
     ("formation", "kind"): "formation", ("formation", "uavs"): "uavs", ("formation", "distance_m"): "distance",
     ("formation", "custom_file"): "custom_formation", ("formation", "start_layout"): "start_layout",
-    ("protocol", "period_s"): "period",
-    ("law", "controller"): "controller", ("law", "lead_time_s"): "lead_time",
+    ("formation", "changes"): "reform", ("formation", "late_slaves"): "late_slave",
+    ("protocol", "period_s"): "period", ("protocol", "status_period_s"): "status_period",
+    ("law", "separation_fraction"): "separation_guard",
+    ("law", "controller"): "controller", ("law", "governor"): "governor", ("law", "lead_time_s"): "lead_time",
     ("radio", "loss"): "loss", ("radio", "extra_latency_s"): "extra_latency",
     ("pilot", "kind"): "pilot", ("pilot", "trace"): "trace", ("pilot", "duration_s"): "duration",
     ("vehicles", "firmware"): "firmware", ("vehicles", "altitude_m"): "altitude", ("vehicles", "speed_mps"): "speed",
@@ -58,6 +61,10 @@ def _convert(path: pathlib.Path, where: str, value: Any, action: argparse.Action
         if not isinstance(value, bool):
             raise UserError(f"{path}: {where} must be true or false, got {value!r}")
         return value
+    if isinstance(action, argparse._AppendAction):  # a repeatable flag: a list of what each one takes
+        if not isinstance(value, list) or any(isinstance(v, (dict, list)) for v in value):
+            raise UserError(f"{path}: {where} must be a list of values, got {value!r}")
+        return [str(v) for v in value]
     if isinstance(value, (dict, list)) or isinstance(value, bool):
         raise UserError(f"{path}: {where} must be a single value, got {value!r}")
     if action.type is not None:

@@ -120,9 +120,13 @@ def _pwm(roll=0.0, pitch=0.0, throttle=0.0, yaw=0.0) -> NDArray[np.float64]:
     return np.array([1500 + 500 * roll, 1500 - 500 * pitch, 1500 + 500 * throttle, 1500 + 500 * yaw])
 
 
+CLIMB_S = 10.0  # the scripted pilots' climb at 60 % throttle stick, s
+
+
 def scripted_sticks(kind: str, duration_s: float = 180.0, rate_hz: float = 5.0
                     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """A synthetic stick trace (times s, PWM (k, 4)): climb for 8 s, the manoeuvre, then descend.
+    """A synthetic stick trace (times s, PWM (k, 4)): climb for 10 s (to about 12 m, above the
+    default 10 m at which Follow me starts), the manoeuvre, then descend.
 
     ``straight``: forward legs with stops; ``yaw_turns``: forward flight with long yaw-stick
     turns; ``figure_eight``: forward flight with alternating yaw; ``sudden_stop``: full forward
@@ -132,12 +136,12 @@ def scripted_sticks(kind: str, duration_s: float = 180.0, rate_hz: float = 5.0
     rows = np.empty((len(t), 4))
     descend_from = duration_s - 25.0
     for k, tk in enumerate(t):
-        if tk < 8.0:
+        if tk < CLIMB_S:
             rows[k] = _pwm(throttle=0.6)
         elif tk >= descend_from:
             rows[k] = _pwm(throttle=-0.6)
         else:
-            s = tk - 8.0
+            s = tk - CLIMB_S
             if kind == "straight":
                 rows[k] = _pwm(pitch=0.8 if (s % 40.0) < 30.0 else 0.0)
             elif kind == "yaw_turns":
