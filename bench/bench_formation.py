@@ -86,7 +86,11 @@ def fly(m, pair_distance: bool = True) -> dict:
     out: dict[str, Any] = {"ok": r.ok, "collisions": len(r.collisions), "sim_s": round(r.sim_time_s, 1),
                            "wall_s": round(r.wall_time_s, 2),
                            "coordinates_sent": eng.master.counters["coordinates_sent"],
-                           "coordinates_early": eng.master.counters["coordinates_early"]}
+                           "coordinates_early": eng.master.counters["coordinates_early"],
+                           # 802.11a air time of every transmission, per second of flight (master; all slaves)
+                           "airtime_master_ms_per_s": round(1e3 * eng.world.radio.stats.airtime_s[0] / r.sim_time_s, 3),
+                           "airtime_slaves_ms_per_s": round(1e3 * eng.world.radio.stats.airtime_s[1:].sum()
+                                                            / r.sim_time_s, 3)}
     if e is None:
         out["note"] = "; ".join(r.notes)
         return out

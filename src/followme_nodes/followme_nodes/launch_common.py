@@ -24,7 +24,7 @@ import numpy as np
 from std_msgs.msg import String
 
 from followme_core.formations import FormationKind, make_formation
-from followme_core.messages import Coordinates, Land, TakeOff
+from followme_core.messages import Coordinates, Land, Reform, TakeOff
 from followme_core.metrics import flight_errors
 from followme_msgs_py import qos, topics
 from followme_msgs_py import topics as T
@@ -221,8 +221,8 @@ def errors_from_bag(bag: str | os.PathLike):
                 takeoff = msg
             elif isinstance(msg, Coordinates) and t0 is None:
                 t0 = t_ns * 1e-9
-            elif isinstance(msg, Land) and t1 is None and t0 is not None:
-                t1 = t_ns * 1e-9
+            elif isinstance(msg, (Land, Reform)) and t1 is None and t0 is not None:
+                t1 = t_ns * 1e-9  # (σ/ε are against the setup's formation: up to its first change)
         odo = r.odometry_arrays(r"/uav[0-9]+/odom")
     if takeoff is None or t0 is None:
         raise ValueError("the master never sent TakeOff and Coordinates")

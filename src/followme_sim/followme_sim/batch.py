@@ -96,6 +96,7 @@ class BatchEngine:
         self.states: dict[int, list[tuple[float, str]]] = {i: [(0.0, "start")] for i in range(m.uavs)}
         self.logs: list[str] = []
         self.follow_window: list[float] = [math.nan, math.nan]
+        self.first_change_s = math.inf  # the first formation change in flight (σ/ε stop there)
         self._watch: set[int] = set(range(1, m.uavs))  # slaves whose state machine reads their vehicle
 
     # --- action dispatch -------------------------------------------------------------------
@@ -143,6 +144,8 @@ class BatchEngine:
                 self.logs.append(f"{now:8.2f} uav{uav}: pilot limits {a.params}")
             elif isinstance(a, (Log, MissingSlaves, SlaveLost, FormationChanged)):
                 self.logs.append(f"{now:8.2f} uav{uav}: {a}")
+                if isinstance(a, FormationChanged) and a.revision:
+                    self.first_change_s = min(self.first_change_s, now)
                 if rec and isinstance(a, (SlaveLost, FormationChanged)):
                     rec.formation(now, json.dumps(self.master.formation_report()))
         machine = self.machines[uav]
@@ -326,6 +329,7 @@ class BatchEngine:
         t0, t1 = self.follow_window
         if tracks is not None and math.isfinite(t0):
             t1 = t1 if math.isfinite(t1) else float(tracks.t[-1])
+            t1 = min(t1, self.first_change_s)  # σ/ε are against the setup's formation
             offsets = np.asarray(mission_record(m, "batch")["offsets"])
             try:
                 errors = flight_errors(tracks.t, tracks.pos[:, 0], tracks.heading[:, 0], tracks.pos[:, 1:],

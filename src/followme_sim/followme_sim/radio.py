@@ -13,15 +13,17 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from followme_core.channel import ChannelModel
+from followme_core.channel import ChannelModel, airtime_s
 
 
 @dataclass
 class LinkStats:
-    """Per receiver: messages offered and delivered (all types)."""
+    """Per receiver: messages offered and delivered (all types); per sender: the air time its
+    transmissions took (s, 802.11a frame time, once per transmission: a broadcast is one frame)."""
 
     offered: NDArray[np.int64]
     delivered: NDArray[np.int64]
+    airtime_s: NDArray[np.float64]
 
     @property
     def lost(self) -> NDArray[np.int64]:
@@ -44,7 +46,7 @@ class RadioMedium:
     stats: LinkStats = field(init=False)
 
     def __post_init__(self) -> None:
-        self.stats = LinkStats(np.zeros(self.n, np.int64), np.zeros(self.n, np.int64))
+        self.stats = LinkStats(np.zeros(self.n, np.int64), np.zeros(self.n, np.int64), np.zeros(self.n))
         self._in_flight = 0
 
     def send(self, sender: int, frame: bytes, positions: NDArray[np.float64], now: float,
@@ -55,6 +57,7 @@ class RadioMedium:
         receivers = np.asarray(receivers, dtype=np.int64)
         if receivers.size == 0:
             return 0
+        self.stats.airtime_s[sender] += airtime_s(len(frame))
         if receivers.size == 1:  # the uplink: one receiver, plain floats (most messages of a set-up)
             rx = int(receivers[0])
             ok1, delay = self.channel.transmit_one(sender, positions[sender], rx, positions[rx], now, len(frame))

@@ -190,10 +190,13 @@ class MasterMachine(MachineBase):
 
     def formation_report(self) -> dict:
         """What the master's ``formation`` topic says (JSON-ready): ``revision``, ``formation``,
-        ``distance_m`` (m), ``slots`` (the slave id of each slot, None for a free one) and ``lost``."""
+        ``distance_m`` (m), ``slots`` (the slave id of each slot, None for a free one), ``lost``, and
+        ``transition_s``: the planned length of the last change (s; 0 before any)."""
         kind, distance = self.current_formation
+        r = self._reform_msg
         return {"revision": self.revision, "formation": kind, "distance_m": distance,
-                "slots": list(self.slot_holders), "lost": sorted(self.lost)}
+                "slots": list(self.slot_holders), "lost": sorted(self.lost),
+                "transition_s": 0.0 if r is None else round(2.0 * r.climb_s + r.cross_s, 3)}
 
     def _coordinates(self, now: float) -> Coordinates:
         v = self._vehicle

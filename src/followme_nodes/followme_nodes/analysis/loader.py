@@ -12,6 +12,7 @@
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 import struct
@@ -246,11 +247,29 @@ def _load(reader, p: str) -> FlightTracks:
     coords_rx = {uid: _coordinates(raw[tp], master_id, to_time) for uid, tp in zip(slave_ids, rx_topics) if tp in raw}
 
     window, wsrc = _window(states.get(master_id, []), coords_tx)
+    change = _first_formation_change(reader, master_id, to_time)
+    if window is not None and change is not None and window[0] < change < window[1]:
+        # σ and ε are measured against the setup's formation: only up to the first change in flight
+        window = (window[0], change)
+        wsrc += f", cut at the formation change at {change:.1f} s"
     return FlightTracks(
         path=p, record=rec, ids=ids, offsets=offsets, formation=formation, distance_m=distance, period_s=period,
         engine=rec.get("engine"), t=t, pos=pos, heading=head, t0_ns=t0_ns, time_base=time_base, window=window,
         window_source=wsrc, bag_duration_s=float(reader.duration_s), states=states, coords_tx=coords_tx,
         coords_rx=coords_rx, offsets_source=src)
+
+
+def _first_formation_change(reader, master_id: int, to_time) -> float | None:
+    """When the master's ``formation`` topic first reports a change in flight (revision > 0), s."""
+    for _tp, log_ns, data in reader.raw_messages([f"/uav{master_id}/formation"]):
+        text = _parse_string(data)
+        try:
+            revision = json.loads(text).get("revision", 0) if text else 0
+        except (ValueError, AttributeError):
+            continue
+        if revision:
+            return float(to_time(np.array([log_ns]))[0])
+    return None
 
 
 def _window(master_states: list[tuple[float, str]], coords: CoordinatesLog | None

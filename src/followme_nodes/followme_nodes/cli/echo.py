@@ -27,7 +27,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--timeout", type=float, default=0.0, help="exit after this many seconds (0: never)")
     p.add_argument("--json", action="store_true", help="one JSON object per line")
     p.add_argument("--type", dest="types", action="append", default=[],
-                   help="only these message types (Hello, TakeOff, Ready, Coordinates, Land); repeatable")
+                   help="only these message types (Hello, TakeOff, Ready, Coordinates, Land, Status, Reform); "
+                        "repeatable")
 
 
 def format_frame(frame: bytes, as_json: bool = False) -> str:
