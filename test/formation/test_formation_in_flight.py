@@ -84,8 +84,14 @@ def test_formation_change_in_flight_reaches_the_new_slots_and_keeps_half_the_dis
     for k, uav in enumerate(slots):
         # (the straight pilot's master hovers before it lands at 200 s: no following lag then)
         assert slot_error_m(t, pos, heading, uav, new[k], 195.0) < 3.0, uav
-    flying = (t > r.follow_window_s[0]) & (t < r.follow_window_s[1])
+    flying = (t > r.follow_window_s[0]) & (t < 200.0)
     assert closest_pair_m(pos, flying) >= D / 2
+    # σ and ε are against the setup's formation: the engine's and analyze's window ends at the change
+    from followme_nodes.analysis.loader import load_flight
+
+    assert r.follow_window_s[1] == pytest.approx(60.0, abs=0.05)
+    flight = load_flight(str(bag))
+    assert flight.window[1] == pytest.approx(60.0, abs=0.1) and "formation change" in flight.window_source
 
 
 def test_a_late_slave_joins_at_a_free_slot_and_never_comes_within_half_the_distance(tmp_path):
@@ -99,7 +105,7 @@ def test_a_late_slave_joins_at_a_free_slot_and_never_comes_within_half_the_dista
     t, pos, heading = tracks(bag)
     joined = next(tt for tt, s in engine.states[4] if s == "following")
     assert slot_error_m(t, pos, heading, 4, make_formation("linear", 4, D).offset(3), joined + 115.0) < 3.0
-    airborne = (t > joined) & (t < r.follow_window_s[1])
+    airborne = (t > joined) & (t < 180.0)  # until the pilot lands the master
     assert closest_pair_m(pos, airborne) >= D / 2
     # until its node started, it sat on the ground and said nothing
     assert pos[4, t < 50.0, 2].max() < 0.5

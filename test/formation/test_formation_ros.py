@@ -115,5 +115,5 @@ def test_a_scripted_formation_change_in_a_ros_flight_reaches_the_new_slots_at_ha
     t, pos, heading = tracks(bag)
     for j in range(4):  # (the master hovers before it lands at 200 s: no following lag then)
         assert slot_error_m(t, pos, heading, j + 1, new[plan.assignment[j]], 195.0) < 3.0, j + 1
-    flying = (t > r.follow_window_s[0]) & (t < r.follow_window_s[1])
+    flying = (t > r.follow_window_s[0]) & (t < 200.0)  # until the pilot lands the master
     assert closest_pair_m(pos, flying) >= d / 2
