@@ -117,3 +117,33 @@ def test_a_scripted_formation_change_in_a_ros_flight_reaches_the_new_slots_at_ha
         assert slot_error_m(t, pos, heading, j + 1, new[plan.assignment[j]], 195.0) < 3.0, j + 1
     flying = (t > r.follow_window_s[0]) & (t < 200.0)  # until the pilot lands the master
     assert closest_pair_m(pos, flying) >= d / 2
+
+
+def test_a_slave_node_started_late_joins_the_flying_swarm_through_ros(tmp_path):
+    from followme_msgs_py.bag import BagReader
+    from followme_msgs_py.drops import read_counters
+    from followme_nodes.launch import run_ros
+    from followme_sim.mission import Mission
+
+    sys.path.insert(0, os.path.dirname(__file__))
+    from test_formation_in_flight import closest_pair_m, tracks
+
+    d = 50.0
+    m = Mission(uavs=5, formation="linear", distance_m=d, pilot="straight", duration_s=180.0, loss="unrestricted",
+                seed=11, follow_altitude_m=8.0, status_period_s=0.5, late_slaves=((4, 50.0),))
+    bag = tmp_path / "ros_join.mcap"
+    r = run_ros(m, bag, progress=False, wall_timeout_s=400)
+    assert r.ok and not r.collisions, (r.final_states, r.notes)
+    with BagReader(bag) as reader:
+        reports = [json.loads(data[8:8 + int.from_bytes(data[4:8], "little") - 1].decode())
+                   for _tp, _t, data in reader.raw_messages(["/uav0/formation"])]
+        states4 = [data[8:8 + int.from_bytes(data[4:8], "little") - 1].decode()
+                   for _tp, _t, data in reader.raw_messages(["/uav4/fm_state"])]
+    slots = [rep["slots"] for rep in reports]
+    assert slots[-1] == [1, 2, 3, 4] and [1, 2, 3] in slots[:-1]  # the setup's, then the joiner's
+    assert states4[:4] == ["start", "hello", "taking_off", "following"]
+    assert read_counters(str(bag))[0]["joins"] == 1 and read_counters(str(bag))[0]["slaves_lost"] == 0
+    t, pos, _heading = tracks(bag)
+    assert pos[4, t < 50.0, 2].max() < 0.5  # on the ground until its node started
+    airborne = (t > 60.0) & (t < 150.0)  # (the straight pilot starts down at 155 s)
+    assert closest_pair_m(pos, airborne) >= d / 2

@@ -106,6 +106,18 @@ def _script_reforms(node, master: MasterNode, reforms: list[tuple[float, str, fl
     node.create_timer(0.1, due)  # on the sim clock
 
 
+def _start_late_slaves(node, late: list[tuple[int, float]], start) -> None:
+    """Start each late slave's node (``start(uav_id)``) once the sim clock passes its time."""
+    pending = sorted(late, key=lambda e: e[1])
+
+    def due() -> None:
+        now = node.get_clock().now().nanoseconds * 1e-9
+        while pending and pending[0][1] <= now:
+            start(pending.pop(0)[0])
+
+    node.create_timer(0.1, due)  # on the sim clock
+
+
 def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,
             progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
@@ -146,10 +158,10 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         from .cli import UserError  # lazy: the command line imports this module, not the other way round
 
         raise UserError(f"--vehicles {vehicles} is not supported by the ROS engine (sim or mavlink)")
-    if mission.late_slaves:
+    if mission.late_slaves and processes:
         from .cli import UserError  # lazy: the command line imports this module, not the other way round
 
-        raise UserError("late-starting slaves are flown by the batch engine only (--engine batch)")
+        raise UserError("late-starting slaves need the in-process ROS engine or the batch engine")
     if mission.reforms and processes:
         from .cli import UserError
 
@@ -266,7 +278,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             if blocks and not same:
                 raise ValueError("vehicle blocks need every follower to have the same parameters (block_size=0)")
             if slave_group is None:
-                slave_group = big and same
+                slave_group = big and same and not mission.late_slaves
+            if mission.late_slaves and (slave_group or blocks):
+                raise ValueError("late-starting slaves run as slave nodes of their own (no slave group, no blocks)")
             watched: dict[int, Any] = {0: master}
             if (slave_group or blocks) and n > 1:
                 groups = [(c, chunk) for c, _nd, chunk in blocks] or [(ctx, list(range(1, n)))]
@@ -279,7 +293,10 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                     shared.attach(group)
                     watched.update({u.uav_id: u for u in group.units})
             else:
+                late = dict(mission.late_slaves)  # their nodes start later (see _start_late_slaves)
                 for i in range(1, n):
+                    if i in late:
+                        continue
                     nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sps[i]),
                                            own_timers=False, tap=node_tap, **node_kw))
                     shared.attach(nodes[-1])
@@ -336,6 +353,15 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         mon_node.create_timer(0.1, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if mission.reforms and not processes:
             _script_reforms(mon_node, master, list(mission.reforms))
+        if mission.late_slaves and not processes:
+            def start_slave(i: int) -> None:  # a follower whose node starts late: it joins the flying swarm
+                nd = SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sps[i]), tap=node_tap, **node_kw)
+                shared.attach(nd)
+                nodes.append(nd)
+                watched[i] = nd
+                executor.add_node(nd)
+
+            _start_late_slaves(mon_node, list(mission.late_slaves), start_slave)
         spin_to_end(executor, done, state, wall_timeout_s, notes)
         # let the last fm_state / counters arrive: one more spin, ended by check() (a spin_once loop
         # here re-collected every node's entities on each call: minutes with 1000 nodes)

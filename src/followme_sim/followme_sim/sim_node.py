@@ -30,7 +30,8 @@ Pilot: the master's pilot starts when ``/uav0/fm_state`` reaches ``taking_off``.
 Also latched ``/followme/origin`` (NavSatFix of the mission origin).
 
 Start-up: ticks begin once ``/clock`` has ``wait_subscribers`` subscribers and every
-``/uav{i}/protocol_tx`` has a publisher (or after ``wait_timeout_s`` wall seconds).
+``/uav{i}/protocol_tx`` has a publisher (but the mission's late slaves'; or after
+``wait_timeout_s`` wall seconds).
 
 Parameters: :data:`PARAMETERS`, turned into a :class:`SimConfig`.
 
@@ -262,7 +263,9 @@ class SimNode(Node):
             return True
         if self._clock.get_subscription_count() < self._wait_subs:
             return False
-        return all(self._iface(i).count_publishers(topics.uav_topic(i, topics.PROTOCOL_TX)) > 0 for i in range(self.n))
+        late = dict(self.mission.late_slaves)  # their nodes start after the flight has
+        return all(self._iface(i).count_publishers(topics.uav_topic(i, topics.PROTOCOL_TX)) > 0
+                   for i in range(self.n) if i not in late)
 
     def _on_timer(self) -> None:
         if self.finished:
