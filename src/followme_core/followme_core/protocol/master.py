@@ -52,6 +52,10 @@ from .events import (
 )
 from .slave import LEAVING_CODES, STATE_OF_CODE
 
+JOIN_CLEARANCE = 2.0
+"""A late slave joins only once no slot (nor the master) is within this × the separation of where
+it stands: it climbs through the formation's altitude there (the slaves lag their slots)."""
+
 
 class MasterState(str, Enum):
     START = "start"
@@ -136,7 +140,7 @@ class MasterMachine(MachineBase):
     dropped: set[int] = field(default_factory=set)
     counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
         ("received", "unknown_sender", "duplicate", "foreign_master", "unexpected", "coordinates_sent",
-         "coordinates_early", "status_received", "slaves_lost", "joins", "reforms"), 0))
+         "coordinates_early", "status_received", "slaves_lost", "joins", "joins_deferred", "reforms"), 0))
     _seq: int = 0
     _last_rx_seq: dict[int, int] = field(default_factory=dict)
     _vehicle: VehicleState | None = None
@@ -164,6 +168,7 @@ class MasterMachine(MachineBase):
     _reform_left: int = 0
     _next_reform: float = np.inf
     _join_takeoff: TakeOff | None = None
+    _deferred: set[int] = field(default_factory=set)  # joiners told to wait (logged once each)
 
     # --- helpers ---------------------------------------------------------------------------
     @property
@@ -295,6 +300,7 @@ class MasterMachine(MachineBase):
             out.append(Log(f"formation change to {kind.name.lower()} {distance_m:g} m refused: {exc}", "error"))
             return
         self._apply(now, out, kind, distance_m, custom, new, ids, old, plan, moving=len(ids))
+        self._send_reform(now, out)
 
     def _join(self, msg: Hello, now: float, out: list[Action]) -> None:
         """A slave said Hello in Follow me: a free slot (or a new one) for it, nearest where it is."""
@@ -306,6 +312,16 @@ class MasterMachine(MachineBase):
         where = self._slot_index()
         old = self._offsets[[where[i] for i in ids]] if ids else np.zeros((0, 2))
         rel = map_to_body(np.asarray(msg.position[:2], float) - np.asarray(v.position[:2], float), float(v.heading))
+        sep = self.config.reform_separation_fraction * self._distance_m
+        # it climbs where it stands: not while the formation (or the master) flies over it
+        over = np.vstack([np.zeros((1, 2)), old]) - rel
+        if float(np.hypot(over[:, 0], over[:, 1]).min()) < JOIN_CLEARANCE * sep:
+            self.counters["joins_deferred"] += 1
+            if joiner not in self._deferred:
+                self._deferred.add(joiner)
+                out.append(Log(f"slave {joiner} waits to join: the formation is over it"))
+            return
+        self._deferred.discard(joiner)
         n_slots = len(self.slave_ids) if len(ids) < len(self.slave_ids) else len(self.slave_ids) + 1
         try:
             new = self._layout(self._kind, n_slots, self._distance_m, self._custom)
@@ -323,6 +339,7 @@ class MasterMachine(MachineBase):
         self._apply(now, out, self._kind, self._distance_m, self._custom, new, (*ids, joiner),
                     np.vstack([old, rel]), plan, moving=len(ids))
         self._join_takeoff = self._build_takeoff(now)
+        self._send_reform(now, out)
 
     def _apply(self, now: float, out: list[Action], kind: FormationKind, distance_m: float,
                custom: tuple[tuple[float, float], ...], new: np.ndarray, ids: tuple[int, ...], old: np.ndarray,
