@@ -15,4 +15,6 @@
     auto_start: true             # start Taking off as soon as every slave is Ready
     land_on_vehicle_land: true   # land the swarm when the master's vehicle comes down
     origin: [39.725298, -0.733694, 393.62]   # mission origin WGS84 [lat deg, lon deg, alt m]
+    status_timeout_s: 2.0        # report a slave lost after this long without its Status, s (0: never)
+    accept_joins: true           # give a slave that says Hello in Follow me a free slot
     key_file: swarm.key          # swarm key file (followme keys new FILE; mode 0600)

@@ -9,4 +9,6 @@
     abort_timeout_s: 15.0        # link lost this long → abort action, s
     abort_action: land           # after abort_timeout_s: land, rtl or hold
     slot_tolerance_m: 3.0        # horizontal slot reach tolerance, m
+    status_period_s: 0.5         # broadcast a Status this often in flight, s (0: never, as the paper)
+    separation_fraction: 0.5     # keep 0.5 × d from every other slave heard (0: no guard)
     key_file: swarm.key          # swarm key file (followme keys new FILE; mode 0600)
