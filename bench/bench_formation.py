@@ -129,6 +129,8 @@ def cases(groups: set[str]) -> list[tuple[str, str, dict]]:
         out.append(("turns", "predictive+governor", dict(controller="predictive", governor=True, pilot="turns")))
         for law, kw in LAWS.items():
             out.append(("turns", law, dict(kw, pilot="turns")))
+        out.append(("turns", "formation+separation guard", dict(LAWS["formation"], pilot="turns", status_period_s=0.5,
+                                                                separation_fraction=0.5)))
     if "grid" in groups:
         # the paper grids' geometries (sweeps/*.yaml, arducopter-4.7), flown with the recommended law
         geometries = ([("matrix", 9, 75.0, p) for p in (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)]

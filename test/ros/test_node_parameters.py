@@ -19,7 +19,7 @@ TABLES = {"master": master_node.PARAMETERS, "slave": (slave_node.UAV_ID, *slave_
           "slave_group": slave_group.GROUP_PARAMETERS, "recorder": recorder_node.PARAMETERS,
           "sim": sim_node.PARAMETERS, "bridge": bridge_node.PARAMETERS}
 # float parameters without a unit: a factor, or an id
-UNITLESS_FLOATS = {"rtf"}
+UNITLESS_FLOATS = {"rtf", "separation_fraction"}
 
 
 def _custom_mission(tmp_path) -> Mission:

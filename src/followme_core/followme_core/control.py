@@ -5,6 +5,7 @@ headings in **compass** radians (0 = north, clockwise), times in seconds on the 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -202,6 +203,9 @@ class FormationLaw:
       never across the formation.
     * **Separation guard**: the target keeps ``guard_fraction`` × the slot's radius from the
       master over the next ``guard_horizon_s``, both extrapolated at their velocities.
+    * **Lost news coasts**: past ``coast_after_periods`` × the master's period without a new
+      Coordinates, the extrapolated velocity decays (``coast_tau_s``), so a slave whose link is
+      down while the pilot stops does not fly on at the last velocity it heard.
     * ``resend_period_s``: how often the slave should re-evaluate the law between Coordinates
       (the setpoint then moves on smoothly, as the leader's extrapolation does).
 
@@ -214,6 +218,8 @@ class FormationLaw:
     max_extrapolation_s: float = 3.0
     lead_time_s: float = 0.0
     free_bearing_rad: float = 0.3
+    coast_after_periods: float | None = 1.5
+    coast_tau_s: float = 2.0
     guard_fraction: float = 0.5
     guard_horizon_s: float = 5.0
     resend_period_s: float = 0.1
@@ -221,13 +227,39 @@ class FormationLaw:
     min_altitude_m: float = 5.0
     name: str = "formation"
     _memory: dict = field(default_factory=dict, repr=False)
+    _stamps: list = field(default_factory=list, repr=False)
 
     def setpoint(self, leader: LeaderState, offset: NDArray[np.float64], now: float) -> Setpoint:
         return self.setpoints(leader, np.asarray(offset, float).reshape(1, -1), now).row(0)
 
     def _predict(self, leader: LeaderState, now: float) -> tuple[NDArray, NDArray, float]:
-        """Leader position (3,), velocity (3,) and compass heading at ``now`` (+ lead time)."""
-        return extrapolate_leader(leader, now + self.lead_time_s, self.accel_horizon_s, self.max_extrapolation_s)
+        """Leader position (3,), velocity (3,) and compass heading at ``now`` (+ lead time).
+        News older than ``coast_after_periods`` × the master's period (its successors were lost)
+        coasts: the velocity decays with ``coast_tau_s``, between the master flying on and the
+        master stopping, since either may have happened.  The period is the median interval
+        between the last Coordinates stamps heard (a slave is not told its master's period)."""
+        t = now + self.lead_time_s
+        pos, vel, heading = extrapolate_leader(leader, t, self.accel_horizon_s, self.max_extrapolation_s)
+        if self.coast_after_periods is None:
+            return pos, vel, heading
+        coast_after = self.coast_after_periods * self._period(leader.stamp)
+        age = min(t - leader.stamp, self.max_extrapolation_s)
+        if age > coast_after:
+            p_c, v_c, _h = extrapolate_leader(leader, leader.stamp + coast_after, self.accel_horizon_s,
+                                              self.max_extrapolation_s)
+            decay = math.exp(-(age - coast_after) / self.coast_tau_s)
+            pos = p_c + v_c * self.coast_tau_s * (1.0 - decay)
+            vel = v_c * decay
+        return pos, vel, heading
+
+    def _period(self, stamp: float) -> float:
+        """The master's Coordinates period (s): the median of the last intervals between stamps."""
+        st = self._stamps
+        if not st or stamp > st[-1]:
+            st.append(stamp)
+            del st[:-10]
+        gaps = np.diff(st)
+        return float(np.median(gaps)) if len(gaps) >= 3 else 1.0
 
     def _bearings(self, keys: list[bytes], ideal: NDArray, radius: NDArray, vel_xy: NDArray, now: float
                   ) -> tuple[NDArray, NDArray, NDArray]:

@@ -260,8 +260,12 @@ def _load(reader, p: str) -> FlightTracks:
 
 
 def _first_formation_change(reader, master_id: int, to_time) -> float | None:
-    """When the master's ``formation`` topic first reports a change in flight (revision > 0), s."""
-    for _tp, log_ns, data in reader.raw_messages([f"/uav{master_id}/formation"]):
+    """When the master's ``formation`` topic first reports a change in flight (revision > 0), s.
+    None when there was none, or the bag has no such topic (older bags, other recorders)."""
+    topic = f"/uav{master_id}/formation"
+    if topic not in reader.topics:
+        return None
+    for _tp, log_ns, data in reader.raw_messages([topic]):
         text = _parse_string(data)
         try:
             revision = json.loads(text).get("revision", 0) if text else 0
