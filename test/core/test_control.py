@@ -64,9 +64,23 @@ def test_formation_law_extrapolates_acceleration_for_a_bounded_horizon():
     # x = v t + a t²/2 at 0.5 s; velocity v + a t
     assert sp.position[0] == pytest.approx(2.0 * 0.5 + 0.5 * 0.25)
     assert sp.velocity[0] == pytest.approx(2.5)
-    later = FormationLaw(accel_horizon_s=1.0).setpoint(lead, np.array([0.0, 10.0]), now=2.0)
+    no_coast = FormationLaw(accel_horizon_s=1.0, coast_after_periods=None)
+    later = no_coast.setpoint(lead, np.array([0.0, 10.0]), now=2.0)
     assert later.velocity[0] == pytest.approx(3.0)  # the acceleration stops after 1 s
     assert later.position[0] == pytest.approx(2.0 * 2.0 + 1.0 * (1.0 * 2.0 - 0.5))
+
+
+def test_formation_law_coasts_on_news_older_than_one_and_a_half_periods():
+    law = FormationLaw(accel_horizon_s=0.0, coast_tau_s=2.0)
+    for k in range(5):  # Coordinates every 0.5 s: the law learns the period from their stamps
+        lead = _leader(velocity=np.array([4.0, 0.0, 0.0]), stamp=0.5 * k)
+        law.setpoint(lead, np.array([0.0, 10.0]), now=0.5 * k)
+    on_time = law.setpoint(lead, np.array([0.0, 10.0]), now=2.0 + 0.7)   # 1.4 periods: flies on
+    assert on_time.velocity[0] == pytest.approx(4.0)
+    late = law.setpoint(lead, np.array([0.0, 10.0]), now=2.0 + 2.25)     # 4.5 periods: 1.5 s coasting
+    decay = math.exp(-(2.25 - 0.75) / 2.0)
+    assert late.velocity[0] == pytest.approx(4.0 * decay)
+    assert late.position[0] == pytest.approx(4.0 * 0.75 + 4.0 * 2.0 * (1.0 - decay))
 
 
 def test_formation_law_never_asks_more_speed_than_the_vehicle_has():
