@@ -86,7 +86,11 @@ def fly(m, pair_distance: bool = True) -> dict:
     out: dict[str, Any] = {"ok": r.ok, "collisions": len(r.collisions), "sim_s": round(r.sim_time_s, 1),
                            "wall_s": round(r.wall_time_s, 2),
                            "coordinates_sent": eng.master.counters["coordinates_sent"],
-                           "coordinates_early": eng.master.counters["coordinates_early"]}
+                           "coordinates_early": eng.master.counters["coordinates_early"],
+                           # 802.11a air time of every transmission, per second of flight (master; all slaves)
+                           "airtime_master_ms_per_s": round(1e3 * eng.world.radio.stats.airtime_s[0] / r.sim_time_s, 3),
+                           "airtime_slaves_ms_per_s": round(1e3 * eng.world.radio.stats.airtime_s[1:].sum()
+                                                            / r.sim_time_s, 3)}
     if e is None:
         out["note"] = "; ".join(r.notes)
         return out
@@ -125,6 +129,8 @@ def cases(groups: set[str]) -> list[tuple[str, str, dict]]:
         out.append(("turns", "predictive+governor", dict(controller="predictive", governor=True, pilot="turns")))
         for law, kw in LAWS.items():
             out.append(("turns", law, dict(kw, pilot="turns")))
+        out.append(("turns", "formation+separation guard", dict(LAWS["formation"], pilot="turns", status_period_s=0.5,
+                                                                separation_fraction=0.5)))
     if "grid" in groups:
         # the paper grids' geometries (sweeps/*.yaml, arducopter-4.7), flown with the recommended law
         geometries = ([("matrix", 9, 75.0, p) for p in (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0)]

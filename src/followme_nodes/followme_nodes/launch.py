@@ -25,6 +25,7 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.parameter import Parameter
 from rclpy.task import Future
 from tqdm import tqdm
 
@@ -90,6 +91,33 @@ def _shared_slave_timers(node, slaves: list) -> None:
         node.create_timer(period, publish)
 
 
+def _script_reforms(node, master: MasterNode, reforms: list[tuple[float, str, float]]) -> None:
+    """The operator's scripted formation changes: at each sim time, the master's ``formation`` and
+    ``distance_m`` parameters set together, as ``followme formation set`` does over its service."""
+    pending = sorted(reforms)
+
+    def due() -> None:
+        now = node.get_clock().now().nanoseconds * 1e-9
+        while pending and pending[0][0] <= now:
+            _t, kind, distance = pending.pop(0)
+            master.set_parameters_atomically([Parameter("formation", value=str(kind)),
+                                              Parameter("distance_m", value=float(distance))])
+
+    node.create_timer(0.1, due)  # on the sim clock
+
+
+def _start_late_slaves(node, late: list[tuple[int, float]], start) -> None:
+    """Start each late slave's node (``start(uav_id)``) once the sim clock passes its time."""
+    pending = sorted(late, key=lambda e: e[1])
+
+    def due() -> None:
+        now = node.get_clock().now().nanoseconds * 1e-9
+        while pending and pending[0][1] <= now:
+            start(pending.pop(0)[0])
+
+    node.create_timer(0.1, due)  # on the sim clock
+
+
 def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,
             progress: bool = True, params_file: str | None = None, vehicles: str = "sim",
             connect: Sequence[str] = (), wall_timeout_s: float | None = None, clock_period: float = 0.1,
@@ -130,10 +158,16 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         from .cli import UserError  # lazy: the command line imports this module, not the other way round
 
         raise UserError(f"--vehicles {vehicles} is not supported by the ROS engine (sim or mavlink)")
+    if mission.late_slaves and processes:
+        from .cli import UserError  # lazy: the command line imports this module, not the other way round
+
+        raise UserError("late-starting slaves need the in-process ROS engine or the batch engine")
+    if mission.reforms and processes:
+        from .cli import UserError
+
+        raise UserError("scripted formation changes need the in-process ROS engine (use followme formation set "
+                        "on a running swarm)")
     ensure_localhost_discovery()
-
-
-
     bag = pathlib.Path(bag)
     params = load_params_file(params_file)
     n = mission.uavs
@@ -206,7 +240,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         # in-process, every fm_state go straight into the bag: no recorder subscription per vehicle
         # (each DDS endpoint costs bring-up time in proportion to the endpoints already there)
         per_uav = (T.ODOM, T.FIX, T.PROTOCOL_RX, T.PROTOCOL_TX, T.SETPOINT) + (() if processes else (T.FM_STATE,))
-        tapped = [T.uav_topic(i, x) for i in range(n) for x in per_uav] + [T.TF, T.TF_STATIC]
+        tapped = ([T.uav_topic(i, x) for i in range(n) for x in per_uav] + [T.TF, T.TF_STATIC]
+                  + ([] if processes else [T.uav_topic(0, T.FORMATION)]))
         recorder = RecorderNode(context=ctx, parameter_overrides=overrides(rec_over), tapped=tapped, **node_kw)
         sim.tap = recorder.write_tapped
 
@@ -243,7 +278,9 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
             if blocks and not same:
                 raise ValueError("vehicle blocks need every follower to have the same parameters (block_size=0)")
             if slave_group is None:
-                slave_group = big and same
+                slave_group = big and same and not mission.late_slaves
+            if mission.late_slaves and (slave_group or blocks):
+                raise ValueError("late-starting slaves run as slave nodes of their own (no slave group, no blocks)")
             watched: dict[int, Any] = {0: master}
             if (slave_group or blocks) and n > 1:
                 groups = [(c, chunk) for c, _nd, chunk in blocks] or [(ctx, list(range(1, n)))]
@@ -256,7 +293,10 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                     shared.attach(group)
                     watched.update({u.uav_id: u for u in group.units})
             else:
+                late = dict(mission.late_slaves)  # their nodes start later (see _start_late_slaves)
                 for i in range(1, n):
+                    if i in late:
+                        continue
                     nodes.append(SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sps[i]),
                                            own_timers=False, tap=node_tap, **node_kw))
                     shared.attach(nodes[-1])
@@ -311,6 +351,17 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                 done.set_result(reason)
 
         mon_node.create_timer(0.1, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if mission.reforms and not processes:
+            _script_reforms(mon_node, master, list(mission.reforms))
+        if mission.late_slaves and not processes:
+            def start_slave(i: int) -> None:  # a follower whose node starts late: it joins the flying swarm
+                nd = SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sps[i]), tap=node_tap, **node_kw)
+                shared.attach(nd)
+                nodes.append(nd)
+                watched[i] = nd
+                executor.add_node(nd)
+
+            _start_late_slaves(mon_node, list(mission.late_slaves), start_slave)
         spin_to_end(executor, done, state, wall_timeout_s, notes)
         # let the last fm_state / counters arrive: one more spin, ended by check() (a spin_once loop
         # here re-collected every node's entities on each call: minutes with 1000 nodes)

@@ -30,7 +30,8 @@ Pilot: the master's pilot starts when ``/uav0/fm_state`` reaches ``taking_off``.
 Also latched ``/followme/origin`` (NavSatFix of the mission origin).
 
 Start-up: ticks begin once ``/clock`` has ``wait_subscribers`` subscribers and every
-``/uav{i}/protocol_tx`` has a publisher (or after ``wait_timeout_s`` wall seconds).
+``/uav{i}/protocol_tx`` has a publisher (but the mission's late slaves'; or after
+``wait_timeout_s`` wall seconds).
 
 Parameters: :data:`PARAMETERS`, turned into a :class:`SimConfig`.
 
@@ -63,9 +64,11 @@ from sensor_msgs.msg import NavSatFix
 from std_msgs.msg import Bool, Empty, Float64, String, UInt8MultiArray
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 
+from followme_core.messages import MsgType
 from followme_msgs_py import qos, tf, topics
 from followme_msgs_py.bag.cdr import encode_clock, encode_navsatfix, encode_string, encode_uint8_multiarray
 from followme_msgs_py.carrier import carrier_payload
+from followme_msgs_py.codec import frame_type
 from followme_msgs_py.command_services import VehicleCommands, create_command_services
 from followme_msgs_py.ros_runtime import Param, declare_parameters, node_main, overrides
 from followme_msgs_py.vehicle_io import odometry_cdr_batch, parse_odometry_cdr, parse_setpoint_cdr
@@ -260,7 +263,9 @@ class SimNode(Node):
             return True
         if self._clock.get_subscription_count() < self._wait_subs:
             return False
-        return all(self._iface(i).count_publishers(topics.uav_topic(i, topics.PROTOCOL_TX)) > 0 for i in range(self.n))
+        late = dict(self.mission.late_slaves)  # their nodes start after the flight has
+        return all(self._iface(i).count_publishers(topics.uav_topic(i, topics.PROTOCOL_TX)) > 0
+                   for i in range(self.n) if i not in late)
 
     def _on_timer(self) -> None:
         if self.finished:
@@ -402,8 +407,10 @@ class SimNode(Node):
             frame = carrier_payload(data)
         except Exception:  # not even a carrier: nothing to put on the air
             return
-        # the master broadcasts; a slave's uplink is addressed to the master (as the batch engine does)
-        self.world.transmit(sender, frame, None if sender == 0 else self._to_master)
+        # the master broadcasts; a slave's uplink is addressed to the master, but its Status is for
+        # everyone (as the batch engine does)
+        everyone = sender == 0 or frame_type(frame) is MsgType.STATUS
+        self.world.transmit(sender, frame, None if everyone else self._to_master)
 
     def _on_setpoint(self, i: int, data: bytes) -> None:
         if self.tap is not None:
