@@ -131,9 +131,11 @@ def sim_engines(m: Mission, tmp: pathlib.Path, engines: tuple[str, ...] = ("batc
     return out
 
 
-def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path, nice: int = 0) -> dict:
+def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path, nice: int = 0,
+                clock_period_s: float = CLOCK_PERIOD_S) -> dict:
     sp = spec(tmp, m, TEST_SITE, version=version, speedup=speedup,
-              wall_timeout_s=2.0 * ((m.duration_s or 700.0) / speedup) + 900.0, nice=nice)
+              wall_timeout_s=2.0 * ((m.duration_s or 700.0) / speedup) + 900.0, nice=nice,
+              clock_period_s=clock_period_s)
     load0 = os.getloadavg()[0]
     w0 = time.monotonic()
     r = run_in_netns(sp, tmp / "result.json", sp["wall_timeout_s"] + 300.0)
@@ -200,6 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--engines", default="batch,ros", help="simulated engines flown beside SITL (batch, ros)")
     ap.add_argument("--nice", type=int, default=-5,
                     help="niceness added to SITL and the flight (both run in real time; negative needs root)")
+    ap.add_argument("--clock-period", type=float, default=CLOCK_PERIOD_S, help="the flight's /clock tick, s")
     ap.add_argument("--keep", default=None, help="keep each run's bags and SITL result in this folder")
     ap.add_argument("--firmware", default="4.7", choices=("4.7", "3.5"))
     ap.add_argument("--uavs", type=int, default=9)
@@ -230,7 +233,7 @@ def main(argv: list[str] | None = None) -> int:
             t = pathlib.Path(tmp)
             entry = dict(key, sim=sim_engines(m, t, engines), commit=commit(), machine=machine())
             if not a.no_sitl:
-                entry["sitl"] = sitl_flight(m, a.firmware, a.speedup, t, a.nice)
+                entry["sitl"] = sitl_flight(m, a.firmware, a.speedup, t, a.nice, a.clock_period)
             if a.keep:
                 dest = pathlib.Path(a.keep) / f"{a.firmware}-{item.replace(':', '_')}-{a.duration or 'whole'}"
                 shutil.copytree(t, dest, dirs_exist_ok=True, ignore=shutil.ignore_patterns("eeprom.bin", "*.tlog"))
