@@ -227,8 +227,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bad run: {exc}", file=sys.stderr)
             return 2
         key = {"firmware": a.firmware, "law": law, "governor": governor, "pilot": pilot, "period_s": period,
-               "uavs": a.uavs, "formation": "matrix 75 m", "trace_s": a.duration or None}
-        defaults = {"governor": False, "pilot": "sticks"}   # entries measured before these keys existed
+               "uavs": a.uavs, "formation": "matrix 75 m", "trace_s": a.duration or None,
+               "clock_period_s": a.clock_period}
+        # entries measured before these keys existed (their flights ticked /clock every 0.1 s)
+        defaults = {"governor": False, "pilot": "sticks", "clock_period_s": 0.1}
         with tempfile.TemporaryDirectory(prefix="realfw-") as tmp:
             t = pathlib.Path(tmp)
             entry = dict(key, sim=sim_engines(m, t, engines), commit=commit(), machine=machine())
