@@ -256,3 +256,40 @@ def test_px4_offboard_stream_modes_and_local_ned():
     f.heartbeat(3.0, px4_custom_mode(3), True)
     assert f.core.override and not f.core.commanding
     assert sent(f.core.setpoint(3.1, (0.0, 0.0, 10.0)), "SET_POSITION_TARGET_LOCAL_NED") == []
+
+
+BRAKE = 17
+
+
+def test_setpoint_after_the_protocols_hold_returns_to_guided_and_is_sent_there():
+    """A follower that held (link lost: cmd/mode BRAKE) and hears its master again sends a
+    setpoint: the bridge switches back to GUIDED and sends the newest setpoint once GUIDED shows."""
+    f = FakeAutopilot()
+    t = flying(f)
+    f.core.set_mode(t, "BRAKE")
+    f.heartbeat(t + 0.2, BRAKE, True)
+    acts = f.core.setpoint(t + 1.0, (10.0, 0.0, 12.0))
+    assert [int(m.param2) for m in commands(acts, SET_MODE)] == [GUIDED]
+    assert sent(acts, "SET_POSITION_TARGET_GLOBAL_INT") == []
+    assert sent(f.core.setpoint(t + 1.1, (20.0, 0.0, 12.0)), "SET_POSITION_TARGET_GLOBAL_INT") == []
+    acts = f.heartbeat(t + 1.3, GUIDED, True)
+    [m] = sent(acts, "SET_POSITION_TARGET_GLOBAL_INT")
+    e = MissionFrame(*ORIGIN).wgs84_to_enu(m.lat_int * 1e-7, m.lon_int * 1e-7, ORIGIN[2])
+    assert e[0] == pytest.approx(20.0, abs=0.05)      # the newest one
+    assert not f.core.override
+    assert sent(f.core.setpoint(t + 1.5, (21.0, 0.0, 12.0)), "SET_POSITION_TARGET_GLOBAL_INT")
+
+
+def test_a_hold_the_pilot_chose_or_a_landing_is_never_undone_by_a_setpoint():
+    f = FakeAutopilot()
+    t = flying(f)
+    f.heartbeat(t + 0.2, LOITER, True)                 # the pilot took over
+    acts = f.core.setpoint(t + 1.0, (10.0, 0.0, 12.0))
+    assert commands(acts, SET_MODE) == [] and sent(acts, "SET_POSITION_TARGET_GLOBAL_INT") == []
+    g = FakeAutopilot()
+    t = flying(g)
+    g.core.set_mode(t, "BRAKE")
+    g.heartbeat(t + 0.2, BRAKE, True)
+    g.core.land(t + 0.5)
+    acts = g.core.setpoint(t + 1.0, (10.0, 0.0, 12.0))
+    assert commands(acts, SET_MODE) == [] and sent(acts, "SET_POSITION_TARGET_GLOBAL_INT") == []

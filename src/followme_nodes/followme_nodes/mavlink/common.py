@@ -273,6 +273,10 @@ class BridgeCore:
         self.phase = "waiting_heartbeat"
         self.override = False
         self._in_command = False
+        # the protocol asked us to hold (BRAKE): a setpoint means "follow again", back to the
+        # control mode, the newest setpoint sent once the autopilot shows that mode
+        self._held = False
+        self._resume: tuple | None = None
         self._expected_mode: int | None = None
         self._expected_until = 0.0
         self._pending: dict[int, _Pending] = {}
@@ -543,6 +547,10 @@ class BridgeCore:
                                  f"bridge stops commanding until {self.CONTROL_MODE_NAME} is selected again")
         if armed and mode == ctrl:
             self._in_command = True if not self.override else self._in_command
+            if self._resume is not None and not self.override and self.frame is not None:
+                target, self._resume = self._resume, None
+                if self._send_setpoint(now, *target) is None:
+                    self.stats["setpoints_sent"] += 1
         if armed and not was_armed:
             self._on_armed(now)
         if was_armed and not armed:
@@ -898,6 +906,7 @@ class BridgeCore:
         self.want_armed = False
         self.pending_takeoff = None
         self.phase = "landing"
+        self._held, self._resume = False, None   # landing ends any hold: no setpoint flies it again
         self._do_land(now)
         return self._take()
 
@@ -911,6 +920,8 @@ class BridgeCore:
             return self._take()
         if self._refuse(f"mode {name}"):
             return self._take()
+        self._held = name.upper() == "BRAKE"
+        self._resume = None
         self._expect_mode(num, now)
         if num == self.mode_number("LAND"):
             self.phase = "landing"
@@ -933,10 +944,19 @@ class BridgeCore:
             reason = ("the pilot has control" if self.override else
                       "no heartbeat" if not self.link_ok else
                       f"mode {self.mode_name(self.mode)}" if self.mode != self.control_mode else "disarmed")
+        target = (tuple(map(float, pos_enu)), None if vel_enu is None else tuple(map(float, vel_enu)),
+                  None if yaw_enu is None else float(yaw_enu))
+        if reason is not None and self._held and self.link_ok and self.armed and not self.override:
+            # the hold was the protocol's: the follower follows again
+            self.log("info", f"setpoint after a hold: back to {self.CONTROL_MODE_NAME}")
+            acts = self.set_mode(now, self.CONTROL_MODE_NAME)
+            self._resume = target
+            return acts + self._take()
+        if reason is not None and self._resume is not None:
+            self._resume = target   # still switching back: the newest goes out when the mode is in
+            return self._take()
         if reason is None:
-            reason = self._send_setpoint(now, tuple(map(float, pos_enu)),
-                                         None if vel_enu is None else tuple(map(float, vel_enu)),
-                                         None if yaw_enu is None else float(yaw_enu))
+            reason = self._send_setpoint(now, *target)
         if reason is None:
             self.stats["setpoints_sent"] += 1
         else:
