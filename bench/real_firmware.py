@@ -12,8 +12,9 @@ Run: ``.venv/bin/python -m bench.real_firmware --runs paper:1,predictive:1,forma
 [--uavs 9] [--duration 180] [--speedup 1] [--firmware 4.7] [--engines batch,ros] [--keep DIR]``: each run
 is ``law[+governor]:period[:pilot]`` (``followme fly --controller law [--governor] --period T
 --pilot pilot``; pilot ``sticks`` unless given).  Adds to ``bench/results/real_firmware.json`` (one
-entry per firmware, law, governor, pilot, period, swarm and trace window; a new measurement
-replaces the old one).  ``--keep DIR`` keeps each flight's bags and SITL result in DIR/<run>/.
+entry per firmware, law, governor, pilot, period, swarm, trace window and /clock tick: a new SITL
+flight is the entry's ``sitl``, the earlier ones are kept in ``sitl_earlier``).  ``--keep DIR``
+keeps each flight's bags and SITL result in DIR/<run>/.
 SITL and the flight process run in real time, at niceness ``--nice`` (default -5, where
 allowed) so that other jobs on the machine cannot starve them; each run records its niceness
 and whether the flight process kept up with every autopilot (odometry gaps).
@@ -244,8 +245,11 @@ def main(argv: list[str] | None = None) -> int:
         old = [e for e in doc["entries"] if all(e.get(k, defaults.get(k)) == v for k, v in key.items())]
         if old:   # an engine not flown this time keeps its previous figures
             entry["sim"] = {**old[0].get("sim", {}), **entry["sim"]}
+            entry["sitl_earlier"] = old[0].get("sitl_earlier", [])
         if a.no_sitl and old and "sitl" in old[0]:
             entry["sitl"] = old[0]["sitl"]
+        elif old and "sitl" in old[0]:   # every SITL run is kept: the newest first, the others after
+            entry["sitl_earlier"] = entry["sitl_earlier"] + [old[0]["sitl"]]
         doc["entries"] = [e for e in doc["entries"] if e not in old] + [entry]
         print(json.dumps({k: entry[k] for k in ("law", "governor", "pilot", "period_s")}),
               json.dumps(entry.get("sitl", {}).get("epsilon_mean_m")),
