@@ -157,43 +157,52 @@ def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path, nic
     return out
 
 
+def _f(x: float | None) -> str:
+    return "–" if x is None else f"{x:.2f}"
+
+
+def _emax(d: dict) -> str:
+    """The largest instantaneous ε, and in brackets the same once settled."""
+    if d.get("epsilon_series_max_m") is None:
+        return "–"
+    settled = d.get("epsilon_series_max_settled_m")
+    return _f(d["epsilon_series_max_m"]) + (f" ({settled:.2f})" if settled is not None else "")
+
+
 def table(doc: dict) -> str:
-    """The comparison as a Markdown table: σ̄, ε̄ (paper layout) and the largest instantaneous ε
-    (from the first Coordinates; in brackets from ``SETTLE_S`` later) in m, for SITL and the batch
-    engine; how SITL ran (its speed, the load before, the /clock tick, niceness) and whether the
-    flight process kept up (odometry gaps over ``ODOM_GAP_S`` in the Follow-me window, the largest)."""
-    def f(x: float | None) -> str:
-        return "–" if x is None else f"{x:.2f}"
-
-    def emax(d: dict) -> str:
-        if d.get("epsilon_series_max_m") is None:
-            return "–"
-        settled = d.get("epsilon_series_max_settled_m")
-        return f(d["epsilon_series_max_m"]) + (f" ({settled:.2f})" if settled is not None else "")
-
+    """The comparison as a Markdown table, one row per SITL run (newest first): σ̄, ε̄ (paper layout)
+    and the largest instantaneous ε (from the first Coordinates; in brackets from ``SETTLE_S`` later)
+    in m, for SITL and the batch engine; how SITL ran (its speed, the load before, the /clock tick,
+    niceness) and whether the flight process kept up (odometry gaps over ``ODOM_GAP_S`` in the
+    Follow-me window, the largest)."""
     rows = ["| firmware | law | pilot | T (s) | UAVs, trace | SITL σ̄ / ε̄ | SITL ε max inst. | batch σ̄ / ε̄ "
             "| batch ε max inst. | batch ε̄ vs SITL | SITL speed (load), tick, nice | odometry gaps (largest) |",
             "|" + " --- |" * 12]
     for e in sorted(doc["entries"], key=lambda e: (e["firmware"], e["law"], e.get("governor", False),
                                                    e.get("pilot", "sticks"), e["period_s"])):
-        st, b = e.get("sitl") or {}, e["sim"].get("batch") or {}
-        gap = (f"{100.0 * (b['epsilon_mean_m'] / st['epsilon_mean_m'] - 1.0):+.0f} %"
-               if st.get("epsilon_mean_m") and b.get("epsilon_mean_m") is not None else "–")
-        speed = "–"
-        if st.get("autopilot_speed_min"):
-            speed = (f"{st['autopilot_speed_min']:.2f}x ({st['load_before']:.0f})"
-                     + (f", {st['clock_period_s']:g} s" if st.get("clock_period_s") else "")
-                     + (f", {st['niceness']}" if st.get("niceness") is not None else "")
-                     + (", cut short" if st.get("cut_short") else ""))
-        gaps = (f"{st['odom_gaps_over_limit']} ({st['odom_gap_max_s']:.1f} s)"
-                if st.get("odom_gaps_over_limit") is not None else "not kept")
-        trace = f"{e['uavs']}, {e['trace_s']:g} s" if e.get("trace_s") else f"{e['uavs']}, whole"
-        law = e["law"] + ("+governor" if e.get("governor") else "")
-        cells = [e["firmware"], law, e.get("pilot", "sticks"), f"{e['period_s']:g}", trace,
-                 " / ".join(f(st.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), emax(st),
-                 " / ".join(f(b.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), emax(b), gap, speed, gaps]
-        rows.append("| " + " | ".join(cells) + " |")
+        for st in [e.get("sitl") or {}] + list(e.get("sitl_earlier", [])):
+            rows.append(_row(e, st, e["sim"].get("batch") or {}))
     return "\n".join(rows)
+
+
+def _row(e: dict, st: dict, b: dict) -> str:
+    """One SITL run ``st`` of entry ``e`` beside the batch engine's figures ``b``, as a table row."""
+    gap = (f"{100.0 * (b['epsilon_mean_m'] / st['epsilon_mean_m'] - 1.0):+.0f} %"
+           if st.get("epsilon_mean_m") and b.get("epsilon_mean_m") is not None else "–")
+    speed = "–"
+    if st.get("autopilot_speed_min"):
+        speed = (f"{st['autopilot_speed_min']:.2f}x ({st['load_before']:.0f})"
+                 + (f", {st['clock_period_s']:g} s" if st.get("clock_period_s") else "")
+                 + (f", {st['niceness']}" if st.get("niceness") is not None else "")
+                 + (", cut short" if st.get("cut_short") else ""))
+    gaps = (f"{st['odom_gaps_over_limit']} ({st['odom_gap_max_s']:.1f} s)"
+            if st.get("odom_gaps_over_limit") is not None else "not kept")
+    trace = f"{e['uavs']}, {e['trace_s']:g} s" if e.get("trace_s") else f"{e['uavs']}, whole"
+    law = e["law"] + ("+governor" if e.get("governor") else "")
+    cells = [e["firmware"], law, e.get("pilot", "sticks"), f"{e['period_s']:g}", trace,
+             " / ".join(_f(st.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), _emax(st),
+             " / ".join(_f(b.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), _emax(b), gap, speed, gaps]
+    return "| " + " | ".join(cells) + " |"
 
 
 def main(argv: list[str] | None = None) -> int:
