@@ -71,7 +71,7 @@ def test_formation_law_extrapolates_acceleration_for_a_bounded_horizon():
 
 
 def test_formation_law_coasts_on_news_older_than_one_and_a_half_periods():
-    law = FormationLaw(accel_horizon_s=0.0, coast_tau_s=2.0)
+    law = FormationLaw(accel_horizon_s=0.0, coast_tau_s=2.0, coast_after_min_s=0.0)
     for k in range(5):  # Coordinates every 0.5 s: the law learns the period from their stamps
         lead = _leader(velocity=np.array([4.0, 0.0, 0.0]), stamp=0.5 * k)
         law.setpoint(lead, np.array([0.0, 10.0]), now=0.5 * k)

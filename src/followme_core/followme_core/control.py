@@ -203,8 +203,8 @@ class FormationLaw:
       never across the formation.
     * **Separation guard**: the target keeps ``guard_fraction`` × the slot's radius from the
       master over the next ``guard_horizon_s``, both extrapolated at their velocities.
-    * **Lost news coasts**: past ``coast_after_periods`` × the master's period without a new
-      Coordinates, the extrapolated velocity decays (``coast_tau_s``), so a slave whose link is
+    * **Lost news coasts**: past ``coast_after_periods`` × the master's period (at least
+      ``coast_after_min_s``) without a new Coordinates, the extrapolated velocity decays (``coast_tau_s``), so a slave whose link is
       down while the pilot stops does not fly on at the last velocity it heard.
     * ``resend_period_s``: how often the slave should re-evaluate the law between Coordinates
       (the setpoint then moves on smoothly, as the leader's extrapolation does).
@@ -219,6 +219,7 @@ class FormationLaw:
     lead_time_s: float = 0.0
     free_bearing_rad: float = 0.3
     coast_after_periods: float | None = 1.5
+    coast_after_min_s: float = 1.5
     coast_tau_s: float = 2.0
     guard_fraction: float = 0.5
     guard_horizon_s: float = 5.0
@@ -242,7 +243,8 @@ class FormationLaw:
         pos, vel, heading = extrapolate_leader(leader, t, self.accel_horizon_s, self.max_extrapolation_s)
         if self.coast_after_periods is None:
             return pos, vel, heading
-        coast_after = self.coast_after_periods * self._period(leader.stamp)
+        # (at short periods a one-second loss burst is no reason to doubt the master's course)
+        coast_after = max(self.coast_after_periods * self._period(leader.stamp), self.coast_after_min_s)
         age = min(t - leader.stamp, self.max_extrapolation_s)
         if age > coast_after:
             p_c, v_c, _h = extrapolate_leader(leader, leader.stamp + coast_after, self.accel_horizon_s,
