@@ -219,8 +219,8 @@ class FormationLaw:
     lead_time_s: float = 0.0
     free_bearing_rad: float = 0.3
     coast_after_periods: float | None = 1.5
-    coast_after_min_s: float = 1.5
-    coast_tau_s: float = 2.0
+    coast_after_min_s: float = 2.0
+    coast_tau_s: float = 4.0
     guard_fraction: float = 0.5
     guard_horizon_s: float = 5.0
     resend_period_s: float = 0.1
