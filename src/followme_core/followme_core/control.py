@@ -204,8 +204,9 @@ class FormationLaw:
     * **Separation guard**: the target keeps ``guard_fraction`` × the slot's radius from the
       master over the next ``guard_horizon_s``, both extrapolated at their velocities.
     * **Lost news coasts**: past ``coast_after_periods`` × the master's period (at least
-      ``coast_after_min_s``) without a new Coordinates, the extrapolated velocity decays (``coast_tau_s``), so a slave whose link is
-      down while the pilot stops does not fly on at the last velocity it heard.
+      ``coast_after_min_s``) without a new Coordinates, the extrapolated velocity decays
+      (``coast_tau_s``), so a slave whose link is down while the pilot stops does not fly on
+      at the last velocity it heard.
     * ``resend_period_s``: how often the slave should re-evaluate the law between Coordinates
       (the setpoint then moves on smoothly, as the leader's extrapolation does).
 
