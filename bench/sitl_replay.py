@@ -24,10 +24,8 @@ import sys
 import numpy as np
 
 from followme_core.formations import FormationKind, make_formation
-from followme_core.messages import Coordinates, Land, TakeOff
 from followme_msgs_py.bag import BagReader
-from followme_msgs_py.carrier import carrier_payload
-from followme_msgs_py.codec import DecodeError, decode
+from followme_nodes.launch_common import follow_window
 from followme_sim.vehicle import SwarmModel, load_profile
 
 GRID_S = 0.1
@@ -36,19 +34,8 @@ GRID_S = 0.1
 def read_flight(path: str) -> dict:
     """TakeOff, the Follow-me window (first Coordinates to first Land, s), odometry arrays and each
     slave's setpoints as rows (log s, x, y, vx, vy; NaN velocity when none was sent)."""
-    takeoff, t0, t1 = None, None, None
     with BagReader(path) as r:
-        for _topic, t_ns, data in r.raw_messages(["/uav0/protocol_tx"]):
-            try:
-                msg = decode(carrier_payload(data))
-            except (DecodeError, ValueError):
-                continue
-            if isinstance(msg, TakeOff) and takeoff is None:
-                takeoff = msg
-            elif isinstance(msg, Coordinates) and t0 is None:
-                t0 = t_ns * 1e-9
-            elif isinstance(msg, Land) and t0 is not None and t1 is None:
-                t1 = t_ns * 1e-9
+        takeoff, t0, t1 = follow_window(r)  # (a SITL flight has no Reform: first Coordinates to first Land)
         odo = r.odometry_arrays(r"/uav[0-9]+/odom")
         sp: dict[int, list] = {}
         for topic, t_ns, msg in r.messages([t for t in r.topics if t.endswith("/setpoint")]):

@@ -91,31 +91,24 @@ def _shared_slave_timers(node, slaves: list) -> None:
         node.create_timer(period, publish)
 
 
-def _script_reforms(node, master: MasterNode, reforms: list[tuple[float, str, float]]) -> None:
-    """The operator's scripted formation changes: at each sim time, the master's ``formation`` and
-    ``distance_m`` parameters set together, as ``followme formation set`` does over its service."""
-    pending = sorted(reforms)
+def _at_sim_times(node, events: list[tuple[float, Any]], act) -> None:
+    """Call ``act(what)`` for each (sim s, what) of ``events`` once the sim clock passes its time
+    (a timer on ``node``'s sim clock, every 0.1 s)."""
+    pending = sorted(events, key=lambda e: e[0])
 
     def due() -> None:
         now = node.get_clock().now().nanoseconds * 1e-9
         while pending and pending[0][0] <= now:
-            _t, kind, distance = pending.pop(0)
-            master.set_parameters_atomically([Parameter("formation", value=str(kind)),
-                                              Parameter("distance_m", value=float(distance))])
+            act(pending.pop(0)[1])
 
-    node.create_timer(0.1, due)  # on the sim clock
+    node.create_timer(0.1, due)
 
 
-def _start_late_slaves(node, late: list[tuple[int, float]], start) -> None:
-    """Start each late slave's node (``start(uav_id)``) once the sim clock passes its time."""
-    pending = sorted(late, key=lambda e: e[1])
-
-    def due() -> None:
-        now = node.get_clock().now().nanoseconds * 1e-9
-        while pending and pending[0][1] <= now:
-            start(pending.pop(0)[0])
-
-    node.create_timer(0.1, due)  # on the sim clock
+def _set_formation(master: MasterNode, kind: str, distance_m: float) -> None:
+    """The operator's scripted formation change: the master's ``formation`` and ``distance_m``
+    parameters set together, as ``followme formation set`` does over its service."""
+    master.set_parameters_atomically([Parameter("formation", value=str(kind)),
+                                      Parameter("distance_m", value=float(distance_m))])
 
 
 def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False, rtf: float = 0.0,
@@ -293,7 +286,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                     shared.attach(group)
                     watched.update({u.uav_id: u for u in group.units})
             else:
-                late = dict(mission.late_slaves)  # their nodes start later (see _start_late_slaves)
+                late = dict(mission.late_slaves)  # their nodes start later (see _at_sim_times)
                 for i in range(1, n):
                     if i in late:
                         continue
@@ -352,7 +345,8 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
 
         mon_node.create_timer(0.1, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
         if mission.reforms and not processes:
-            _script_reforms(mon_node, master, list(mission.reforms))
+            _at_sim_times(mon_node, [(t, (kind, d)) for t, kind, d in mission.reforms],
+                          lambda what: _set_formation(master, *what))
         if mission.late_slaves and not processes:
             def start_slave(i: int) -> None:  # a follower whose node starts late: it joins the flying swarm
                 nd = SlaveNode(uav_id=i, context=ctx, parameter_overrides=overrides(sps[i]), tap=node_tap, **node_kw)
@@ -361,7 +355,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
                 watched[i] = nd
                 executor.add_node(nd)
 
-            _start_late_slaves(mon_node, list(mission.late_slaves), start_slave)
+            _at_sim_times(mon_node, [(t, i) for i, t in mission.late_slaves], start_slave)
         spin_to_end(executor, done, state, wall_timeout_s, notes)
         # let the last fm_state / counters arrive: one more spin, ended by check() (a spin_once loop
         # here re-collected every node's entities on each call: minutes with 1000 nodes)

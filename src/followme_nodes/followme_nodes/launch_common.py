@@ -207,22 +207,30 @@ def destroy_nodes(nodes: list) -> None:
             pass
 
 
+def follow_window(reader) -> tuple[TakeOff | None, float | None, float | None]:
+    """From a bag's ``/uav0/protocol_tx``: the master's first TakeOff, and the Follow-me window in
+    log seconds, its first Coordinates to its first Land or Reform (σ/ε are against the setup's
+    formation: up to its first change); None for what the master never sent."""
+    takeoff, t0, t1 = None, None, None
+    for _topic, t_ns, data in reader.raw_messages(["/uav0/protocol_tx"]):
+        try:
+            msg = decode(carrier_payload(data))
+        except (DecodeError, ValueError):
+            continue
+        if isinstance(msg, TakeOff) and takeoff is None:
+            takeoff = msg
+        elif isinstance(msg, Coordinates) and t0 is None:
+            t0 = t_ns * 1e-9
+        elif isinstance(msg, (Land, Reform)) and t1 is None and t0 is not None:
+            t1 = t_ns * 1e-9
+    return takeoff, t0, t1
+
+
 def errors_from_bag(bag: str | os.PathLike):
     """(FormationErrors, (t_start, t_end)) of a recorded flight (either engine's bag layout)."""
 
-    takeoff, t0, t1 = None, None, None
     with BagReader(bag) as r:
-        for _topic, t_ns, data in r.raw_messages(["/uav0/protocol_tx"]):
-            try:
-                msg = decode(carrier_payload(data))
-            except (DecodeError, ValueError):
-                continue
-            if isinstance(msg, TakeOff) and takeoff is None:
-                takeoff = msg
-            elif isinstance(msg, Coordinates) and t0 is None:
-                t0 = t_ns * 1e-9
-            elif isinstance(msg, (Land, Reform)) and t1 is None and t0 is not None:
-                t1 = t_ns * 1e-9  # (σ/ε are against the setup's formation: up to its first change)
+        takeoff, t0, t1 = follow_window(r)
         odo = r.odometry_arrays(r"/uav[0-9]+/odom")
     if takeoff is None or t0 is None:
         raise ValueError("the master never sent TakeOff and Coordinates")

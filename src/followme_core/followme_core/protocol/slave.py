@@ -391,13 +391,12 @@ class SlaveMachine(MachineBase):
             self.counters["not_in_swarm"] += 1
             return
         try:
-            formation = make_formation(FormationKind.parse(msg.formation), len(msg.slave_ids), msg.distance,
-                                       custom_offsets=np.asarray(msg.custom_offsets) if msg.custom_offsets else None)
+            offset = _slot_offset(msg, k)
         except ValueError as exc:
             out.append(Log(f"ignoring TakeOff from {msg.sender}: {exc}", "error"))
             return
         self.master_id, self.slot, self.takeoff = msg.sender, k, msg
-        self.offset = formation.offset(k)
+        self.offset = offset
         out.append(Log(f"slot {k} of {len(msg.slave_ids)} behind master {msg.sender}, offset {self.offset.tolist()} m"))
         self._goto(SlaveState.TAKING_OFF, now, out)
         out.append(Arm())
@@ -422,12 +421,10 @@ class SlaveMachine(MachineBase):
                 out.append(LandNow())
             return
         try:
-            formation = make_formation(FormationKind.parse(msg.formation), len(msg.slave_ids), msg.distance,
-                                       custom_offsets=np.asarray(msg.custom_offsets) if msg.custom_offsets else None)
+            new = _slot_offset(msg, k)
         except ValueError as exc:
             out.append(Log(f"ignoring Reform {msg.revision} from {msg.sender}: {exc}", "error"))
             return
-        new = formation.offset(k)
         self._reform_distance_m = float(msg.distance)
         if self.state is SlaveState.TAKING_OFF:  # a late joiner: it times its own way in
             self.slot, self.offset, self._join_layer_m = k, new, float(msg.layers_m[k])
@@ -545,6 +542,15 @@ class SlaveMachine(MachineBase):
             out.append(ReturnToLaunch())
         else:
             out.append(Log(f"{why}: holding until Coordinates return", "error"))
+
+
+def _slot_offset(msg: TakeOff | Reform, k: int) -> np.ndarray:
+    """Body-frame offset (x right, y forward; m) of slot ``k`` of the formation a TakeOff or Reform
+    describes; ValueError if that formation cannot be built."""
+    custom = np.asarray(msg.custom_offsets) if msg.custom_offsets else None
+    formation = make_formation(FormationKind.parse(msg.formation), len(msg.slave_ids), msg.distance,
+                               custom_offsets=custom)
+    return formation.offset(k)
 
 
 @dataclass
