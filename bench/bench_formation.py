@@ -87,6 +87,7 @@ def fly(m, pair_distance: bool = True) -> dict:
                            "wall_s": round(r.wall_time_s, 2),
                            "coordinates_sent": eng.master.counters["coordinates_sent"],
                            "coordinates_early": eng.master.counters["coordinates_early"],
+                           "coordinates_repeated": eng.master.counters["coordinates_repeated"],
                            # 802.11a air time of every transmission, per second of flight (master; all slaves)
                            "airtime_master_ms_per_s": round(1e3 * eng.world.radio.stats.airtime_s[0] / r.sim_time_s, 3),
                            "airtime_slaves_ms_per_s": round(1e3 * eng.world.radio.stats.airtime_s[1:].sum()
@@ -214,7 +215,7 @@ def _fmt(v: Any, digits: int = 2) -> str:
 def tables(doc: dict) -> str:
     """The benchmark's results as Markdown tables (docs/formation-control.md)."""
     res = doc.get("results", [])
-    lines = ["| flight | law | ε̄ (m) | ε max (m) | σ max (m) | closest pair (m) | Coordinates sent (early) |",
+    lines = ["| flight | law | ε̄ (m) | ε max (m) | σ max (m) | closest pair (m) | Coordinates sent (early, repeated) |",
              "|---|---|---|---|---|---|---|"]
     for r in res:
         if r["group"] not in ("real", "turns"):
@@ -223,7 +224,8 @@ def tables(doc: dict) -> str:
         flight = ("real trace" if r["group"] == "real" else "turning pilot") + f", T = {m.get('period_s', 1.0):g} s"
         lines.append(f"| {flight} | {r['law']} | {_fmt(r.get('eps_mean'))} | {_fmt(r.get('eps_max'))} | "
                      f"{_fmt(r.get('sigma_max'))} | {_fmt(r.get('closest_pair_m'), 1)} | "
-                     f"{r.get('coordinates_sent')} ({r.get('coordinates_early')}) |")
+                     f"{r.get('coordinates_sent')} ({r.get('coordinates_early')}, "
+                     f"{r.get('coordinates_repeated', 0)}) |")
     turns = [r for r in res if r["group"] == "turns"]
     if turns:
         lines += ["", "| turning pilot, T = 1 s | worst slave back under 2 m after each turn's end (s) |", "|---|---|"]

@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     sim_s = a.minutes * 60.0
     # the scripted pilot's climb levels off near 10 m: Follow me starts at 8 m
     m = Mission(uavs=a.uavs, formation="matrix", distance_m=75.0, pilot="figure_eight", duration_s=sim_s,
-                loss="unrestricted", seed=3, follow_altitude_m=8.0)
+                loss="unrestricted", seed=3, follow_altitude_m=8.0, governor=True)
     samples: list[tuple[float, float]] = []
     t0 = time.monotonic()
 

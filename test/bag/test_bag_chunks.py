@@ -60,3 +60,27 @@ def test_decompress_refuses_unknown_codecs_and_wrong_sizes():
         decompress("", b"abc", 5)
     with pytest.raises(BagError, match="corrupt"):
         decompress("zstd", b"not zstd at all", 10)
+
+
+def test_chunk_indexes_past_the_memory_bound_spill_and_still_reach_the_summary(tmp_path, monkeypatch):
+    """A long recording keeps its Chunk Index records in a temporary file, not in memory; the
+    summary the official mcap reader sees is the same either way."""
+    from mcap.reader import make_reader
+
+    import followme_msgs_py.bag.writer as writer
+    monkeypatch.setattr(writer, "CHUNK_INDEX_IN_MEMORY_BYTES", 256)
+    bag = _bag(tmp_path / "spilled.mcap", n=400)
+    with BagWriter(tmp_path / "probe.mcap", chunk_size=4000) as w:
+        spool = w._chunk_index_spool
+        w.add_topic("/uav1/odom", "nav_msgs/msg/Odometry")
+        for i in range(400):
+            w.write_raw("/uav1/odom", i * 10_000_000, encode_odometry(i, "map", "uav1/base_link", (float(i), 0.0, 0.0)))
+        assert spool._rolled  # past 256 bytes the records live on disk
+    with open(bag, "rb") as f:
+        summary = make_reader(f).get_summary()
+        chunks = summary.chunk_indexes
+        assert summary.statistics.chunk_count == len(chunks) > 10
+        assert [c.message_start_time for c in chunks] == sorted(c.message_start_time for c in chunks)
+        f.seek(0)
+        xs = [m.log_time for _, _, m in make_reader(f).iter_messages()]
+    assert xs == [i * 10_000_000 for i in range(400)]

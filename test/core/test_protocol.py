@@ -365,3 +365,61 @@ def test_master_sends_early_coordinates_when_its_motion_changes():
         early += sent(stop.handle(vstate(t, [0, y, 19.0], vel=(0, v, 0))), Coordinates)
     assert stop.counters["coordinates_early"] >= 1 and early[0].stamp < 1.6
     assert early[0].acceleration is not None and early[0].acceleration[1] < -0.5
+
+
+def _master_flying_north(**config):
+    """A master in Follow me at t = 1 s, flying north at 4 m/s (motion filter on)."""
+    m = MasterMachine(MasterConfig(expected_slaves=1, distance_m=50.0, period_s=1.0, send_motion=True, **config))
+    m.handle(VehicleReady(0.0))
+    m.handle(vstate(0.0, [0, -4.0, 0], vel=(0, 4, 0)))
+    m.handle(Received(0.1, Hello(sender=1, seq=1, stamp=0.1)))
+    m.handle(Received(0.5, Ready(sender=1, seq=2, stamp=0.5, master=0)))
+    for k in range(20):
+        m.handle(vstate(0.5 + 0.025 * k, [0, 4 * (0.5 + 0.025 * k - 1.0), 10.0], vel=(0, 4, 0)))
+    m.handle(vstate(1.0, [0, 0, 19.0], vel=(0, 4, 0)))
+    assert m.state is MasterState.FOLLOW_ME
+    return m
+
+
+def _fly(m, until_s, brake_at_s=None):
+    """Feed 100 Hz states (4 m/s north, braking at 2 m/s² from ``brake_at_s``) with ticks at each
+    deadline; the Coordinates sent, in order."""
+    out, t = [], 1.0
+    while t < until_s:
+        t = round(t + 0.01, 6)
+        tb = t - brake_at_s if brake_at_s is not None and t > brake_at_s else 0.0
+        v = max(0.0, 4 - 2 * tb)
+        y = 4 * (t - 1.0) - tb ** 2 if v > 0 else 4 * (brake_at_s - 1.0) + 4.0
+        out += sent(m.handle(vstate(t, [0, y, 19.0], vel=(0, v, 0))), Coordinates)
+        if m.next_deadline() <= t + 1e-9:
+            out += sent(m.handle(Tick(t)), Coordinates)
+    return out
+
+
+def test_a_transient_coordinates_is_repeated_once_and_steady_flight_costs_nothing_extra():
+    """With transient_repeat_s, a Coordinates sent early or while the master accelerates is
+    followed by a fresh one that much later, once; in steady flight the traffic is the
+    periodic messages only, as without it."""
+    plain = _fly(_master_flying_north(update_threshold_m=0.5), 6.0)
+    steady_m = _master_flying_north(update_threshold_m=0.5, transient_repeat_s=0.25)
+    steady = _fly(steady_m, 6.0)
+    assert [c.stamp for c in steady] == [c.stamp for c in plain] and steady_m.counters["coordinates_repeated"] == 0
+    m = _master_flying_north(update_threshold_m=0.5, transient_repeat_s=0.25)
+    braking = _fly(m, 6.0, brake_at_s=3.0)
+    stamps = [c.stamp for c in braking]
+    assert m.counters["coordinates_repeated"] >= 1
+    gaps = np.diff(stamps)
+    assert min(gaps) >= 0.2 - 1e-9  # never faster than the early-update gap
+    # while braking (3 s to 5 s) no two messages are more than a repeat (plus one state period) apart
+    during = [s for s in stamps if 3.0 < s < 5.0]
+    assert len(during) >= 4 and max(np.diff(during)) <= 1.0
+    def transient(c):
+        return c.acceleration is not None and math.hypot(*c.acceleration[:2]) >= 0.3
+
+    near = 0.25 + 0.011  # the repeat delay, plus one 10 ms state step
+    for k in range(1, len(braking) - 1):
+        if not transient(braking[k]):
+            continue
+        is_repeat = transient(braking[k - 1]) and stamps[k] - stamps[k - 1] <= near
+        # a transient message is repeated soon after, unless it is the repeat
+        assert is_repeat or stamps[k + 1] - stamps[k] <= near, (stamps[k - 1], stamps[k], stamps[k + 1])

@@ -147,7 +147,7 @@ def nearest_neighbour(positions: ArrayLike) -> NDArray[np.float64]:
     return d.min(axis=-1)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)  # slots: a flight can book 10^5 onsets
 class CollisionEvent:
     """Two UAVs (indices ``a`` < ``b``) came within the thresholds at time ``t`` (s):
     ``horizontal_m`` and ``vertical_m`` are their separations at that instant."""

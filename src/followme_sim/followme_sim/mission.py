@@ -27,6 +27,7 @@ PILOTS = ("sticks", "turns", "telemetry", "straight", "yaw_turns", "figure_eight
 DEFAULT_ORIGIN = (39.725298, -0.733694, 393.62)
 
 
+TRANSIENT_REPEAT_S = 0.25  # formation law: a Coordinates sent at a transient is repeated this much later
 EARLY_UPDATE_M = 0.5  # formation law: the master updates early once its slaves' extrapolation is this far off
 RECORD_RATE_HZ = 10.0            # vehicle states recorded per second, per UAV, up to ...
 RECORD_BUDGET_MSGS_S = 1000.0    # ... this many Odometry messages a second for the whole swarm
@@ -209,6 +210,7 @@ class Mission:
                 "custom_offsets": () if offsets is None else tuple((float(x), float(y)) for x, y in offsets),
                 "send_motion": self.controller == "formation",
                 "update_threshold_m": EARLY_UPDATE_M if self.controller == "formation" else None,
+                "transient_repeat_s": TRANSIENT_REPEAT_S if self.controller == "formation" else None,
                 "governor": self.governor_config() if self.governor else None,
                 "status_timeout_s": self.master_status_timeout_s(), "accept_joins": bool(self.late_slaves)}
 

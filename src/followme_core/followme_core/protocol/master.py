@@ -15,6 +15,7 @@ given a free slot (or a new one), a TakeOff of its own and a Reform that brings 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
@@ -102,6 +103,12 @@ class MasterConfig:
     # last one is this far off at the outer slot (m); None: only every period_s (the paper)
     update_threshold_m: float | None = None
     min_update_gap_s: float = 0.2
+    # a Coordinates sent early, or while the master accelerates by ≥ transient_accel_mps2 (m/s²,
+    # horizontal, from its motion filter), is followed by a fresh one transient_repeat_s later:
+    # one loss at a start, stop or turn then blinds the slaves for that long, not two periods.
+    # None: never (the paper)
+    transient_repeat_s: float | None = None
+    transient_accel_mps2: float = 0.3
     # in Follow me, a slave with no Status for this long is reported lost and its slot freed;
     # None: the paper (the master hears nothing from its slaves once Follow me starts)
     status_timeout_s: float | None = None
@@ -140,7 +147,8 @@ class MasterMachine(MachineBase):
     dropped: set[int] = field(default_factory=set)
     counters: dict[str, int] = field(default_factory=lambda: dict.fromkeys(
         ("received", "unknown_sender", "duplicate", "foreign_master", "unexpected", "coordinates_sent",
-         "coordinates_early", "status_received", "slaves_lost", "joins", "joins_deferred", "reforms"), 0))
+         "coordinates_early", "coordinates_repeated", "status_received", "slaves_lost", "joins", "joins_deferred",
+         "reforms"), 0))
     _seq: int = 0
     _last_rx_seq: dict[int, int] = field(default_factory=dict)
     _vehicle: VehicleState | None = None
@@ -163,6 +171,7 @@ class MasterMachine(MachineBase):
     _status_rx: dict[int, float] = field(default_factory=dict)   # id -> last Status (s)
     _follow_since: float = 0.0
     _next_status_check: float = np.inf
+    _next_repeat: float = np.inf
     _reform_msg: Reform | None = None
     _reform_start: float = 0.0
     _reform_left: int = 0
@@ -202,6 +211,21 @@ class MasterMachine(MachineBase):
         return {"revision": self.revision, "formation": kind, "distance_m": distance,
                 "slots": list(self.slot_holders), "lost": sorted(self.lost),
                 "transition_s": 0.0 if r is None else round(2.0 * r.climb_s + r.cross_s, 3)}
+
+    def _send_coordinates(self, now: float, out: list[Action], transient: bool = False, repeat: bool = False) -> None:
+        """Send the master's state now; a transient one (early, or while accelerating) is repeated
+        ``transient_repeat_s`` later, once (a repeat is never repeated itself)."""
+        c = self.config
+        self._last_sent = msg = self._coordinates(now)
+        out.append(Send(msg))
+        self.counters["coordinates_sent"] += 1
+        if c.transient_repeat_s is None or repeat:
+            return
+        accel = msg.acceleration
+        if transient or (accel is not None and math.hypot(accel[0], accel[1]) >= c.transient_accel_mps2):
+            self._next_repeat = now + c.transient_repeat_s
+        else:
+            self._next_repeat = np.inf
 
     def _coordinates(self, now: float) -> Coordinates:
         v = self._vehicle
@@ -249,9 +273,7 @@ class MasterMachine(MachineBase):
                + self._outer_radius_m * abs(float(wrap_pi(float(v.heading) - heading)))
                + 0.5 * float(np.hypot(*(np.asarray(v.velocity[:2]) - vel[:2]))))
         if off > c.update_threshold_m:
-            self._last_sent = self._coordinates(now)
-            out.append(Send(self._last_sent))
-            self.counters["coordinates_sent"] += 1
+            self._send_coordinates(now, out, transient=True)
             self.counters["coordinates_early"] += 1
             self._next_coords = now + c.period_s
 
@@ -419,7 +441,7 @@ class MasterMachine(MachineBase):
         if st is MasterState.WAIT_TAKEOFF:
             return self._next_takeoff
         if st is MasterState.FOLLOW_ME:
-            return min(self._next_coords, self._next_reform, self._next_status_check)
+            return min(self._next_coords, self._next_repeat, self._next_reform, self._next_status_check)
         if st is MasterState.LANDING:
             return self._next_land
         return np.inf
@@ -587,11 +609,13 @@ class MasterMachine(MachineBase):
                     out.append(MissingSlaves(missing))
         elif st is MasterState.FOLLOW_ME:
             if now >= self._next_coords - 1e-9 and self._vehicle is not None:
-                self._last_sent = self._coordinates(now)
-                out.append(Send(self._last_sent))
-                self.counters["coordinates_sent"] += 1
+                self._send_coordinates(now, out)
                 # keep the cadence without drift, but never burst to catch up
                 self._next_coords = max(self._next_coords + c.period_s, now + 0.5 * c.period_s)
+            elif now >= self._next_repeat - 1e-9 and self._vehicle is not None:
+                self._next_repeat = np.inf
+                self._send_coordinates(now, out, repeat=True)
+                self.counters["coordinates_repeated"] += 1
             if now >= self._next_reform - 1e-9:
                 self._send_reform(now, out)
             if c.status_timeout_s is not None and now >= self._next_status_check - 1e-9:

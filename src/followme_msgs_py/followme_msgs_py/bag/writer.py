@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import struct
+import tempfile
 import threading
 import time
 from array import array
@@ -45,6 +46,7 @@ from .schemas import get_message, message_definition, msgtype_of, normalize_type
 LIBRARY = "followme_msgs_py.bag 0.1.0 (rosbag2_storage_mcap layout)"
 MISSION_RECORD = "followme_mission"
 ROS_DISTRO = "jazzy"
+CHUNK_INDEX_IN_MEMORY_BYTES = 1 << 20  # past this, Chunk Index records spill to a temporary file
 _MSG_HDR = struct.Struct("<BQHIQQ")
 _MSG_DTYPE = np.dtype([("op", "u1"), ("len", "<u8"), ("cid", "<u2"), ("seq", "<u4"),
                        ("log", "<u8"), ("pub", "<u8")])
@@ -125,7 +127,11 @@ class BagWriter:
         self._schema_recs: list[bytes] = []
         self._channels: dict[str, _Channel] = {}
         self._channel_recs: list[bytes] = []
-        self._chunk_index_recs: list[bytes] = []
+        # Chunk Index records go to the summary at close.  An hour of 100 vehicles at one chunk a
+        # second is ~20 MB of them (one offset per channel per chunk), so past a few MB they wait
+        # in an anonymous temporary file, not in memory: a long recording's RSS stays flat.
+        self._chunk_index_spool = tempfile.SpooledTemporaryFile(max_size=CHUNK_INDEX_IN_MEMORY_BYTES)
+        self._chunk_index_count = 0
         self._metadata_index_recs: list[bytes] = []
         self._message_count = 0
         self._start = _U64_MAX
@@ -555,9 +561,10 @@ class BagWriter:
             parts.append(mi)
             pos += len(mi)
         self._emit(b"".join(parts))
-        self._chunk_index_recs.append(R.chunk_index(
+        self._chunk_index_spool.write(R.chunk_index(
             self._chunk_start, self._chunk_end, chunk_off, len(chunk_rec), mi_offsets, self._pos - mi_start,
             self.compression, len(comp), len(raw)))
+        self._chunk_index_count += 1
         self._start = min(self._start, self._chunk_start)
         self._end = max(self._end, self._chunk_end)
         self.bytes_in += len(raw)
@@ -663,11 +670,12 @@ class BagWriter:
                     (R.OP_SCHEMA, self._schema_recs), (R.OP_CHANNEL, self._channel_recs),
                     (R.OP_STATISTICS, [R.statistics(
                         self._message_count, len(self._schema_recs), len(self._channel_recs), 0,
-                        len(self._metadata_index_recs), len(self._chunk_index_recs),
+                        len(self._metadata_index_recs), self._chunk_index_count,
                         0 if self._message_count == 0 else self._start, self._end, counts)]),
-                    (R.OP_CHUNK_INDEX, self._chunk_index_recs), (R.OP_METADATA_INDEX, self._metadata_index_recs)]
+                    (R.OP_CHUNK_INDEX, [self._chunk_index_bytes()]),
+                    (R.OP_METADATA_INDEX, self._metadata_index_recs)]
                 for op, recs in groups:
-                    if not recs:
+                    if not any(recs):
                         continue
                     g0 = len(summary)
                     for r in recs:
@@ -683,6 +691,14 @@ class BagWriter:
             finally:
                 self._closed = True
                 self._f.close()
+                self._chunk_index_spool.close()
+
+    def _chunk_index_bytes(self) -> bytes:
+        """Every Chunk Index record written so far, in order."""
+        self._chunk_index_spool.seek(0)
+        data = self._chunk_index_spool.read()
+        self._chunk_index_spool.seek(0, os.SEEK_END)
+        return data
 
     def _run_deferred(self) -> None:
         fn, self._deferred = self._deferred, None
