@@ -227,3 +227,50 @@ def test_older_firmware_gets_set_mode_messages():
     f.heartbeat(2.5, STABILIZE, False)
     acts = f.tick(2.6)
     assert [m.custom_mode for m in sent(acts, "SET_MODE")] == [4] and commands(acts, SET_MODE) == []
+
+
+def _stamp_errors(phase_s: float, ticked: bool) -> np.ndarray:
+    """Stamp minus true ROS time (s) of 10 Hz autopilot samples taken ``phase_s`` into each 0.1 s
+    /clock tick and read by a 100 Hz poll, over 60 s, with or without :class:`TickedClock`."""
+    from followme_nodes.mavlink.stamps import TickedClock
+
+    stamps, clock = SampleStamps(), TickedClock()
+    boot0 = 3.0  # the autopilot booted 3 s before sim time 10 s
+    errors = []
+    for k in range(6000):  # poll every 10 ms of steady time, from sim time 10 s
+        wall = 10.0 + 0.01 * k + 0.0013    # the poll's true time
+        ros_ns = int(round(np.floor(wall * 10.0 + 1e-9) * 1e8))  # /clock: the last 0.1 s tick
+        steady_ns = int(round(wall * 1e9))
+        clock.observe(ros_ns, steady_ns)
+        sample_t = np.floor((wall - phase_s) * 10.0) / 10.0 + phase_s   # the newest sample so far
+        if sample_t <= wall - 0.01:  # read by the poll after it was taken
+            continue
+        now = clock.now_ns(ros_ns, steady_ns) if ticked else ros_ns
+        t = stamps.stamp_ns(sample_t - 10.0 + boot0, now)
+        if t is not None and k > 500:  # once anchored
+            errors.append(t * 1e-9 - sample_t)
+    return np.asarray(errors)
+
+
+@pytest.mark.parametrize("phase_s", [0.003, 0.03, 0.06, 0.08])
+def test_a_ticking_clock_does_not_give_each_vehicle_its_own_stamp_offset(phase_s):
+    """On a /clock that ticks every 0.1 s, samples that always arrive at one phase of the tick were
+    stamped up to a tick off (0.4 m at 4 m/s); read between ticks they are off by at most one poll."""
+    plain = _stamp_errors(phase_s, ticked=False)
+    ticked = _stamp_errors(phase_s, ticked=True)
+    assert len(ticked) > 400
+    assert np.all(np.abs(ticked) <= 0.0105)
+    if phase_s > 0.05:  # late in the tick: the staircase alone puts the stamps that far early
+        assert np.median(np.abs(plain)) > 0.04
+
+
+def test_the_ticked_clock_is_the_ros_time_on_a_continuous_clock_and_never_passes_the_next_tick():
+    from followme_nodes.mavlink.stamps import TickedClock
+
+    c = TickedClock()
+    assert [c.now_ns(r, r + 5) for r in (1_000, 2_000, 3_000, 4_000)] == [0, 2_000, 3_000, 4_000]
+    c = TickedClock()
+    c.now_ns(10**9, 0)
+    c.now_ns(11 * 10**8, 10**8)                 # a 0.1 s tick
+    assert c.now_ns(11 * 10**8, 15 * 10**7) == 11 * 10**8 + 5 * 10**7
+    assert c.now_ns(11 * 10**8, 10**9) == 12 * 10**8   # the sim stalled: capped at one tick

@@ -97,6 +97,10 @@ PARAMETERS: tuple[Param, ...] = (
           "(what the formation law uses)", field="send_motion"),
     Param("early_update_m", 0.0, "send Coordinates early once the slaves' extrapolation is this far off, m "
           "(0: never)", field="update_threshold_m", none=0.0),
+    Param("transient_repeat_s", 0.0, "repeat a Coordinates sent early or while accelerating this much later, s "
+          "(0: never)", field="transient_repeat_s", none=0.0),
+    Param("transient_accel_mps2", _D.transient_accel_mps2, "the master's horizontal acceleration from which a "
+          "Coordinates is a transient one, m/s²", field="transient_accel_mps2"),
     Param("status_timeout_s", 0.0, "in Follow me, report a slave lost after this long without its Status, s "
           "(0: never; the slaves need status_period_s)", field="status_timeout_s", none=0.0),
     Param("accept_joins", _D.accept_joins, "give a slave that says Hello in Follow me a free slot",

@@ -43,7 +43,7 @@ from followme_msgs_py.ros_runtime import Param, declare_parameters, log_text
 from .autopilots import make_core
 from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status
 from .connection import MavlinkLink
-from .stamps import SampleStamps
+from .stamps import SampleStamps, TickedClock
 
 
 def _status_qos():
@@ -83,6 +83,7 @@ class MavlinkBridge:
         self._own_link = not isinstance(link, MavlinkLink)
         self.last_status: dict | None = None
         self.stamps = SampleStamps()   # odometry stamped with the sample's own (autopilot) time
+        self.ros_time = TickedClock()  # the ROS time between /clock ticks, read at every poll
         uid = int(cfg.uav_id)
         t = lambda name: topics.uav_topic(uid, name)  # noqa: E731
         self._Odometry, self._NavSatFix, self._Joy, self._String = Odometry, NavSatFix, Joy, String
@@ -138,6 +139,7 @@ class MavlinkBridge:
     def spin_once(self) -> None:
         """Read the link, feed the state machine, tick it, carry out the actions."""
         now = self.clock()
+        self.ros_time.observe(self.node.get_clock().now().nanoseconds, time.monotonic_ns())
         actions = []
         for msg in self.link.poll():
             actions += self.core.handle(msg, now)
@@ -165,7 +167,8 @@ class MavlinkBridge:
                 log_text(self.node.get_logger(), a.level, a.text)
 
     def _publish_odom(self, a: Odom) -> None:
-        t = self.stamps.stamp_ns(a.boot_s, self.node.get_clock().now().nanoseconds)
+        ros_now = self.ros_time.now_ns(self.node.get_clock().now().nanoseconds, time.monotonic_ns())
+        t = self.stamps.stamp_ns(a.boot_s, ros_now)
         if t is None:   # a repeated sample, or no ROS time yet: no odometry with a made-up time
             self.core.stats["unstamped_samples"] += 1
             return
