@@ -274,3 +274,23 @@ def test_the_ticked_clock_is_the_ros_time_on_a_continuous_clock_and_never_passes
     c.now_ns(11 * 10**8, 10**8)                 # a 0.1 s tick
     assert c.now_ns(11 * 10**8, 15 * 10**7) == 11 * 10**8 + 5 * 10**7
     assert c.now_ns(11 * 10**8, 10**9) == 12 * 10**8   # the sim stalled: capped at one tick
+
+
+def test_stamps_follow_an_autopilot_clock_that_drifts_and_shrug_off_one_stalled_read():
+    """The autopilot's clock runs 0.1 % slow (0.6 s over 600 s) and one read, in a stall, looks
+    30 ms early: every stamp stays within a few ms of the sample's true ROS time (a flight-long
+    least delay would lag up to max_lag_s, then jump, and keep the stall's 30 ms for good)."""
+    s = SampleStamps(max_lag_s=0.3)
+    rng = np.random.default_rng(4)
+    errors = []
+    for k in range(6000):                     # 10 Hz for 600 s
+        true_s = 20.0 + 0.1 * k               # the sample's time on the ROS clock
+        boot_s = 5.0 + 0.999 * (true_s - 20.0)
+        read_s = true_s + 0.002 + 0.003 * rng.random()
+        if k == 1000:
+            read_s = true_s - 0.03           # a stalled executor's bad read
+        t = s.stamp_ns(boot_s, int(round(read_s * 1e9)))
+        if k > 50:
+            errors.append(t * 1e-9 - true_s)
+    errors = np.asarray(errors)
+    assert np.all(np.abs(errors) < 0.006) and s.reanchored == 0
