@@ -14,8 +14,10 @@ from followme_msgs_py.bag import BagError, BagReader, check_rosbag2_compat, reco
 from followme_msgs_py.bag.recover import main as recover_main
 
 CHILD = r"""
-import sys, time
+import signal, sys, time
 from followme_msgs_py.bag import BagWriter, install_signal_close
+# a child of a background job starts with SIGINT ignored; the test is about Python's default
+signal.signal(signal.SIGINT, signal.default_int_handler)
 from followme_msgs_py.bag.cdr import encode_odometry
 path, mode = sys.argv[1], sys.argv[2]
 w = BagWriter(path, chunk_size=8000, mission={"name": "crash", "mode": mode})
