@@ -134,3 +134,12 @@ def test_heading_quaternion_convention():
     q = compass_to_quaternion(np.array([0.0, np.pi / 2]))
     np.testing.assert_allclose(q[0], [0, 0, np.sin(np.pi / 4), np.cos(np.pi / 4)])
     np.testing.assert_allclose(q[1], [0, 0, 0, 1], atol=1e-15)
+
+
+def test_string_cdr_round_trips_and_anything_else_is_none():
+    from followme_msgs_py.bag.cdr import decode_string, encode_string
+
+    assert decode_string(encode_string('{"a": "é"}')) == '{"a": "é"}'
+    assert decode_string(memoryview(encode_string(""))) == ""
+    assert decode_string(b"\x00\x01\x00") is None                              # shorter than the header
+    assert decode_string(b"\x00\x00\x00\x00\x00\x00\x00\x02a\x00") is None      # big-endian CDR

@@ -45,12 +45,12 @@ def fly(engine: str, mission: Mission, bag):
 
 def states(bag) -> dict[int, list[tuple[float, str]]]:
     from followme_msgs_py.bag import BagReader
+    from followme_msgs_py.bag.cdr import decode_string
 
     out: dict[int, list[tuple[float, str]]] = {}
     with BagReader(bag) as r:
         for topic, t, data in r.raw_messages(r"/uav[0-9]+/fm_state"):
-            n = int.from_bytes(data[4:8], "little")
-            out.setdefault(int(topic.split("/")[1][3:]), []).append((t * 1e-9, data[8:8 + n - 1].decode()))
+            out.setdefault(int(topic.split("/")[1][3:]), []).append((t * 1e-9, decode_string(data, errors="strict")))
     return out
 
 
@@ -63,9 +63,10 @@ def formation_reports(bag) -> list[tuple[float, dict]]:
     import json
 
     from followme_msgs_py.bag import BagReader
+    from followme_msgs_py.bag.cdr import decode_string
 
     with BagReader(bag) as r:
-        return [(t * 1e-9, json.loads(data[8:8 + int.from_bytes(data[4:8], "little") - 1].decode()))
+        return [(t * 1e-9, json.loads(decode_string(data, errors="strict")))
                 for _tp, t, data in r.raw_messages(["/uav0/formation"])]
 
 

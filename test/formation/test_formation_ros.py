@@ -93,6 +93,7 @@ def test_a_formation_the_master_refuses_leaves_its_parameters_and_says_why(live_
 
 def test_a_scripted_formation_change_in_a_ros_flight_reaches_the_new_slots_at_half_the_distance(tmp_path):
     from followme_msgs_py.bag import BagReader
+    from followme_msgs_py.bag.cdr import decode_string
     from followme_nodes.launch import run_ros
     from followme_sim.mission import Mission
 
@@ -106,7 +107,7 @@ def test_a_scripted_formation_change_in_a_ros_flight_reaches_the_new_slots_at_ha
     r = run_ros(m, bag, progress=False, wall_timeout_s=400)
     assert r.ok and not r.collisions, (r.final_states, r.notes)
     with BagReader(bag) as reader:
-        reports = [json.loads(data[8:8 + int.from_bytes(data[4:8], "little") - 1].decode())
+        reports = [json.loads(decode_string(data, errors="strict"))
                    for _tp, _t, data in reader.raw_messages(["/uav0/formation"])]
     assert [rep["revision"] for rep in reports][-1] == 1 and reports[-1]["formation"] == "matrix"
     old, new = make_formation("linear", 4, d).offsets, make_formation("matrix", 4, d).offsets
@@ -121,6 +122,7 @@ def test_a_scripted_formation_change_in_a_ros_flight_reaches_the_new_slots_at_ha
 
 def test_a_slave_node_started_late_joins_the_flying_swarm_through_ros(tmp_path):
     from followme_msgs_py.bag import BagReader
+    from followme_msgs_py.bag.cdr import decode_string
     from followme_msgs_py.drops import read_counters
     from followme_nodes.launch import run_ros
     from followme_sim.mission import Mission
@@ -135,10 +137,9 @@ def test_a_slave_node_started_late_joins_the_flying_swarm_through_ros(tmp_path):
     r = run_ros(m, bag, progress=False, wall_timeout_s=400)
     assert r.ok and not r.collisions, (r.final_states, r.notes)
     with BagReader(bag) as reader:
-        reports = [json.loads(data[8:8 + int.from_bytes(data[4:8], "little") - 1].decode())
+        reports = [json.loads(decode_string(data, errors="strict"))
                    for _tp, _t, data in reader.raw_messages(["/uav0/formation"])]
-        states4 = [data[8:8 + int.from_bytes(data[4:8], "little") - 1].decode()
-                   for _tp, _t, data in reader.raw_messages(["/uav4/fm_state"])]
+        states4 = [decode_string(data, errors="strict") for _tp, _t, data in reader.raw_messages(["/uav4/fm_state"])]
     slots = [rep["slots"] for rep in reports]
     assert slots[-1] == [1, 2, 3, 4] and [1, 2, 3] in slots[:-1]  # the setup's, then the joiner's
     assert states4[:4] == ["start", "hello", "taking_off", "following"]

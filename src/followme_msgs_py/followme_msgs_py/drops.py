@@ -8,12 +8,11 @@ from __future__ import annotations
 
 import json
 import re
-import struct
 from collections.abc import Mapping
 from typing import Any
 
 from .bag import BagReader
-from .bag.cdr import encode_string
+from .bag.cdr import decode_string, encode_string
 from .bag.qos_yaml import dump_qos, qos_dict_from_profile
 
 # why a frame was refused, in the order a receiver checks
@@ -59,9 +58,8 @@ def read_counters(path: str) -> dict[int, dict[str, Any]]:
         names = [t for t in reader.topics if rx.fullmatch(t)]
         for topic, _t, data in reader.raw_messages(names) if names else ():
             try:
-                n = struct.unpack_from("<I", data, 4)[0]
-                value = json.loads(data[8:8 + n].rstrip(b"\x00").decode("utf-8"))
-            except (struct.error, UnicodeDecodeError, ValueError):
+                value = json.loads(decode_string(data, errors="strict") or "")
+            except (UnicodeDecodeError, ValueError):
                 continue
             if isinstance(value, dict):
                 out[int(rx.fullmatch(topic).group(1))] = value

@@ -260,6 +260,16 @@ def encode_string(text: str) -> bytes:
     return ENCAPSULATION + struct.pack("<I", len(b)) + b
 
 
+def decode_string(data: bytes | bytearray | memoryview, errors: str = "replace") -> str | None:
+    """Text of a std_msgs/msg/String CDR (little endian; its NUL dropped); None if ``data`` is
+    not one (shorter than its header, or not little-endian CDR).  ``errors`` as for
+    ``bytes.decode``."""
+    if len(data) < 8 or data[1] != 1:
+        return None
+    (n,) = struct.unpack_from("<I", data, 4)
+    return bytes(data[8:8 + n]).rstrip(b"\x00").decode("utf-8", errors=errors)
+
+
 def encode_setpoint(stamp_ns: int, frame_id: str, position: Sequence[float],
                     orientation_xyzw: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
                     velocity: Sequence[float] | None = None) -> bytes:

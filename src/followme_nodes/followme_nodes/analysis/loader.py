@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import struct
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -24,6 +23,7 @@ import numpy as np
 from followme_core.formations import FormationError, make_formation
 from followme_core.metrics import resample
 from followme_msgs_py.bag import BagError, BagReader
+from followme_msgs_py.bag.cdr import decode_string
 from followme_msgs_py.bag.rawscan import RawTopic, scan_topics
 
 
@@ -97,14 +97,6 @@ def _dedupe(t: np.ndarray, *arrays: np.ndarray) -> tuple[np.ndarray, ...]:
     keep = np.ones(len(t), bool)
     keep[:-1] = t[1:] != t[:-1]
     return (t[keep],) + tuple(a[order][keep] for a in arrays)
-
-
-def _parse_string(data: bytes) -> str | None:
-    try:
-        n = struct.unpack_from("<I", data, 4)[0]
-        return data[8:8 + n].rstrip(b"\x00").decode("utf-8", errors="replace")
-    except struct.error:
-        return None
 
 
 def _coordinates(raw: RawTopic, sender: int, to_time) -> CoordinatesLog:
@@ -242,7 +234,7 @@ def _load(reader, p: str) -> FlightTracks:
         if r is None:
             continue
         tt = to_time(r.log_ns)
-        states[uid] = [(float(a), s) for a, d in zip(tt, r.data or []) if (s := _parse_string(d)) is not None]
+        states[uid] = [(float(a), s) for a, d in zip(tt, r.data or []) if (s := decode_string(d)) is not None]
     coords_tx = _coordinates(raw[tx_topic], master_id, to_time) if tx_topic in raw else None
     coords_rx = {uid: _coordinates(raw[tp], master_id, to_time) for uid, tp in zip(slave_ids, rx_topics) if tp in raw}
 
@@ -266,7 +258,7 @@ def _first_formation_change(reader, master_id: int, to_time) -> float | None:
     if topic not in reader.topics:
         return None
     for _tp, log_ns, data in reader.raw_messages([topic]):
-        text = _parse_string(data)
+        text = decode_string(data)
         try:
             revision = json.loads(text).get("revision", 0) if text else 0
         except (ValueError, AttributeError):

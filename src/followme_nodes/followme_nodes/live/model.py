@@ -26,6 +26,7 @@ from followme_core.formations import FormationError, make_formation
 from followme_core.headings import body_to_map
 from followme_core.messages import Coordinates, TakeOff
 from followme_core.metrics import formation_errors
+from followme_msgs_py.bag.cdr import decode_string
 from followme_msgs_py.carrier import carrier_payload
 from followme_msgs_py.codec import decode
 from followme_msgs_py.vehicle_io import parse_odometry_cdr
@@ -58,14 +59,6 @@ class Frame:
     links: list[Link] = field(default_factory=list)
     sigma: dict[int, float] = field(default_factory=dict)
     epsilon: dict[int, float] = field(default_factory=dict)
-
-
-def _string_cdr(data: bytes) -> str | None:
-    """std_msgs/msg/String CDR (little endian) to text; None if it is not one."""
-    if len(data) < 8 or data[1] != 1:
-        return None
-    (n,) = struct.unpack_from("<I", data, 4)
-    return bytes(data[8:8 + n]).rstrip(b"\x00").decode("utf-8", errors="replace")
 
 
 class SwarmView:
@@ -104,7 +97,7 @@ class SwarmView:
                 o = parse_odometry_cdr(data)
                 self.pos[uid], self.heading[uid] = o.position, float(o.heading)
             elif name == "fm_state":
-                text = _string_cdr(data)
+                text = decode_string(data)
                 if text is None:
                     raise ValueError("not a String")
                 self.states[uid] = text
