@@ -14,10 +14,10 @@ from followme_sim.mission import Mission
 
 # (controller, firmware): (σ̄ mean, ε̄ mean, ε̄ max) in metres, as in sweeps/paper/results.csv
 HEADLINE = {
-    ("paper", "arducopter-3.5"): (0.1933, 19.9983, 20.2205),
-    ("paper", "arducopter-4.7"): (0.0761, 12.1866, 12.2219),
-    ("predictive", "arducopter-3.5"): (0.1992, 19.4060, 19.6472),
-    ("predictive", "arducopter-4.7"): (0.0174, 0.6011, 0.6157),
+    ("paper", "arducopter-3.5"): (0.1965, 20.4266, 20.6534),
+    ("paper", "arducopter-4.7"): (0.0773, 12.4479, 12.4838),
+    ("predictive", "arducopter-3.5"): (0.2024, 19.8216, 20.0677),
+    ("predictive", "arducopter-4.7"): (0.0174, 0.6136, 0.6285),
 }
 TOLERANCE_M = 0.001
 

@@ -423,3 +423,62 @@ def test_a_transient_coordinates_is_repeated_once_and_steady_flight_costs_nothin
         is_repeat = transient(braking[k - 1]) and stamps[k] - stamps[k - 1] <= near
         # a transient message is repeated soon after, unless it is the repeat
         assert is_repeat or stamps[k + 1] - stamps[k] <= near, (stamps[k - 1], stamps[k], stamps[k + 1])
+
+
+def _master_taking_off(**config) -> MasterMachine:
+    """A master with two ready slaves, in Taking off, its vehicle armed on the ground."""
+    m = MasterMachine(MasterConfig(expected_slaves=2, distance_m=50.0, period_s=1.0, **config))
+    m.handle(VehicleReady(0.0))
+    m.handle(vstate(0.0, [0, 0, 0], landed=True, armed=False))
+    m.handle(Received(0.1, Hello(sender=1, seq=1, stamp=0.1)))
+    m.handle(Received(0.2, Hello(sender=2, seq=1, stamp=0.2)))
+    m.handle(Received(1.0, Ready(sender=1, seq=2, stamp=1.0, master=0)))
+    m.handle(Received(1.1, Ready(sender=2, seq=2, stamp=1.1, master=0)))
+    assert m.state is MasterState.TAKING_OFF
+    return m
+
+
+def _climb(m: MasterMachine, lift_off_s: float = 3.0, step_s: float = 0.1) -> list[Coordinates]:
+    """Ground until ``lift_off_s``, then a 2 m/s climb past the follow altitude; Coordinates sent."""
+    out = []
+    for k in range(1, 150):
+        now = 1.1 + step_s * k
+        z = max(0.0, 2.0 * (now - lift_off_s))
+        actions = m.handle(vstate(now, [0, 0, z], heading=0.3, landed=z == 0.0, armed=True))
+        actions += m.handle(Tick(now))
+        out += [(now, c) for c in sent(actions, Coordinates)]
+    return out
+
+
+def test_climb_coordinates_start_at_lift_off_and_follow_me_starts_at_the_follow_altitude():
+    """With climb_coordinates the master sends Coordinates every period from the moment its vehicle
+    leaves the ground; without it (the paper) the first one is at the follow altitude (18 m)."""
+    paper = _climb(_master_taking_off())
+    assert paper and paper[0][1].position[2] >= 18.0
+    m = _master_taking_off(climb_coordinates=True)
+    climb = _climb(m)
+    first_t, first = climb[0]
+    assert first_t == pytest.approx(3.1) and 0.0 < first.position[2] < 1.0  # the first state off the ground
+    below = [t for t, c in climb if c.position[2] < 18.0]
+    assert len(below) >= 8 and max(np.diff(below)) <= 1.0 + 1e-9
+    assert m.state is MasterState.FOLLOW_ME
+
+
+def test_slave_waits_at_its_altitude_while_the_master_climbs():
+    """With the master's follow altitude configured, Coordinates from below it (its climb) place a
+    waiting slave about the master's heading at the flight altitude; it follows once the master is up."""
+    plain, _slot = flying_slave()  # the paper: any Coordinates starts Following
+    plain.handle(Received(10.0, Coordinates(sender=0, seq=10, stamp=10.0, position=(5.0, 0.0, 4.0), heading=0.0)))
+    assert plain.state is SlaveState.FOLLOWING
+    s, _slot = flying_slave(follow_altitude_m=10.0)
+    climbing = Coordinates(sender=0, seq=10, stamp=10.0, position=(5.0, 0.0, 4.0), heading=math.pi / 2)
+    out = s.handle(Received(10.0, climbing))
+    assert s.state is SlaveState.WAIT_MASTER
+    (goto,) = [a for a in out if isinstance(a, GoTo)]
+    expect = np.array([5.0, 0.0]) + np.array([s.offset[1], -s.offset[0]])
+    assert goto.setpoint.position[:2] == pytest.approx(expect)
+    assert goto.setpoint.position[2] == 20.0  # not down to the climbing master's 4 m
+    assert sent(s.handle(Tick(10.6)), Ready)  # still waiting: Ready goes on
+    up = Coordinates(sender=0, seq=11, stamp=11.0, position=(5.0, 0.0, 9.0), heading=math.pi / 2)  # within 1.5 m
+    s.handle(Received(11.0, up))
+    assert s.state is SlaveState.FOLLOWING

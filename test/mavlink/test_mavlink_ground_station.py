@@ -139,6 +139,20 @@ def test_repeated_position_sample_gives_no_second_odometry():
     assert not [x for x in b if isinstance(x, Odom)] and f.core.stats["repeated_samples"] == 1
 
 
+def test_odometry_velocity_is_the_position_sample_s_own():
+    """ArduPilot sends LOCAL_POSITION_NED just after GLOBAL_POSITION_INT: the odometry's velocity
+    is the GLOBAL_POSITION_INT's own (ENU), never the previous stream period's local one."""
+    from followme_nodes.mavlink.common import Odom
+
+    f = FakeAutopilot()
+    f.heartbeat(0.0, STABILIZE, False)
+    f.feed(mav2.MAVLink_local_position_ned_message(1134, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0), 0.05)  # 0.1 s older
+    gpi = mav2.MAVLink_global_position_int_message(1234, 397252980, -7336940, 393620, 0, 300, -120, 50, 0)
+    (odom,) = [x for x in f.feed(gpi, 0.1) if isinstance(x, Odom)]
+    # NED (3.0 north, -1.2 east, 0.5 down) m/s -> ENU (-1.2, 3.0, -0.5)
+    assert odom.vel_enu == pytest.approx((-1.2, 3.0, -0.5))
+
+
 def test_master_arms_in_loiter_and_each_prearm_reason_is_said_once():
     f = FakeAutopilot(arm_retry_s=2.0, arm_timeout_s=10.0)
     f.heartbeat(0.0, STABILIZE, False)
@@ -177,16 +191,46 @@ def test_master_machine_lands_the_swarm_when_its_vehicle_comes_down():
     assert any(isinstance(a, Send) and isinstance(a.msg, Land) for a in out)
 
 
-def test_vehicle_down_reasons():
+def test_vehicle_came_down_reasons():
+    from followme_core.protocol import VehicleState
+    from followme_core.protocol.master import vehicle_came_down
+
+    air = VehicleState(now=1.0, landed=False, armed=True)
+    assert vehicle_came_down(air, VehicleState(now=2.0, landed=True, armed=True)) == "touched down"
+    assert vehicle_came_down(air, VehicleState(now=2.0, landed=True, armed=False)) == "disarmed"
+    assert vehicle_came_down(None, VehicleState(now=2.0, landed=True)) == ""
+    assert vehicle_came_down(air, air) == ""
+    # lifting off is not coming down
+    assert vehicle_came_down(VehicleState(now=0.0, landed=True, armed=True), air) == ""
+
+
+def test_master_lands_the_swarm_when_its_vehicle_touches_down():
+    from followme_core.messages import Land
+    from followme_core.protocol import MasterConfig, MasterMachine, MasterState, Send, VehicleState
+
+    def fly(config: MasterConfig) -> tuple[MasterMachine, list]:
+        m = MasterMachine(config)
+        m.state = MasterState.FOLLOW_ME
+        m.handle(VehicleState(now=1.0, position=np.array([0.0, 0.0, 15.0]), landed=False, armed=True))
+        return m, m.handle(VehicleState(now=2.0, position=np.zeros(3), landed=True, armed=True))
+
+    m, out = fly(MasterConfig(expected_slaves=0))
+    assert m.state is MasterState.LANDING
+    assert any(isinstance(a, Send) and isinstance(a.msg, Land) for a in out)
+    m, out = fly(MasterConfig(expected_slaves=0, land_on_vehicle_land=False))
+    assert m.state is MasterState.FOLLOW_ME
+    assert not any(isinstance(a, Send) and isinstance(a.msg, Land) for a in out)
+
+
+def test_master_node_sees_a_landing_mode_switch():
     from followme_msgs_py.vehicle_io import VehicleStatus
-    from followme_nodes.master_node import vehicle_down
+    from followme_nodes.master_node import entered_landing_mode
 
     air = VehicleStatus(mode="LOITER", armed=True, landed=False)
-    assert vehicle_down(air, VehicleStatus(mode="LOITER", armed=True, landed=True)) == "touched down"
-    assert vehicle_down(air, VehicleStatus(mode="LOITER", armed=False, landed=True)) == "disarmed"
-    assert vehicle_down(air, VehicleStatus(mode="RTL", armed=True, landed=False)) == "RTL mode"
-    assert vehicle_down(None, VehicleStatus(mode="STABILIZE")) == ""
-    assert vehicle_down(air, air) == ""
+    assert entered_landing_mode(air, VehicleStatus(mode="RTL", armed=True, landed=False))
+    assert entered_landing_mode(None, VehicleStatus(mode="LAND"))
+    assert not entered_landing_mode(VehicleStatus(mode="LAND"), VehicleStatus(mode="LAND"))
+    assert not entered_landing_mode(air, VehicleStatus(mode="LOITER", armed=True, landed=True))
 
 
 def test_mission_parameters_per_firmware():

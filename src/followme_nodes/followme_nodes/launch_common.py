@@ -30,6 +30,7 @@ from followme_msgs_py import qos, topics
 from followme_msgs_py import topics as T
 from followme_msgs_py.auth import load_key, write_key
 from followme_msgs_py.bag import BagReader
+from followme_msgs_py.bag.cdr import decode_string
 from followme_msgs_py.carrier import carrier_payload
 from followme_msgs_py.codec import DecodeError, decode
 from followme_msgs_py.env import ensure_localhost_discovery
@@ -208,21 +209,30 @@ def destroy_nodes(nodes: list) -> None:
 
 
 def follow_window(reader) -> tuple[TakeOff | None, float | None, float | None]:
-    """From a bag's ``/uav0/protocol_tx``: the master's first TakeOff, and the Follow-me window in
-    log seconds, its first Coordinates to its first Land or Reform (σ/ε are against the setup's
-    formation: up to its first change); None for what the master never sent."""
-    takeoff, t0, t1 = None, None, None
+    """From a bag's ``/uav0/protocol_tx`` and ``/uav0/fm_state``: the master's first TakeOff, and
+    the Follow-me window in log seconds: from the master entering ``follow_me`` (without that
+    topic: its first Coordinates; a master may send Coordinates while it climbs, before Follow me)
+    to its first Land or Reform after it (σ/ε are against the setup's formation: up to its first
+    change); None for what the master never sent."""
+    takeoff, first_coords, t1 = None, None, None
+    follow = None
+    if "/uav0/fm_state" in reader.topics:
+        follow = next((t_ns * 1e-9 for _tp, t_ns, data in reader.raw_messages(["/uav0/fm_state"])
+                       if decode_string(data) == "follow_me"), None)
     for _topic, t_ns, data in reader.raw_messages(["/uav0/protocol_tx"]):
         try:
             msg = decode(carrier_payload(data))
         except (DecodeError, ValueError):
             continue
+        t = t_ns * 1e-9
         if isinstance(msg, TakeOff) and takeoff is None:
             takeoff = msg
-        elif isinstance(msg, Coordinates) and t0 is None:
-            t0 = t_ns * 1e-9
-        elif isinstance(msg, (Land, Reform)) and t1 is None and t0 is not None:
-            t1 = t_ns * 1e-9
+        elif isinstance(msg, Coordinates) and first_coords is None:
+            first_coords = t
+        elif isinstance(msg, (Land, Reform)) and t1 is None and first_coords is not None \
+                and (follow is None or t >= follow):
+            t1 = t
+    t0 = follow if follow is not None and first_coords is not None else first_coords
     return takeoff, t0, t1
 
 

@@ -7,10 +7,11 @@ it only reads ``odom`` and ``vehicle_status``.
 Topics (relative, so a namespace and remaps place them):
 
 * sub ``odom`` (nav_msgs/Odometry, raw CDR) → VehicleReady (first one) and VehicleState;
-* sub ``vehicle_status`` (String JSON) → VehicleLanded when the vehicle comes down: it enters LAND
-  or RTL (the pilot's switch; in simulation the sim node switches the master to LAND when the
-  pilot trace ends), touches down after flying, or disarms (the pilot landed with the sticks);
-  the master machine then lands the swarm — parameter ``land_on_vehicle_land``;
+* sub ``vehicle_status`` (String JSON) → VehicleLanded when the vehicle enters LAND or RTL (the
+  pilot's switch; in simulation the sim node switches the master to LAND when the pilot trace
+  ends); its armed and landed flags go with each VehicleState, from which the master machine sees
+  a touch-down after flying or a disarm (the pilot landed with the sticks).  Either way the
+  machine lands the swarm — parameter ``land_on_vehicle_land``;
 * sub ``protocol_rx`` (UInt8MultiArray) → Received once its tag verifies with the swarm key
   (``key_file``) and it is fresh (stamp within ``max_age_s``, sequence inside the anti-replay window,
   current epoch); refused frames are counted by reason and dropped (``insecure:=true``: no tags);
@@ -99,6 +100,9 @@ PARAMETERS: tuple[Param, ...] = (
           "(0: never)", field="update_threshold_m", none=0.0),
     Param("transient_repeat_s", 0.0, "repeat a Coordinates sent early or while accelerating this much later, s "
           "(0: never)", field="transient_repeat_s", none=0.0),
+    Param("climb_coordinates", _D.climb_coordinates, "send Coordinates from lift-off, while the master climbs "
+          "to the follow altitude (the waiting slaves take their places about its heading)",
+          field="climb_coordinates"),
     Param("transient_accel_mps2", _D.transient_accel_mps2, "the master's horizontal acceleration from which a "
           "Coordinates is a transient one, m/s²", field="transient_accel_mps2"),
     Param("status_timeout_s", 0.0, "in Follow me, report a slave lost after this long without its Status, s "
@@ -114,8 +118,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("governor_slave_accel_mps2", 2.5, "governor: the slaves' acceleration (WPNAV_ACCEL), m/s²"),
     Param("governor_max_speed_mps", 5.0, "governor: the master's own speed limit (LOIT_SPEED), m/s"),
     Param("tick_period_s", 0.05, "how often time is passed to the state machine (Tick), s"),
-    Param("land_on_vehicle_land", True, "land the swarm when the master's vehicle comes down: LAND or RTL mode, "
-          "touch-down after flying, or disarm"),
+    Param("land_on_vehicle_land", _D.land_on_vehicle_land, "land the swarm when the master's vehicle comes "
+          "down: LAND or RTL mode, touch-down after flying, or disarm", field="land_on_vehicle_land"),
     Param("key_file", "", "swarm key file (followme keys new FILE; mode 0600)"),
     Param("insecure", False, "no authentication: frames neither signed nor verified"),
     Param("max_age_s", DEFAULT_MAX_AGE_S, "refuse an uplink message stamped further than this from now, s"),
@@ -159,7 +163,6 @@ class MasterNode(Node):
         super().__init__(node_name, namespace=namespace or "/uav0", **kwargs)
         self.tap = tap
         values = declare_parameters(self, PARAMETERS)
-        self._land_on_vehicle = bool(values["land_on_vehicle_land"])
         tick = float(values["tick_period_s"])
         self._verifier = Verifier(link_key(str(values["key_file"]), bool(values["insecure"])))
         self._encode = Signer(self._verifier.key).encode if self._verifier.secure else encode
@@ -271,10 +274,8 @@ class MasterNode(Node):
         self._status = st
         if prev is not None and prev.link_ok and not st.link_ok:
             self._handle(VehicleFault(now=self._now(), reason="vehicle link lost"))
-        if self._land_on_vehicle:
-            reason = vehicle_down(prev, st)
-            if reason:
-                self._handle(VehicleLanded(now=self._now(), reason=reason))
+        if self.config.land_on_vehicle_land and entered_landing_mode(prev, st):
+            self._handle(VehicleLanded(now=self._now(), reason=f"{st.mode} mode"))
 
     @property
     def counters(self) -> dict:
@@ -301,17 +302,10 @@ class MasterNode(Node):
         self.dropped_frames += 1
 
 
-def vehicle_down(prev: VehicleStatus | None, st: VehicleStatus) -> str:
-    """Why two successive vehicle statuses mean the vehicle came down ('' if they do not)."""
-    if st.mode in ("LAND", "RTL") and (prev is None or prev.mode != st.mode):
-        return f"{st.mode} mode"
-    if prev is None:
-        return ""
-    if prev.armed and not st.armed:
-        return "disarmed"
-    if not prev.landed and st.landed:
-        return "touched down"
-    return ""
+def entered_landing_mode(prev: VehicleStatus | None, st: VehicleStatus) -> bool:
+    """Whether the vehicle just switched to LAND or RTL (a touch-down or a disarm is the master
+    machine's to see, from its VehicleState)."""
+    return st.mode in ("LAND", "RTL") and (prev is None or prev.mode != st.mode)
 
 
 def main(argv=None) -> int:

@@ -77,6 +77,9 @@ PARAMETERS: tuple[Param, ...] = (
     Param("replay_window", _D.replay_window, "anti-replay window, sequence numbers (count)", field="replay_window"),
     Param("status_period_s", 0.0, "broadcast a Status (position, velocity, state) this often in flight, s "
           "(0: never, the paper's silent slave)", field="status_period_s", none=0.0),
+    Param("follow_altitude_m", 0.0, "the master's follow altitude when it sends Coordinates while it climbs: one "
+          "from below it places this slave horizontally, at its flight altitude (0: every Coordinates starts "
+          "Following), m", field="follow_altitude_m", none=0.0),
     Param("separation_fraction", 0.0, "keep the target this × the formation distance from every other slave "
           "heard (their Status; 0: no slave-to-slave guard), ratio", field="separation_fraction", none=0.0),
     Param("transit_speed_mps", _D.transit_speed_mps, "joining late: peak horizontal speed into the slot, m/s",

@@ -211,6 +211,7 @@ class Mission:
                 "send_motion": self.controller == "formation",
                 "update_threshold_m": EARLY_UPDATE_M if self.controller == "formation" else None,
                 "transient_repeat_s": TRANSIENT_REPEAT_S if self.controller == "formation" else None,
+                "climb_coordinates": self.controller == "formation",
                 "governor": self.governor_config() if self.governor else None,
                 "status_timeout_s": self.master_status_timeout_s(), "accept_joins": bool(self.late_slaves)}
 
@@ -240,7 +241,8 @@ class Mission:
         return {"link_timeout_s": float(self.link_timeout_s), "abort_timeout_s": float(self.abort_timeout_s),
                 "abort_action": self.abort_action, "resend_period_s": resend, "controller": self.controller,
                 "lead_time_s": float(self.lead_time_s), "status_period_s": self.status_period_s,
-                "separation_fraction": self.separation_fraction}
+                "separation_fraction": self.separation_fraction,
+                "follow_altitude_m": float(self.follow_altitude_m) if self.controller == "formation" else None}
 
     def slave_config(self, uav_id: int) -> SlaveConfig:
         f = self.slave_fields()

@@ -109,6 +109,11 @@ class MasterConfig:
     # None: never (the paper)
     transient_repeat_s: float | None = None
     transient_accel_mps2: float = 0.3
+    # in Taking off, send Coordinates every period_s from the moment the master's vehicle leaves the
+    # ground: the waiting slaves take their places about its heading while it climbs (a real EKF
+    # resets its yaw once airborne), so the formation is whole when Follow me starts.  False: the
+    # paper (the first Coordinates at the follow altitude)
+    climb_coordinates: bool = False
     # in Follow me, a slave with no Status for this long is reported lost and its slot freed;
     # None: the paper (the master hears nothing from its slaves once Follow me starts)
     status_timeout_s: float | None = None
@@ -117,6 +122,9 @@ class MasterConfig:
     reform_climb_mps: float = 1.5  # peak vertical speed to and from a crossing layer, m/s
     reform_separation_fraction: float = 0.5  # a transition keeps pairs this × the smaller distance apart
     reform_repeats: int = 5  # each Reform (and a joiner's TakeOff) is sent this often, setup_period_s apart
+    # the master's own vehicle touching down or disarming once it has taken off means the pilot
+    # ended the flight: the swarm lands at once (as on a VehicleLanded event)
+    land_on_vehicle_land: bool = True
 
     def __post_init__(self) -> None:
         FormationKind.parse(self.formation)
@@ -433,6 +441,13 @@ class MasterMachine(MachineBase):
         altitude); otherwise the vehicle's state only matters when Coordinates are sent."""
         return self.state is MasterState.TAKING_OFF
 
+    @property
+    def _climbing(self) -> bool:
+        """Taking off with ``climb_coordinates``, its vehicle off the ground: Coordinates are due."""
+        v = self._vehicle
+        return (self.config.climb_coordinates and self.state is MasterState.TAKING_OFF
+                and v is not None and not v.landed)
+
     def next_deadline(self) -> float:
         """Earliest time (s) at which a :class:`Tick` can produce an action; inf if none."""
         st = self.state
@@ -442,6 +457,8 @@ class MasterMachine(MachineBase):
             return self._next_takeoff
         if st is MasterState.FOLLOW_ME:
             return min(self._next_coords, self._next_repeat, self._next_reform, self._next_status_check)
+        if st is MasterState.TAKING_OFF and self._climbing:
+            return self._next_coords
         if st is MasterState.LANDING:
             return self._next_land
         return np.inf
@@ -456,11 +473,17 @@ class MasterMachine(MachineBase):
                 self._goto(MasterState.WAIT_SLAVES, now, out)
                 self._waiting_since = now
         elif isinstance(event, VehicleState):
-            self._vehicle = event
+            prev, self._vehicle = self._vehicle, event
+            reason = vehicle_came_down(prev, event) if self.config.land_on_vehicle_land else ""
+            if reason and self.state in (MasterState.TAKING_OFF, MasterState.FOLLOW_ME):
+                self._land_swarm(now, reason, out)
+                return out
             if self.config.send_motion:
                 self.motion.update(event.now, event.velocity, float(event.heading), float(event.yaw_rate))
             if self.state is MasterState.FOLLOW_ME and self.config.update_threshold_m is not None:
                 self._update_early(now, out)
+            if self._climbing and now >= self._next_coords - 1e-9 and event.position[2] < self.follow_altitude:
+                self._tick(now, out)  # lift-off: the first Coordinates of the climb at once
             if self.state is MasterState.TAKING_OFF and event.position[2] >= self.follow_altitude:
                 self._goto(MasterState.FOLLOW_ME, now, out)
                 self._next_coords = now
@@ -490,12 +513,8 @@ class MasterMachine(MachineBase):
                 self._next_land = now
                 self._tick(now, out)
         elif isinstance(event, VehicleLanded):
-            # the pilot brought the master down once it had started flying: the swarm lands too
             if self.state in (MasterState.TAKING_OFF, MasterState.FOLLOW_ME):
-                out.append(Log(f"master vehicle down ({event.reason}): landing the swarm", "warn"))
-                self._goto(MasterState.LANDING, now, out)
-                self._next_land = now
-                self._tick(now, out)
+                self._land_swarm(now, event.reason, out)
         elif isinstance(event, VehicleFault):
             out.append(Log(f"master vehicle fault: {event.reason}", "error"))
             # its last state goes stale: no Coordinates until the vehicle reports again, so the
@@ -504,6 +523,13 @@ class MasterMachine(MachineBase):
         elif isinstance(event, Tick):
             self._tick(now, out)
         return out
+
+    def _land_swarm(self, now: float, reason: str, out: list[Action]) -> None:
+        """The pilot brought the master down once it had started flying: the swarm lands too."""
+        out.append(Log(f"master vehicle down ({reason}): landing the swarm", "warn"))
+        self._goto(MasterState.LANDING, now, out)
+        self._next_land = now
+        self._tick(now, out)
 
     def _operator_reform(self, ev: OperatorReform, out: list[Action]) -> None:
         try:
@@ -607,6 +633,10 @@ class MasterMachine(MachineBase):
                 self._reported_missing = missing
                 if missing:
                     out.append(MissingSlaves(missing))
+        elif st is MasterState.TAKING_OFF:
+            if self._climbing and now >= self._next_coords - 1e-9:
+                self._send_coordinates(now, out)
+                self._next_coords = max(self._next_coords + c.period_s, now + 0.5 * c.period_s)
         elif st is MasterState.FOLLOW_ME:
             if now >= self._next_coords - 1e-9 and self._vehicle is not None:
                 self._send_coordinates(now, out)
@@ -627,3 +657,15 @@ class MasterMachine(MachineBase):
                 self._next_land = now + c.land_period_s
                 if self._lands_sent >= c.land_repeats:
                     self._goto(MasterState.FINISHED, now, out)
+
+
+def vehicle_came_down(prev: VehicleState | None, state: VehicleState) -> str:
+    """Why two successive states of the master's own vehicle mean that it came down: ``'disarmed'``
+    or ``'touched down'`` ('' if they do not, or with no earlier state)."""
+    if prev is None:
+        return ""
+    if prev.armed and not state.armed:
+        return "disarmed"
+    if not prev.landed and state.landed:
+        return "touched down"
+    return ""

@@ -113,6 +113,11 @@ class SlaveConfig:
     # keep the target this × the formation distance from every other slave heard (their Status);
     # None: no slave-to-slave guard
     separation_fraction: float | None = None
+    # the master's follow altitude (m, ENU z), when it sends Coordinates while it climbs
+    # (MasterConfig.climb_coordinates): one from below this, less altitude_tolerance_m, places the
+    # waiting slave about the master horizontally, at its flight altitude, and it waits on.
+    # None: every Coordinates starts Following (the paper)
+    follow_altitude_m: float | None = None
 
     def __post_init__(self) -> None:
         if self.abort_action not in ABORT_ACTIONS:
@@ -453,11 +458,30 @@ class SlaveMachine(MachineBase):
             self.counters["unexpected"] += 1
             return
         self._accept_coordinates(msg, leader_of(msg), now)
+        if self.state is SlaveState.WAIT_MASTER and self._master_climbing(msg):
+            out.append(GoTo(self._waiting_setpoint(now)))
+            return
         if self.state is not SlaveState.FOLLOWING:
             if self.state is SlaveState.LINK_LOST:
                 out.append(Log("Coordinates are back: following again"))
             self._goto(SlaveState.FOLLOWING, now, out)
         out.append(GoTo(self._law_setpoint(now)))
+
+    def _master_climbing(self, msg: Coordinates) -> bool:
+        """A Coordinates from a master still climbing to its follow altitude (less the altitude
+        tolerance), with ``follow_altitude_m`` configured."""
+        c = self.config
+        return (c.follow_altitude_m is not None and self.takeoff is not None
+                and msg.position[2] < c.follow_altitude_m - c.altitude_tolerance_m)
+
+    def _waiting_setpoint(self, now: float) -> Setpoint:
+        """While the master climbs: the law's slot about its heading, horizontally, at the flight
+        altitude (never down towards the climbing master)."""
+        sp = self._law_setpoint(now)
+        pos = np.array(sp.position, float)
+        pos[2] = max(pos[2], float(self.takeoff.altitude))
+        vel = None if sp.velocity is None else np.array([sp.velocity[0], sp.velocity[1], 0.0])
+        return Setpoint(position=pos, yaw=sp.yaw, velocity=vel)
 
     def _accept_coordinates(self, msg: Coordinates, leader: LeaderState, now: float) -> None:
         """The bookkeeping of an accepted Coordinates (both the one-by-one and the batched path)."""

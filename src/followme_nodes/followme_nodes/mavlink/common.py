@@ -603,10 +603,9 @@ class BridgeCore:
         z = self.rel_alt + self.cfg.home_alt_m
         e = self.frame.wgs84_to_enu(lat, lon, self.frame.alt_m + z)
         self.pos_enu = (float(e[0]), float(e[1]), z)
-        if self.lpn is not None and now - self.lpn[0] < 0.5:
-            vel = tuple(ned_to_enu(self.lpn[4:7]).tolist())
-        else:
-            vel = tuple(ned_to_enu((m.vx / 100.0, m.vy / 100.0, m.vz / 100.0)).tolist())
+        # the velocity of this very sample: ArduPilot sends LOCAL_POSITION_NED just after
+        # GLOBAL_POSITION_INT, so the last one held here is one stream period (0.1 s) older
+        vel = tuple(ned_to_enu((m.vx / 100.0, m.vy / 100.0, m.vz / 100.0)).tolist())
         if self.att is not None:
             roll, pitch, yaw, p, q, r = self.att
             quat = tuple(ned_euler_to_enu_quaternion(roll, pitch, yaw).tolist())
