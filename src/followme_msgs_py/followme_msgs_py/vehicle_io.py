@@ -147,11 +147,19 @@ def odom_from_msg(m) -> Odom:
                 yaw_rate=enu_rate_to_compass(m.twist.twist.angular.z))
 
 
+SAMPLE_STAMP_WINDOW_S = (1.0, 0.2)  # an odometry stamp this far (s) before / after the receive time is its sample time
+
+
 def vehicle_state(now: float, odom: Odom, status: VehicleStatus | None) -> VehicleState:
-    """Core VehicleState event from the latest odometry and status."""
+    """Core VehicleState event from the latest odometry and status, at the odometry's own sample
+    time (its header stamp): a master's Coordinates then carry when its position was true, not
+    when its node read it.  A stamp outside :data:`SAMPLE_STAMP_WINDOW_S` of the receive time
+    ``now`` (s; another clock, or none) gives way to ``now``."""
     landed = True if status is None else status.landed
     armed = False if status is None else status.armed
-    return VehicleState(now=now, position=odom.position, velocity=odom.velocity, heading=odom.heading,
+    early, late = SAMPLE_STAMP_WINDOW_S
+    at = odom.stamp if now - early <= odom.stamp <= now + late else now
+    return VehicleState(now=at, position=odom.position, velocity=odom.velocity, heading=odom.heading,
                         yaw_rate=odom.yaw_rate, landed=landed, armed=armed)
 
 

@@ -69,6 +69,8 @@ from followme_msgs_py.codec import encode
 from followme_msgs_py.ros_runtime import Param, config_fields, declare_parameters, log_text, node_main, parameters_of
 from followme_msgs_py.vehicle_io import VehicleStatus, odometry_events
 
+from .clock_ticks import NodeTime
+
 _D = MasterConfig()
 PARAMETERS: tuple[Param, ...] = (
     Param("uav_id", 0, "this UAV's id (the master is conventionally 0)", field="uav_id"),
@@ -163,6 +165,7 @@ class MasterNode(Node):
         super().__init__(node_name, namespace=namespace or "/uav0", **kwargs)
         self.tap = tap
         values = declare_parameters(self, PARAMETERS)
+        self._time = NodeTime(self.get_clock())  # between the steps of a stepped /clock
         tick = float(values["tick_period_s"])
         self._verifier = Verifier(link_key(str(values["key_file"]), bool(values["insecure"])))
         self._encode = Signer(self._verifier.key).encode if self._verifier.secure else encode
@@ -199,7 +202,7 @@ class MasterNode(Node):
 
     # --- plumbing -----------------------------------------------------------------------------
     def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return self._time.now_s()
 
     def _publish_state(self, state: str) -> None:
         data = encode_string(state)

@@ -54,6 +54,8 @@ from followme_msgs_py.ros_runtime import Param, config_fields, declare_parameter
 from followme_msgs_py.vehicle_io import VehicleStatus, odometry_events, setpoint_cdr
 from followme_sim.mission import control_law
 
+from .clock_ticks import NodeTime
+
 _D = SlaveConfig(uav_id=1)
 UAV_ID = Param("uav_id", 0, "this UAV's id (1..65535), required")
 # every follower parameter but uav_id (a SlaveGroupNode hosts many followers with one set of them)
@@ -140,7 +142,7 @@ class SlaveUnit:
         self.setpoints_sent = 0
         self._status: VehicleStatus | None = None
         self._ready_sent = False
-        self._clock = node.get_clock()
+        self._time = NodeTime(node.get_clock())  # between the steps of a stepped /clock
         self._logger = node.get_logger() if not ns else node.get_logger().get_child(ns.strip("/"))
         self._log_transitions = log_transitions
         self.tap = tap
@@ -163,7 +165,7 @@ class SlaveUnit:
         self._publish_state(self.machine.state.value)
 
     def _now(self) -> float:
-        return self._clock.now().nanoseconds * 1e-9
+        return self._time.now_s()
 
     @property
     def counters(self) -> dict:

@@ -23,6 +23,8 @@ from __future__ import annotations
 
 from collections import deque
 
+from ..clock_ticks import TickedClock
+
 MIN_STEP_NS = 1000
 
 
@@ -68,39 +70,6 @@ class SampleStamps:
             t = self.last_ns + MIN_STEP_NS
         self.last_ns = t
         return t
-
-
-class TickedClock:
-    """The ROS time between the ticks of a stepped ``/clock``, in ns.
-
-    :meth:`observe` is called often (each link poll) with the ROS time and a steady time; a new
-    ROS value is a tick, anchored at the steady time it was first seen. :meth:`now_ns` is the last
-    tick plus the steady time since, capped at the last tick's size, so it never runs past the
-    next tick (a sim slower than the wall) and equals the ROS time itself on a continuous
-    clock (every observation is a new value). It errs early by at most the observation period.
-    """
-
-    def __init__(self) -> None:
-        self._tick_ns: int | None = None
-        self._seen_ns = 0
-        self._step_ns = 0
-
-    def observe(self, ros_ns: int, steady_ns: int) -> None:
-        """Note the ROS time ``ros_ns`` read at ``steady_ns`` (both ns)."""
-        if ros_ns == self._tick_ns:
-            return
-        if self._tick_ns and ros_ns > self._tick_ns:  # a step from 0 is the clock starting, not a tick
-            self._step_ns = ros_ns - self._tick_ns
-        self._tick_ns, self._seen_ns = ros_ns, steady_ns
-
-    def now_ns(self, ros_ns: int, steady_ns: int) -> int:
-        """The ROS time (ns) at ``steady_ns``, given the ROS clock reads ``ros_ns`` now; 0 (no time
-        yet) until the clock has stepped once, since a sample stamped on the bare staircase would
-        anchor :class:`SampleStamps` up to a tick early for good."""
-        self.observe(ros_ns, steady_ns)
-        if not self._step_ns:
-            return 0
-        return ros_ns + min(max(steady_ns - self._seen_ns, 0), self._step_ns)
 
 
 __all__ = ["SampleStamps", "TickedClock"]
