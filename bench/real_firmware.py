@@ -51,7 +51,7 @@ ODOM_GAP_S = 0.3        # an odometry gap longer than this (10 Hz streams) means
 def figures(summary: dict, bag: pathlib.Path | None = None) -> dict:
     """The paper's table layout (σ̄, ε̄: mean over slaves of each one's time-mean; ε max: the largest
     slave's time-mean), and from the bag the largest instantaneous σ and ε of any slave over the
-    Follow-me window (``epsilon_series_max_m``: from its first Coordinates;
+    Follow-me window (``epsilon_series_max_m``: from the start of Follow me;
     ``epsilon_series_max_settled_m``: from ``SETTLE_S`` later) and when it happened."""
     s, e = summary.get("sigma") or {}, summary.get("epsilon") or {}
     out = {"sigma_mean_m": s.get("mean"), "epsilon_mean_m": e.get("mean"), "epsilon_max_m": e.get("max"),
@@ -171,7 +171,7 @@ def _emax(d: dict) -> str:
 
 def table(doc: dict) -> str:
     """The comparison as a Markdown table, one row per SITL run (newest first): σ̄, ε̄ (paper layout)
-    and the largest instantaneous ε (from the first Coordinates; in brackets from ``SETTLE_S`` later)
+    and the largest instantaneous ε (from the start of Follow me; in brackets from ``SETTLE_S`` later)
     in m, for SITL and the batch engine; how SITL ran (its speed, the load before, the /clock tick,
     niceness) and whether the flight process kept up (odometry gaps over ``ODOM_GAP_S`` in the
     Follow-me window, the largest)."""
