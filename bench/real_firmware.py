@@ -180,7 +180,7 @@ def table(doc: dict) -> str:
             "|" + " --- |" * 12]
     for e in sorted(doc["entries"], key=lambda e: (e["firmware"], e["law"], e.get("governor", False),
                                                    e.get("pilot", "sticks"), e["period_s"])):
-        for st in [e.get("sitl") or {}] + list(e.get("sitl_earlier", [])):
+        for st in [e.get("sitl") or {}] + list(reversed(e.get("sitl_earlier", []))):  # newest first
             rows.append(_row(e, st, e["sim"].get("batch") or {}))
     return "\n".join(rows)
 
