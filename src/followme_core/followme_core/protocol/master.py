@@ -605,6 +605,12 @@ class MasterMachine(MachineBase):
         if self.state is MasterState.FOLLOW_ME and msg.state in LEAVING_CODES:
             self._lose(msg.sender, f"it reports {STATE_OF_CODE[msg.state]}", now, out)
 
+    def _send_periodic(self, now: float, out: list[Action]) -> None:
+        """The period's Coordinates; the next one period on, keeping the cadence without drift but
+        never bursting to catch up."""
+        self._send_coordinates(now, out)
+        self._next_coords = max(self._next_coords + self.config.period_s, now + 0.5 * self.config.period_s)
+
     def _tick(self, now: float, out: list[Action]) -> None:
         c = self.config
         st = self.state
@@ -635,13 +641,10 @@ class MasterMachine(MachineBase):
                     out.append(MissingSlaves(missing))
         elif st is MasterState.TAKING_OFF:
             if self._climbing and now >= self._next_coords - 1e-9:
-                self._send_coordinates(now, out)
-                self._next_coords = max(self._next_coords + c.period_s, now + 0.5 * c.period_s)
+                self._send_periodic(now, out)
         elif st is MasterState.FOLLOW_ME:
             if now >= self._next_coords - 1e-9 and self._vehicle is not None:
-                self._send_coordinates(now, out)
-                # keep the cadence without drift, but never burst to catch up
-                self._next_coords = max(self._next_coords + c.period_s, now + 0.5 * c.period_s)
+                self._send_periodic(now, out)
             elif now >= self._next_repeat - 1e-9 and self._vehicle is not None:
                 self._next_repeat = np.inf
                 self._send_coordinates(now, out, repeat=True)

@@ -282,7 +282,7 @@ class BridgeCore:
         self._pending: dict[int, _Pending] = {}
         # telemetry
         self.att: tuple[float, ...] | None = None
-        self.lpn: tuple[float, ...] | None = None      # t, x, y, z, vx, vy, vz (NED)
+        self.lpn: tuple[float, ...] | None = None      # x, y, z (NED, m) of the last LOCAL_POSITION_NED
         self.lpn_boot_ms: int | None = None
         self.pos_enu: tuple[float, float, float] | None = None
         self.rel_alt: float | None = None
@@ -641,7 +641,7 @@ class BridgeCore:
         vals = (m.x, m.y, m.z, m.vx, m.vy, m.vz)
         if not _finite(*vals):
             raise Malformed("non-finite local position")
-        self.lpn = (now,) + tuple(float(v) for v in vals)
+        self.lpn = tuple(float(v) for v in vals[:3])
         self.lpn_boot_ms = int(m.time_boot_ms)
         self._on_local_position(now)
 

@@ -99,7 +99,7 @@ class Px4Bridge(BridgeCore):
             return
         if abs(self.lpn_boot_ms - self.gpi_boot_ms) > 60:
             return
-        local = tuple(ned_to_enu(self.lpn[1:4]).tolist())
+        local = tuple(ned_to_enu(self.lpn).tolist())
         off = tuple(p - q for p, q in zip(self.pos_enu, local))
         if self.local_origin_enu is None:
             self.local_origin_enu = off
@@ -114,7 +114,7 @@ class Px4Bridge(BridgeCore):
     def _hold_here(self, now: float, z_ned: float | None = None) -> bool:
         if self.lpn is None:
             return False
-        x, y, z = self.lpn[1:4]
+        x, y, z = self.lpn
         self._sp = (now, (x, y, z if z_ned is None else z_ned), None, None)
         return True
 
