@@ -12,7 +12,7 @@ pytestmark = pytest.mark.ros
 def sim():
     import rclpy
 
-    from followme_msgs_py.ros_runtime import make_executor, overrides
+    from followme_msgs_py.ros_runtime import make_executor, overrides, tear_down
     from followme_sim.mission import Mission
     from followme_sim.sim_node import SimNode
 
@@ -27,9 +27,7 @@ def sim():
     try:
         yield node, client, ex
     finally:
-        node.destroy_node()
-        client.destroy_node()
-        ctx.try_shutdown()
+        tear_down(ex, [node, client], [ctx])
 
 
 def _call(ex, client, srv_type, name, request):

@@ -104,12 +104,13 @@ def test_malformed_frames_are_counted_and_ignored(tmp_path):
     from followme_msgs_py.auth import Signer, write_key
     from followme_msgs_py.bag.cdr import encode_uint8_multiarray
     from followme_msgs_py.codec import encode
-    from followme_msgs_py.ros_runtime import make_executor, overrides
+    from followme_msgs_py.ros_runtime import make_executor, overrides, tear_down
     from followme_nodes.slave_node import SlaveNode
 
     key = write_key(tmp_path / "swarm.key")
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
+    slave = pub_node = ex = None
     try:
         key_param = overrides({"key_file": str(tmp_path / "swarm.key")})
         slave = SlaveNode(uav_id=7, context=ctx, parameter_overrides=key_param)
@@ -136,10 +137,8 @@ def test_malformed_frames_are_counted_and_ignored(tmp_path):
         assert slave.counters["malformed"] == len(junk) - 1
         assert slave.machine.counters["received"] == 1
         assert slave.machine.state.value == "start"
-        slave.destroy_node()
-        pub_node.destroy_node()
     finally:
-        ctx.try_shutdown()
+        tear_down(ex, [nd for nd in (slave, pub_node) if nd is not None], [ctx])
 
 
 @pytest.mark.slow
@@ -162,6 +161,42 @@ def test_ros_and_batch_engines_agree(tmp_path):
 
     eb2, _ = errors_from_bag(tmp_path / "batch.mcap")
     assert abs(eb2.epsilon_overall.mean - eb) < 0.5
+
+
+def test_a_finished_flight_leaves_nothing_in_the_graph(tmp_path):
+    """After run_ros returns, no endpoint of its vehicles is left on the domain: a second flight
+    (or any node) in the same process meets none of them, and no latched state survives."""
+    import rclpy
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    from followme_msgs_py.ros_runtime import make_executor, tear_down
+    from followme_nodes.launch import run_ros
+
+    r = run_ros(Mission(uavs=3, formation="linear", duration_s=30.0, loss="unrestricted", seed=2),
+                tmp_path / "gone.mcap", progress=False, wall_timeout_s=150)
+    assert r.ok, (r.final_states, r.notes)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node("after_the_flight", context=ctx)
+    ex = make_executor(ctx)
+    ex.add_node(node)
+    latched: list[str] = []
+    node.create_subscription(String, "/uav2/fm_state", lambda m: latched.append(m.data),
+                             QoSProfile(depth=50, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                                        reliability=ReliabilityPolicy.RELIABLE))
+    seen: set[str] = set()
+    fm_state_writers = 0
+    try:
+        deadline = time.monotonic() + 3.0  # the flight's own participants matched in well under 1 s
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.1)
+            seen |= {name for name, _ in node.get_topic_names_and_types()}
+            fm_state_writers = max(fm_state_writers, node.count_publishers("/uav2/fm_state"))
+    finally:
+        tear_down(ex, [node], [ctx])
+    assert not [t for t in seen if t.startswith("/uav") and t != "/uav2/fm_state"], sorted(seen)  # (ours)
+    assert fm_state_writers == 0 and latched == []
 
 
 def test_vehicle_io_round_trips():

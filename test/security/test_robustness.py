@@ -22,13 +22,14 @@ def test_fuzzed_frames_into_a_running_slave_are_all_counted(tmp_path):
     from followme_msgs_py import qos
     from followme_msgs_py.auth import write_key
     from followme_msgs_py.bag.cdr import encode_uint8_multiarray
-    from followme_msgs_py.ros_runtime import make_executor, overrides
+    from followme_msgs_py.ros_runtime import make_executor, overrides, tear_down
     from followme_nodes.slave_node import SlaveNode
 
     key = write_key(tmp_path / "swarm.key")
     fuzz = FrameFuzzer(key, seed=5)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
+    slave = src = ex = None
     try:
         key_param = overrides({"key_file": str(tmp_path / "swarm.key")})
         slave = SlaveNode(uav_id=7, context=ctx, parameter_overrides=key_param)
@@ -58,10 +59,8 @@ def test_fuzzed_frames_into_a_running_slave_are_all_counted(tmp_path):
         assert c["malformed"] > 1000 and c["bad_tag"] > 1000 and c["unsigned"] > 500, c
         assert 0 < c["received"] < 0.2 * sent, c
         assert slave.machine.state.value == "start"  # no frame moved it (no vehicle yet)
-        slave.destroy_node()
-        src.destroy_node()
     finally:
-        ctx.try_shutdown()
+        tear_down(ex, [nd for nd in (slave, src) if nd is not None], [ctx])
 
 
 @pytest.mark.slow

@@ -8,7 +8,7 @@ import pathlib
 import signal
 import struct
 import sys
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -190,6 +190,27 @@ def make_executor(context=None, kind: str = "events"):
     return SingleThreadedExecutor(context=context)
 
 
+def tear_down(executor: Any, nodes: list, contexts: Sequence[Any]) -> None:
+    """Shut the executor down, destroy the in-process nodes, then shut their contexts down.
+
+    The executor goes first: an EventsExecutor keeps every entity of the nodes it spun alive (and
+    their DDS endpoints in the graph, transient-local history included) until it is shut down, so
+    a flight run twice in one process would otherwise meet the last flight's vehicles.  A node
+    already torn down by its context is no error."""
+    if executor is not None:
+        try:
+            executor.shutdown(timeout_sec=5.0)
+        except Exception:
+            pass
+    for nd in nodes:
+        try:
+            nd.destroy_node()
+        except Exception:
+            pass
+    for c in contexts:
+        c.try_shutdown()
+
+
 def node_main(factory: Callable[..., Any], argv: Iterable[str] | None = None) -> int:
     """Run one node: LOCALHOST discovery, rclpy.init with the ROS args, an EventsExecutor, clean
     shutdown on SIGINT/SIGTERM (the node's ``close()`` runs if it has one)."""
@@ -197,7 +218,7 @@ def node_main(factory: Callable[..., Any], argv: Iterable[str] | None = None) ->
     args = list(sys.argv if argv is None else argv)
     ctx = rclpy.Context()
     rclpy.init(args=args, context=ctx)
-    node = None
+    node = ex = None
     stop = {"flag": False}
 
     def on_signal(signum, _frame):
@@ -223,12 +244,7 @@ def node_main(factory: Callable[..., Any], argv: Iterable[str] | None = None) ->
             close = getattr(node, "close", None)
             if close is not None:
                 close()
-            try:
-                node.destroy_node()
-            except Exception:
-                pass
-        if ctx.ok():
-            ctx.try_shutdown()
+        tear_down(ex, [] if node is None else [node], [ctx])
         for s, h in old.items():
             signal.signal(s, h)
 

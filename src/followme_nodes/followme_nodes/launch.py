@@ -33,7 +33,14 @@ from followme_core.protocol.admission import DEFAULT_MAX_AGE_S
 from followme_msgs_py import topics as T
 from followme_msgs_py.drops import write_counters
 from followme_msgs_py.env import ensure_localhost_discovery
-from followme_msgs_py.ros_runtime import SharedSimTime, load_params_file, make_executor, overrides, params_for
+from followme_msgs_py.ros_runtime import (
+    SharedSimTime,
+    load_params_file,
+    make_executor,
+    overrides,
+    params_for,
+    tear_down,
+)
 from followme_sim.batch import mission_record
 from followme_sim.mission import Mission
 from followme_sim.result import FlightResult
@@ -42,7 +49,6 @@ from followme_sim.sim_node import SimNode
 from .launch_common import (
     Monitor,
     bag_topics,
-    destroy_nodes,
     errors_from_bag,
     link_params,
     master_params,
@@ -178,6 +184,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
     contexts = [ctx]
     nodes: list = []
     children: list[subprocess.Popen] = []
+    executor = None
     log_dir = pathlib.Path(tempfile.mkdtemp(prefix="followme-ros-"))
     link = link_params(log_dir, key_file, insecure)
     if processes and not insecure:
@@ -374,9 +381,7 @@ def run_ros(mission: Mission, bag: str | os.PathLike, *, processes: bool = False
         notes.extend(stop_children(children, log_dir))
         if recorder is not None:
             recorder.close()
-        destroy_nodes(nodes)
-        for c in contexts:
-            c.try_shutdown()
+        tear_down(executor, nodes, contexts)
     wall = time.monotonic() - wall0
     errors, window = None, None
     try:

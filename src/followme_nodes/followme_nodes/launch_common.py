@@ -199,15 +199,6 @@ def monitor_outcome(monitor: Any) -> tuple[dict[int, str], dict[int, dict[str, i
     return final_states, counters
 
 
-def destroy_nodes(nodes: list) -> None:
-    """Destroy in-process nodes; a node already torn down by its context is no error."""
-    for nd in nodes:
-        try:
-            nd.destroy_node()
-        except Exception:
-            pass
-
-
 def follow_window(reader) -> tuple[TakeOff | None, float | None, float | None]:
     """From a bag's ``/uav0/protocol_tx`` and ``/uav0/fm_state``: the master's first TakeOff, and
     the Follow-me window in log seconds: from the master entering ``follow_me`` (without that

@@ -73,6 +73,7 @@ from followme_msgs_py.ros_runtime import (
     overrides,
     params_for,
     table_defaults,
+    tear_down,
 )
 from followme_sim.batch import mission_record
 from followme_sim.mission import Mission
@@ -84,7 +85,6 @@ from followme_sim.world import make_pilot
 from .launch_common import (
     Monitor,
     bag_topics,
-    destroy_nodes,
     errors_from_bag,
     link_params,
     master_params,
@@ -362,9 +362,6 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                           "simulator's own MAVLink vehicles)")
 
     ensure_localhost_discovery()
-
-
-
     bag = pathlib.Path(bag)
     wall0 = time.monotonic()
     ctx = rclpy.Context()
@@ -374,7 +371,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
     bridges: list = []
     log_dir = pathlib.Path(tempfile.mkdtemp(prefix="followme-mavlink-"))
     notes: list[str] = []
-    recorder = sim = bar = None
+    recorder = sim = bar = executor = None
     clock_now = {"t": 0.0}
     try:
         executor = make_executor(ctx)
@@ -601,8 +598,7 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
                 pass
         if sim is not None:
             sim.close()
-        destroy_nodes(nodes)
-        ctx.try_shutdown()
+        tear_down(executor, nodes, [ctx])
     wall = time.monotonic() - wall0
     errors, window = None, None
     try:

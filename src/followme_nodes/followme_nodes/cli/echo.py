@@ -100,12 +100,13 @@ def run(args: argparse.Namespace) -> int:
 
     from followme_msgs_py import qos
     from followme_msgs_py.carrier import carrier_payload
-    from followme_msgs_py.ros_runtime import make_executor
+    from followme_msgs_py.ros_runtime import make_executor, tear_down
 
     wanted = {t.lower() for t in args.types}
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     seen = {"n": 0}
+    node = ex = None
     try:
         node = rclpy.create_node("followme_echo", context=ctx, start_parameter_services=False)
 
@@ -133,10 +134,9 @@ def run(args: argparse.Namespace) -> int:
                 break
             if args.timeout and time.monotonic() - t0 >= args.timeout:
                 break
-        node.destroy_node()
     except KeyboardInterrupt:
         pass
     finally:
-        ctx.try_shutdown()
+        tear_down(ex, [] if node is None else [node], [ctx])
     sys.stdout.flush()
     return 0
