@@ -36,8 +36,10 @@ class LeaderFilter:
     step_tolerance_rad: float = math.radians(10.0)
     rate_tolerance: float = 0.5
     min_dt_s: float = 0.04
+    bias_tau_s: float = 20.0
     acceleration: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     yaw_rate: float = 0.0
+    rate_bias: float = 0.0
     steps_rejected: int = 0
     _t: float | None = None
     _v: NDArray[np.float64] | None = None
@@ -64,6 +66,10 @@ class LeaderFilter:
     def _plausible(self, rate: float, fallback: float) -> float:
         return float(rate) if math.isfinite(rate) and abs(rate) <= self.max_yaw_rate else fallback
 
+    def unbiased(self, yaw_rate: float) -> float:
+        """A reported yaw rate (compass rad/s) less the learnt ``rate_bias``."""
+        return float(yaw_rate) - self.rate_bias
+
     def _update_rate(self, t: float, heading: float, yaw_rate: float) -> None:
         dt = t - self._t_heading
         if dt <= 0.0:
@@ -77,5 +83,9 @@ class LeaderFilter:
         rate = self._plausible(yaw_rate, from_heading)
         if abs(rate - from_heading) > self.rate_tolerance:
             rate = from_heading  # the reported rate disagrees with how the heading moved
+        else:
+            beta = 1.0 - math.exp(-dt / self.bias_tau_s)
+            self.rate_bias += beta * ((rate - from_heading) - self.rate_bias)
+        rate -= self.rate_bias
         alpha = 1.0 - math.exp(-dt / self.tau_s)
         self.yaw_rate += alpha * (rate - self.yaw_rate)

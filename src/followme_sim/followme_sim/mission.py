@@ -29,6 +29,9 @@ DEFAULT_ORIGIN = (39.725298, -0.733694, 393.62)
 
 TRANSIENT_REPEAT_S = 0.25  # formation law: a Coordinates sent at a transient is repeated this much later
 EARLY_UPDATE_M = 0.5  # formation law: the master updates early once its slaves' extrapolation is this far off
+# the laws whose slaves take their places about the master's heading while it climbs (climb
+# Coordinates); the paper law keeps the paper's first Coordinates at the follow altitude
+CLIMB_COORDINATES_LAWS = ("formation", "predictive")
 RECORD_RATE_HZ = 10.0            # vehicle states recorded per second, per UAV, up to ...
 RECORD_BUDGET_MSGS_S = 1000.0    # ... this many Odometry messages a second for the whole swarm
 
@@ -211,7 +214,7 @@ class Mission:
                 "send_motion": self.controller == "formation",
                 "update_threshold_m": EARLY_UPDATE_M if self.controller == "formation" else None,
                 "transient_repeat_s": TRANSIENT_REPEAT_S if self.controller == "formation" else None,
-                "climb_coordinates": self.controller == "formation",
+                "climb_coordinates": self.controller in CLIMB_COORDINATES_LAWS,
                 "governor": self.governor_config() if self.governor else None,
                 "status_timeout_s": self.master_status_timeout_s(), "accept_joins": bool(self.late_slaves)}
 
@@ -242,7 +245,8 @@ class Mission:
                 "abort_action": self.abort_action, "resend_period_s": resend, "controller": self.controller,
                 "lead_time_s": float(self.lead_time_s), "status_period_s": self.status_period_s,
                 "separation_fraction": self.separation_fraction,
-                "follow_altitude_m": float(self.follow_altitude_m) if self.controller == "formation" else None}
+                "follow_altitude_m": (float(self.follow_altitude_m) if self.controller in CLIMB_COORDINATES_LAWS
+                                      else None)}
 
     def slave_config(self, uav_id: int) -> SlaveConfig:
         f = self.slave_fields()

@@ -246,7 +246,8 @@ class MasterMachine(MachineBase):
                                acceleration=tuple(float(x) for x in f.acceleration))
         return Coordinates(sender=self.config.uav_id, seq=self._next_seq(), stamp=max(v.now, 0.0),
                            position=tuple(float(x) for x in v.position), heading=float(wrap_2pi(v.heading)),
-                           velocity=tuple(float(x) for x in v.velocity), yaw_rate=float(v.yaw_rate))
+                           velocity=tuple(float(x) for x in v.velocity),
+                           yaw_rate=self.motion.unbiased(v.yaw_rate))
 
     def _build_takeoff(self, now: float) -> TakeOff:
         c, v = self.config, self._vehicle
@@ -478,8 +479,8 @@ class MasterMachine(MachineBase):
             if reason and self.state in (MasterState.TAKING_OFF, MasterState.FOLLOW_ME):
                 self._land_swarm(now, reason, out)
                 return out
-            if self.config.send_motion:
-                self.motion.update(event.now, event.velocity, float(event.heading), float(event.yaw_rate))
+            # (always: the reported yaw rate's bias against the heading is learnt here for every law)
+            self.motion.update(event.now, event.velocity, float(event.heading), float(event.yaw_rate))
             if self.state is MasterState.FOLLOW_ME and self.config.update_threshold_m is not None:
                 self._update_early(now, out)
             if self._climbing and now >= self._next_coords - 1e-9 and event.position[2] < self.follow_altitude:

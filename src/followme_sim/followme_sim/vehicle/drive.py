@@ -1,8 +1,8 @@
 """Many steps in one call: stick changes and state snapshots handled inside the compiled loop.
 
 The batch engine used to return to Python at every stick sample (5 Hz), every record sample
-(10 Hz) and every collision check (10 Hz), about 100 µs each.  :func:`drive_kernel` takes those
-schedules instead:
+(10 Hz) and every collision check (10 Hz), about 100 µs each.
+:func:`~followme_sim.vehicle.kernels.drive_kernel` takes those schedules instead:
 
 * a :class:`StickSchedule` for one vehicle (the master's RC, pilot-relative times), applied at
   the first step boundary at or after each sample time, as ``StickPilot.apply`` did between
@@ -13,6 +13,9 @@ schedules instead:
 
 The physics is :func:`~followme_sim.vehicle.kernels.step_kernel`, one step at a time, so the
 result equals stepping the same number of steps in any split.  Frames: ENU m, compass rad.
+The compiled loop itself lives in ``kernels.py`` beside the step it calls: numba's on-disk
+cache is keyed by each function's own source file, so a loop cached in another file would
+keep running an old step after ``kernels.py`` changed.
 """
 from __future__ import annotations
 
@@ -20,8 +23,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
-
-from .kernels import ARMED, LANDED, M_LOITER, MODE, POS, RC, VEL, YAW, YAW_RATE, _jit, step_kernel
 
 COLLISION, RECORD = 0, 1
 STREAMS = 2
@@ -98,55 +99,3 @@ def snapshot_capacity(k: int, dt: float, clock: SnapshotClock) -> int:
         return 1 if np.isfinite(clock.next).any() else 0
     per_stream = int(np.ceil(k * dt / max(p, dt))) + 2
     return max(1, min(k, STREAMS * per_stream))
-
-
-@_jit
-def take_snapshot(F, B, t, kind, m, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed):  # pragma: no cover
-    n = F.shape[0]
-    s_t[m] = t
-    s_kind[m] = kind
-    for i in range(n):
-        for c in range(3):
-            s_pos[m, i, c] = F[i, POS + c]
-            s_vel[m, i, c] = F[i, VEL + c]
-        s_yaw[m, i] = F[i, YAW]
-        s_rate[m, i] = F[i, YAW_RATE]
-        s_landed[m, i] = B[i, LANDED]
-
-
-@_jit
-def drive_kernel(nsteps, t, F, B, I, P, S, R, random, rc_row, rc_t, rc_pwm, rc_start, rc_cur, liftoff_us,
-                 snap_next, snap_period, count, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed):  # pragma: no cover
-    """``nsteps`` steps from ``t`` with the stick and snapshot schedules; returns the new time.
-    ``count[0]`` is the number of snapshot rows used (rows beyond the buffers are counted, not
-    written, so the caller can tell it ran out of room)."""
-    cap = s_t.shape[0]
-    for s in range(nsteps):
-        if rc_row >= 0:
-            c = rc_cur[0]
-            c0 = c
-            while c < rc_t.shape[0] and rc_t[c] <= t - rc_start:
-                c += 1
-            if c != c0:
-                for j in range(4):
-                    F[rc_row, RC + j] = rc_pwm[c - 1, j]
-                rc_cur[0] = c
-            # LOITER lift-off (SwarmModel._loiter_liftoff) for the stick-driven vehicle
-            if (B[rc_row, ARMED] and B[rc_row, LANDED] and I[rc_row, MODE] == M_LOITER
-                    and F[rc_row, RC + 2] > 1500.0 + liftoff_us):
-                B[rc_row, LANDED] = False
-        if random:
-            t = step_kernel(1, t, F, B, I, P, S, R[s:s + 1])
-        else:
-            t = step_kernel(1, t, F, B, I, P, S, R)
-        kind = 0
-        for q in range(snap_next.shape[0]):
-            if t + 1e-9 >= snap_next[q]:
-                kind |= 1 << q
-                snap_next[q] = t + snap_period[q]
-        if kind != 0:
-            m = count[0]
-            if m < cap:
-                take_snapshot(F, B, t, kind, m, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed)
-            count[0] = m + 1
-    return t

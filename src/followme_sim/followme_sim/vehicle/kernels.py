@@ -43,6 +43,7 @@ except ImportError:  # pragma: no cover
 
 GRAVITY = 9.80665
 TWO_PI = 2.0 * math.pi
+CORNER_ACCEL_RATIO = 1.0 / math.sqrt(2.0)  # AP_Math control.cpp: the cross-track share kept in a turn
 
 # ---------------------------------------------------------------- F columns
 POS, VEL, YAW, YAW_RATE, GROUND_Z, HOME = 0, 3, 6, 7, 8, 9
@@ -73,8 +74,8 @@ NS = 3
  P_RC1_A, P_RC1_DUP, P_RC1_B, P_RC1_DDN, P_RC2_A, P_RC2_DUP, P_RC2_B, P_RC2_DDN,
  P_RC4_A, P_RC4_DUP, P_RC4_B, P_RC4_DDN, P_RC3_A, P_RC3_D,
  P_CL_UP, P_CL_DN, P_CL_HI_A, P_CL_HI_D, P_CL_LO_A,
- P_GPS_ON, P_GPS_PHI, P_GPS_C, P_WIND_ON, P_GUST_ON, P_GUST_PHI, P_GUST_C,
- NP) = range(69)
+ P_GPS_ON, P_GPS_PHI, P_GPS_C, P_WIND_ON, P_GUST_ON, P_GUST_PHI, P_GUST_C, P_TILT_HEADING,
+ NP) = range(70)
 
 # mode numbers (ArduCopter custom_mode, see modes.py)
 M_STABILIZE, M_ALT_HOLD, M_GUIDED, M_LOITER, M_RTL, M_LAND, M_BRAKE = 0, 2, 4, 5, 6, 9, 17
@@ -108,6 +109,16 @@ def sign(x):
     if x < 0.0:
         return -1.0
     return 0.0
+
+
+@_jit
+def pitch_roll(ax, ay, psi):
+    """model._pitch_roll for one vehicle: the NED Euler pitch and roll (rad) whose thrust gives
+    the horizontal acceleration (ax east, ay north) m/s^2 at compass heading psi."""
+    fwd = ay * math.cos(psi) + ax * math.sin(psi)
+    rgt = ax * math.cos(psi) - ay * math.sin(psi)
+    th = -math.atan(fwd / GRAVITY)
+    return th, math.atan(rgt * math.cos(th) / GRAVITY)
 
 
 @_jit
@@ -152,8 +163,9 @@ def reset_planner(F, i, t):
 
 
 @_jit
-def shape(F, i, vcx, vcy, a_lim, dt, j, any_lim):
-    """model._shape: jerk-limited shaping of (pd, vd, ad) toward velocity vc."""
+def shape_accel(F, i, vcx, vcy, a_lim, dt, j, any_lim, split):
+    """model._shape_accel: the jerk-limited acceleration ad toward velocity vc (the
+    correction limited as model._limit_correction if split, else in magnitude)."""
     vdx = F[i, VD]
     vdy = F[i, VD + 1]
     adx = F[i, AD]
@@ -161,10 +173,31 @@ def shape(F, i, vcx, vcy, a_lim, dt, j, any_lim):
     vex = vcx - vdx
     vey = vcy - vdy
     dv = math.hypot(vex, vey)
-    am = min(sqrt_ctrl(dv, j / a_lim, j, dt), a_lim)
-    s = am / max(dv, 1e-9)
-    dx = vex * s - adx
-    dy = vey * s - ady
+    s = sqrt_ctrl(dv, j / a_lim, j, dt) / max(dv, 1e-9)
+    acx = vex * s
+    acy = vey * s
+    spd = math.hypot(vcx, vcy)
+    ux = vcx / max(spd, 1e-9)
+    uy = vcy / max(spd, 1e-9)
+    along = acx * ux + acy * uy
+    crx = acx - ux * along
+    cry = acy - uy * along
+    if split and spd > 0.0 and along * along > crx * crx + cry * cry:
+        cn = math.hypot(crx, cry)
+        sc = min(1.0, (CORNER_ACCEL_RATIO * a_lim) / max(cn, 1e-12))
+        crx = crx * sc
+        cry = cry * sc
+        amax = math.sqrt(max(a_lim * a_lim - (crx * crx + cry * cry), 0.0))
+        along = clip(along, -amax, amax)
+        acx = crx + ux * along
+        acy = cry + uy * along
+    else:
+        an = math.hypot(acx, acy)
+        sc = min(1.0, a_lim / max(an, 1e-12))
+        acx = acx * sc
+        acy = acy * sc
+    dx = acx - adx
+    dy = acy - ady
     nn = math.hypot(dx, dy)
     sc = min(1.0, (j * dt) / max(nn, 1e-12))
     adx = adx + dx * sc
@@ -175,38 +208,54 @@ def shape(F, i, vcx, vcy, a_lim, dt, j, any_lim):
         c = max(adx * ux + ady * uy, 0.0)
         adx = adx - ux * c
         ady = ady - uy * c
-    h = 0.5 * dt * dt
-    F[i, PD] += vdx * dt + h * adx
-    F[i, PD + 1] += vdy * dt + h * ady
-    F[i, VD] = vdx + adx * dt
-    F[i, VD + 1] = vdy + ady * dt
     F[i, AD] = adx
     F[i, AD + 1] = ady
 
 
 @_jit
+def advance_desired(F, i, dt):
+    """model._advance_desired: (pd, vd) one step on along ad."""
+    h = 0.5 * dt * dt
+    vdx = F[i, VD]
+    vdy = F[i, VD + 1]
+    F[i, PD] += vdx * dt + h * F[i, AD]
+    F[i, PD + 1] += vdy * dt + h * F[i, AD + 1]
+    F[i, VD] = vdx + F[i, AD] * dt
+    F[i, VD + 1] = vdy + F[i, AD + 1] * dt
+
+
+@_jit
+def shape(F, i, vcx, vcy, a_lim, dt, j, any_lim, split):
+    """model._shape: shape_accel, then the desired state stepped on by the new acceleration."""
+    shape_accel(F, i, vcx, vcy, a_lim, dt, j, any_lim, split)
+    advance_desired(F, i, dt)
+
+
+@_jit
 def plan_pva(F, i, t, P, any_lim, propagate):
-    """model._plan_pva (propagate=True) / _plan_pva_hold (False)."""
+    """model._plan_pva (propagate=True: step the desired state, shape toward the target of now,
+    then propagate the target) / _plan_pva_hold (False)."""
     dt = P[P_DT]
     tvx = 0.0
     tvy = 0.0
     if propagate:
+        advance_desired(F, i, dt)
         tvx = F[i, TGT_V]
         tvy = F[i, TGT_V + 1]
         if not ((t - F[i, TGT_T]) < P[P_GUID_TIMEOUT]):
             tvx = tvx * 0.0
             tvy = tvy * 0.0
-        F[i, TGT] += tvx * dt
-        F[i, TGT + 1] += tvy * dt
     ex = F[i, TGT] - F[i, PD]
     ey = F[i, TGT + 1] - F[i, PD + 1]
     d = math.hypot(ex, ey)
     vm = min(sqrt_ctrl(d, P[P_KP_POS], 0.5 * P[P_A_MAX], dt), P[P_V_MAX])
     s = vm / max(d, 1e-9)
     if propagate:
-        shape(F, i, ex * s + tvx, ey * s + tvy, P[P_A_MAX], dt, P[P_JERK], any_lim)
+        shape_accel(F, i, ex * s + tvx, ey * s + tvy, P[P_A_MAX], dt, P[P_JERK], any_lim, P[P_WPNAV35] == 0.0)
+        F[i, TGT] += tvx * dt
+        F[i, TGT + 1] += tvy * dt
     else:
-        shape(F, i, ex * s, ey * s, P[P_A_MAX], dt, P[P_JERK], any_lim)
+        shape(F, i, ex * s, ey * s, P[P_A_MAX], dt, P[P_JERK], any_lim, P[P_WPNAV35] == 0.0)
 
 
 @_jit
@@ -389,6 +438,7 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
     yaw_slew = P[P_YAW_SLEW]
     accf = P[P_ACCF_ALPHA]
     att = P[P_ATT_ALPHA]
+    tilt_heading = P[P_TILT_HEADING] != 0.0
     z_alpha = P[P_Z_ALPHA]
     c1 = P[P_C1]
     c2 = P[P_C2]
@@ -461,9 +511,9 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                     nchg += 1
                 plan_pva(F, i, t, P, any_lim, False)
             elif kind == K_BRAKE:
-                shape(F, i, 0.0, 0.0, 7.5, dt, P[P_JERK], any_lim)
+                shape(F, i, 0.0, 0.0, 7.5, dt, P[P_JERK], any_lim, False)
             elif kind == K_LAND:
-                shape(F, i, 0.0, 0.0, P[P_BRK_ACC], dt, P[P_JERK], any_lim)
+                shape(F, i, 0.0, 0.0, P[P_BRK_ACC], dt, P[P_JERK], any_lim, False)
             elif kind == K_LOITER:
                 loit_vz, loit_yr = plan_loiter(F, i, t, P, any_lim)
             if any_fly:
@@ -536,12 +586,18 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                     acy = afy + (acy - afy) * accf
                     F[i, ACC_F] = acx
                     F[i, ACC_F + 1] = acy
-                atx = F[i, ACC_THR]
-                aty = F[i, ACC_THR + 1]
-                atx = atx + (acx - atx) * att
-                aty = aty + (acy - aty) * att
+                atx0 = F[i, ACC_THR]
+                aty0 = F[i, ACC_THR + 1]
+                atx = atx0 + (acx - atx0) * att
+                aty = aty0 + (acy - aty0) * att
                 F[i, ACC_THR] = atx
                 F[i, ACC_THR + 1] = aty
+                if tilt_heading:  # model._heading_from_tilt
+                    psi = F[i, YAW]
+                    th0, ph0 = pitch_roll(atx0, aty0, psi)
+                    th1, ph1 = pitch_roll(atx, aty, psi)
+                    psi = psi + (th1 - th0) * math.tan(0.5 * (ph0 + ph1)) / math.cos(0.5 * (th0 + th1))
+                    F[i, YAW] = py_mod(psi, TWO_PI)
                 if wind_on:
                     wx = vx - F[i, WIND]
                     wy = vy - F[i, WIND + 1]
@@ -704,3 +760,56 @@ def set_target_kernel(idx, pos, vel, yaw, has_vel, with_yaw, t, F, B, I, P):
             F[i, AD] = 0.0
             F[i, AD + 1] = 0.0
     return 1 if sub_any else 0
+
+
+# ---------------------------------------------------------------- many steps (drive.py's loop)
+@_jit
+def take_snapshot(F, B, t, kind, m, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed):  # pragma: no cover
+    n = F.shape[0]
+    s_t[m] = t
+    s_kind[m] = kind
+    for i in range(n):
+        for c in range(3):
+            s_pos[m, i, c] = F[i, POS + c]
+            s_vel[m, i, c] = F[i, VEL + c]
+        s_yaw[m, i] = F[i, YAW]
+        s_rate[m, i] = F[i, YAW_RATE]
+        s_landed[m, i] = B[i, LANDED]
+
+
+@_jit
+def drive_kernel(nsteps, t, F, B, I, P, S, R, random, rc_row, rc_t, rc_pwm, rc_start, rc_cur, liftoff_us,
+                 snap_next, snap_period, count, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed):  # pragma: no cover
+    """``nsteps`` steps from ``t`` with the stick and snapshot schedules; returns the new time.
+    ``count[0]`` is the number of snapshot rows used (rows beyond the buffers are counted, not
+    written, so the caller can tell it ran out of room)."""
+    cap = s_t.shape[0]
+    for s in range(nsteps):
+        if rc_row >= 0:
+            c = rc_cur[0]
+            c0 = c
+            while c < rc_t.shape[0] and rc_t[c] <= t - rc_start:
+                c += 1
+            if c != c0:
+                for j in range(4):
+                    F[rc_row, RC + j] = rc_pwm[c - 1, j]
+                rc_cur[0] = c
+            # LOITER lift-off (model.SwarmModel._loiter_liftoff) for the stick-driven vehicle
+            if (B[rc_row, ARMED] and B[rc_row, LANDED] and I[rc_row, MODE] == M_LOITER
+                    and F[rc_row, RC + 2] > 1500.0 + liftoff_us):
+                B[rc_row, LANDED] = False
+        if random:
+            t = step_kernel(1, t, F, B, I, P, S, R[s:s + 1])
+        else:
+            t = step_kernel(1, t, F, B, I, P, S, R)
+        kind = 0
+        for q in range(snap_next.shape[0]):
+            if t + 1e-9 >= snap_next[q]:
+                kind |= 1 << q
+                snap_next[q] = t + snap_period[q]
+        if kind != 0:
+            m = count[0]
+            if m < cap:
+                take_snapshot(F, B, t, kind, m, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_landed)
+            count[0] = m + 1
+    return t

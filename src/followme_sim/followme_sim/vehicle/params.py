@@ -29,7 +29,9 @@ class FirmwareProfile:
         params: ArduCopter parameters, firmware units.
         airframe: ``drag_lin_per_s`` and ``drag_quad_per_m`` (horizontal drag
             deceleration a = c1*v + c2*v*|v|, m/s^2), ``att_tau_s`` (lean/thrust
-            response time constant, s), ``vel_z_tau_s`` (vertical response, s).
+            response time constant, s), ``vel_z_tau_s`` (vertical response, s),
+            ``setpoint_latency_s`` (a GUIDED target's time from the flight computer to
+            the autopilot's controller, s; 0 if absent).
     """
 
     name: str
