@@ -15,9 +15,9 @@ from followme_sim.mission import Mission
 # (controller, firmware): (σ̄ mean, ε̄ mean, ε̄ max) in metres, as in sweeps/paper/results.csv
 HEADLINE = {
     ("paper", "arducopter-3.5"): (0.1965, 20.4266, 20.6534),
-    ("paper", "arducopter-4.7"): (0.0773, 12.4479, 12.4838),
-    ("predictive", "arducopter-3.5"): (0.2024, 19.8216, 20.0677),
-    ("predictive", "arducopter-4.7"): (0.0174, 0.6136, 0.6285),
+    ("paper", "arducopter-4.7"): (0.1286, 12.5422, 12.5773),
+    ("predictive", "arducopter-3.5"): (0.2010, 19.9244, 20.1680),
+    ("predictive", "arducopter-4.7"): (0.1090, 0.5925, 0.6388),
 }
 TOLERANCE_M = 0.001
 

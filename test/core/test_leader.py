@@ -2,6 +2,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from followme_core.leader import LeaderFilter
 
@@ -37,3 +38,22 @@ def test_acceleration_follows_a_velocity_ramp_and_is_bounded():
     assert abs(f.acceleration[0] - 1.5) < 0.05
     f.update(3.1, (100.0, 0.0, 0.0), 0.0, 0.0)  # a 100 m/s jump: a glitch, not a flight
     assert np.linalg.norm(f.acceleration[:2]) <= f.max_accel + 1e-9
+
+
+def test_a_reported_rate_bias_is_learnt_against_the_heading_and_taken_off():
+    # the heading turns at w, the autopilot reports w + b (an EKF trailing a drifting gyro, as
+    # ArduCopter SITL does: about +0.045°/s); a heading step on the way is no bias
+    f = LeaderFilter()
+    w, b = math.radians(0.5), math.radians(0.045)
+    fly(f, 0.0, 60.0, 0.1, lambda t: 1.0 + w * t, lambda t: w + b)
+    f.update(60.0, (0, 0, 0), (1.0 + w * 60.0 + 0.5) % (2 * math.pi), w + b)  # a yaw reset
+    fly(f, 60.1, 120.0, 0.1, lambda t: 1.5 + w * t, lambda t: w + b)
+    assert f.rate_bias == pytest.approx(b, rel=0.05)
+    assert f.unbiased(w + b) == pytest.approx(w, abs=0.05 * b)
+    assert f.yaw_rate == pytest.approx(w, abs=0.05 * b)
+
+
+def test_the_bias_is_not_learnt_from_a_rate_that_disagrees_with_the_heading():
+    f = LeaderFilter()
+    fly(f, 0.0, 30.0, 0.1, lambda t: 0.5, lambda t: 2.0)  # a broken rate, not a biased one
+    assert f.rate_bias == 0.0

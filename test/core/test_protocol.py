@@ -482,3 +482,28 @@ def test_slave_waits_at_its_altitude_while_the_master_climbs():
     up = Coordinates(sender=0, seq=11, stamp=11.0, position=(5.0, 0.0, 9.0), heading=math.pi / 2)  # within 1.5 m
     s.handle(Received(11.0, up))
     assert s.state is SlaveState.FOLLOWING
+
+
+def test_coordinates_carry_the_yaw_rate_less_the_autopilots_bias_for_every_law():
+    """The heading holds while the autopilot reports a small steady yaw rate (its EKF trailing a
+    drifting gyro): after two minutes the Coordinates say the heading holds, with or without the motion
+    filter's other outputs."""
+    b = math.radians(0.045)
+    for send_motion in (False, True):
+        m = MasterMachine(MasterConfig(expected_slaves=1, distance_m=50.0, period_s=1.0, send_motion=send_motion))
+        m.handle(VehicleReady(0.0))
+        m.handle(vstate(0.0, [0, 0, 0]))
+        m.handle(Received(0.1, Hello(sender=1, seq=1, stamp=0.1)))
+        m.handle(Received(0.5, Ready(sender=1, seq=2, stamp=0.5, master=0)))
+        m.handle(vstate(1.0, [0, 0, 19.0], vel=(0, 4, 0)))
+        assert m.state is MasterState.FOLLOW_ME
+        coords = []
+        for k in range(1, 1201):
+            t = 1.0 + 0.1 * k
+            v = VehicleState(now=t, position=np.array([0.0, 4 * (t - 1.0), 19.0]), velocity=np.array([0.0, 4.0, 0.0]),
+                             heading=0.0, yaw_rate=b, landed=False, armed=True)
+            coords += sent(m.handle(v), Coordinates)
+            if m.next_deadline() <= t + 1e-9:
+                coords += sent(m.handle(Tick(t)), Coordinates)
+        assert coords[0].yaw_rate > 0.5 * b  # learnt, not assumed
+        assert abs(coords[-1].yaw_rate) < 0.05 * b, send_motion

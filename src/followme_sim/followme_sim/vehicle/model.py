@@ -29,7 +29,7 @@ from .modes import Mode
 from .noise import GpsNoise, Wind
 from .params import FirmwareProfile, load_profile
 from .rc import climb_rate_demand, sticks
-from .shaping import limit_norm, norm2, sqrt_controller, wrap_pi
+from .shaping import limit_norm, norm2, sqrt_controller, tilt_heading_change, wrap_pi
 
 GRAVITY = 9.80665
 LIFTOFF_MARGIN_US = 50.0
@@ -953,8 +953,7 @@ class SwarmModel:
         psi = self.yaw[fl]
         th0, ph0 = _pitch_roll(at0, psi)
         th1, ph1 = _pitch_roll(at1, psi)
-        psi = psi + (th1 - th0) * np.tan(0.5 * (ph0 + ph1)) / np.cos(0.5 * (th0 + th1))
-        self.yaw[fl] = psi % (2 * np.pi)
+        self.yaw[fl] = (psi + tilt_heading_change(th0, ph0, th1, ph1)) % (2 * np.pi)
 
     def _yaw(self, G, gl) -> None:
         dt = self.dt

@@ -36,3 +36,10 @@ def limit_norm(v: np.ndarray, lim) -> np.ndarray:
 def wrap_pi(a: np.ndarray) -> np.ndarray:
     """Wrap angles [rad] to (-pi, pi]."""
     return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def tilt_heading_change(th0: np.ndarray, ph0: np.ndarray, th1: np.ndarray, ph1: np.ndarray) -> np.ndarray:
+    """Heading change (rad, compass: clockwise positive) of an airframe re-tilted from NED Euler
+    pitch ``th0``/roll ``ph0`` to ``th1``/``ph1`` (rad) with no body yaw rate: dψ = dθ·tanφ/cosθ
+    (the Euler kinematics at r = 0), on the step's mid angles."""
+    return (th1 - th0) * np.tan(0.5 * (ph0 + ph1)) / np.cos(0.5 * (th0 + th1))
