@@ -64,26 +64,3 @@ def test_mavlink_attitude_to_enu_quaternion():
     x, y, z, w = ned_euler_to_enu_quaternion(0.2, 0.0, 0.0)
     left_z = 2 * (y * z + w * x)
     assert left_z == pytest.approx(math.sin(0.2))
-
-
-def test_heading_rate_of_a_tilted_body_is_its_euler_yaw_rate():
-    """Euler angles and rates → FRD body rates (p, q, r) → FLU twist and ENU/FLU quaternion →
-    heading_rate gives the compass yaw rate back, where the body yaw rate alone would not."""
-    from followme_core.headings import heading_rate
-
-    rng = np.random.default_rng(3)
-    for _ in range(50):
-        roll, pitch, yaw = rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(0, 2 * np.pi)
-        droll, dpitch, dyaw = rng.uniform(-0.5, 0.5, 3)
-        p = droll - dyaw * np.sin(pitch)
-        q = dpitch * np.cos(roll) + dyaw * np.cos(pitch) * np.sin(roll)
-        r = -dpitch * np.sin(roll) + dyaw * np.cos(pitch) * np.cos(roll)
-        x, y, z, w = ned_euler_to_enu_quaternion(roll, pitch, yaw)
-        assert heading_rate(x, y, z, w, p, -q, -r) == pytest.approx(dyaw, abs=1e-9)
-    # rolled 12°, pitching up at 15°/s with no body yaw rate: the heading turns all the same
-    x, y, z, w = ned_euler_to_enu_quaternion(np.radians(12.0), 0.0, 1.0)
-    turning = heading_rate(x, y, z, w, 0.0, -np.radians(15.0), 0.0)
-    assert turning == pytest.approx(np.radians(15.0) * np.sin(np.radians(12.0)))
-    # level: −wz, the ENU-to-compass rate
-    x, y, z, w = ned_euler_to_enu_quaternion(0.0, 0.0, 2.0)
-    assert heading_rate(x, y, z, w, 0.3, 0.2, 0.1) == pytest.approx(-0.1)

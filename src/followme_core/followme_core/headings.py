@@ -85,21 +85,6 @@ def quaternion_to_compass(x: ArrayLike, y: ArrayLike, z: ArrayLike, w: ArrayLike
     return enu_yaw_to_compass(quaternion_to_enu_yaw(x, y, z, w))
 
 
-def heading_rate(x: ArrayLike, y: ArrayLike, z: ArrayLike, w: ArrayLike, wx: ArrayLike, wy: ArrayLike,
-                 wz: ArrayLike) -> NDArray[np.float64] | float:
-    """The compass heading's rate (rad/s, clockwise) of a body in ENU/FLU attitude (x, y, z, w)
-    turning at FLU body rates (wx, wy, wz) rad/s (REP-103 odometry: the twist in the child frame).
-
-    The NED Euler yaw rate (q·sinφ + r·cosφ)/cosθ with FRD rates q = −wy, r = −wz: a tilted
-    airframe's body yaw rate is not its heading's rate (a pitch change while rolled turns the
-    heading with no body yaw rate at all).  Level, it is −wz, the ENU-to-compass rate."""
-    xa, ya, za, wa = (np.asarray(a, dtype=float) for a in (x, y, z, w))
-    roll = np.arctan2(2.0 * (wa * xa + ya * za), 1.0 - 2.0 * (xa * xa + ya * ya))
-    pitch = np.arcsin(np.clip(2.0 * (wa * ya - za * xa), -1.0, 1.0))
-    rate = (-np.asarray(wy, dtype=float) * np.sin(roll) - np.asarray(wz, dtype=float) * np.cos(roll)) / np.cos(pitch)
-    return float(rate) if rate.ndim == 0 else rate
-
-
 def ned_to_enu(v: ArrayLike) -> NDArray[np.float64]:
     """A NED vector (..., 3) (north, east, down) as ENU (east, north, up); positions and velocities."""
     a = np.asarray(v, dtype=float)

@@ -5,9 +5,7 @@ Conventions, named explicitly at every crossing:
 * positions and velocities: ENU metres / m/s in frame ``map`` on both sides (no conversion);
 * headings: the core uses **compass** radians (0 = north, clockwise); ROS quaternions and
   ``twist.angular.z`` use **ENU yaw** (0 = east, counter-clockwise): ``enu_yaw = π/2 − compass``
-  and, level, ``enu_yaw_rate = −compass_rate``; odometry's angular twist is the FLU body rate
-  (REP-103), so a tilted vehicle's heading rate comes from all three rates and its attitude
-  (:func:`followme_core.headings.heading_rate`; the conversions are :mod:`followme_core.headings`);
+  and ``enu_yaw_rate = −compass_rate`` (the conversions are :mod:`followme_core.headings`);
 * setpoints: ``transforms[0]`` = position + ENU yaw quaternion; the all-zero quaternion
   (0, 0, 0, 0) means *no yaw target* (``Setpoint.yaw is None``); ``velocities[0].linear`` = ENU
   velocity feed-forward, no velocities = position only.
@@ -34,7 +32,7 @@ from followme_core.control import Setpoint
 from followme_core.headings import (
     compass_rate_to_enu,
     compass_to_quaternion,
-    heading_rate,
+    enu_rate_to_compass,
     quaternion_to_compass,
 )
 from followme_core.protocol import Event, VehicleReady, VehicleState
@@ -121,9 +119,9 @@ def _parse_odometry_cdr(data: bytes) -> Odom:
     p += 4 + l2
     p += (-(p - 4)) % 8
     px, py, pz, qx, qy, qz, qw = _ODOM_TAIL_FMT.unpack_from(data, p)
-    vx, vy, vz, wx, wy, wz = struct.unpack_from("<6d", data, p + _TWIST_AT * 8)
+    vx, vy, vz, _wx, _wy, wz = struct.unpack_from("<6d", data, p + _TWIST_AT * 8)
     return Odom(stamp=sec + nsec * 1e-9, position=np.array([px, py, pz]), velocity=np.array([vx, vy, vz]),
-                heading=quaternion_to_compass(qx, qy, qz, qw), yaw_rate=heading_rate(qx, qy, qz, qw, wx, wy, wz))
+                heading=quaternion_to_compass(qx, qy, qz, qw), yaw_rate=enu_rate_to_compass(wz))
 
 
 def odometry_msg(stamp_s: float, uav_id: int, pos, vel, compass_heading: float, compass_rate: float):
@@ -143,10 +141,10 @@ def odometry_msg(stamp_s: float, uav_id: int, pos, vel, compass_heading: float, 
 
 def odom_from_msg(m) -> Odom:
     """rclpy Odometry → :class:`Odom`."""
-    p, o, v, w = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear, m.twist.twist.angular
+    p, o, v = m.pose.pose.position, m.pose.pose.orientation, m.twist.twist.linear
     return Odom(stamp=m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, position=np.array([p.x, p.y, p.z]),
                 velocity=np.array([v.x, v.y, v.z]), heading=quaternion_to_compass(o.x, o.y, o.z, o.w),
-                yaw_rate=heading_rate(o.x, o.y, o.z, o.w, w.x, w.y, w.z))
+                yaw_rate=enu_rate_to_compass(m.twist.twist.angular.z))
 
 
 SAMPLE_STAMP_WINDOW_S = (1.0, 0.2)  # an odometry stamp this far (s) before / after the receive time is its sample time

@@ -155,7 +155,7 @@ class BatchEngine:
         mdl = self.world.model
         pos = mdl.measured_pos(i)
         return VehicleState(now=now, position=pos, velocity=mdl.vel[i].copy(), heading=float(mdl.yaw[i] % (2 * np.pi)),
-                            yaw_rate=float(mdl.heading_rate[i]), landed=bool(mdl.landed[i]), armed=bool(mdl.armed[i]))
+                            yaw_rate=float(mdl.yaw_rate[i]), landed=bool(mdl.landed[i]), armed=bool(mdl.armed[i]))
 
     def _deliver(self, now: float) -> None:
         """Hand every frame due now to its receivers.  Frames arrive grouped per transmission

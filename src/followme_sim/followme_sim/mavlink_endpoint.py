@@ -519,13 +519,8 @@ class MavlinkEndpoints:
             right = ax * math.cos(yaw) - ay * math.sin(yaw)
             g = 9.80665
             yaw_w = yaw - 2 * math.pi if yaw > math.pi else yaw
-            roll, pitch = math.atan2(right, g), -math.atan2(fwd, g)
-            # body rates (FRD) of a heading turning at this rate with the tilt held: an autopilot's
-            # rates are the body's, and a tilted body turns its heading about all three axes
-            dpsi = float(m.heading_rate[i])
-            return mav2.MAVLink_attitude_message(ms, roll, pitch, yaw_w, -dpsi * math.sin(pitch),
-                                                 dpsi * math.cos(pitch) * math.sin(roll),
-                                                 dpsi * math.cos(pitch) * math.cos(roll))
+            return mav2.MAVLink_attitude_message(ms, math.atan2(right, g), -math.atan2(fwd, g), yaw_w,
+                                                 0.0, 0.0, float(m.yaw_rate[i]))
         if name == "LOCAL_POSITION_NED":
             d = pos - m.home[i]
             return mav2.MAVLink_local_position_ned_message(ms, float(d[1]), float(d[0]), float(-d[2]),

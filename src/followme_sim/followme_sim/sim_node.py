@@ -351,7 +351,7 @@ class SimNode(Node):
     def _publish_odom(self) -> None:
         mdl = self.world.model
         pos, heading = mdl.measured_pos(), self.world.heading()
-        rows = odometry_cdr_batch(self.world.time, np.arange(self.n), pos, mdl.vel, heading, mdl.heading_rate)
+        rows = odometry_cdr_batch(self.world.time, np.arange(self.n), pos, mdl.vel, heading, mdl.yaw_rate)
         for pub, data in zip(self._odom, rows):
             pub.publish(data)
         tn = int(round(self.world.time * 1e9))

@@ -216,7 +216,7 @@ class World:
             if sampler is not None and self.time + 1e-9 >= sampler.next_sample_time():
                 m = self.model
                 row = Snapshots(np.array([self.time]), np.array([1 << RECORD]), m.pos[None].copy(),
-                                m.vel[None].copy(), m.yaw[None].copy(), m.heading_rate[None].copy(),
+                                m.vel[None].copy(), m.yaw[None].copy(), m.yaw_rate[None].copy(),
                                 m.landed[None].copy())
                 sampler.take(row, self.time + sampler.period_s)
         return events

@@ -106,7 +106,6 @@ class TelemetryPilot:
         model.vel[i] = vel
         model.yaw[i] = h
         model.yaw_rate[i] = rate
-        model._tilt_rate[i] = 0.0  # the track's heading is the whole story
         airborne = pos[2] > 0.3
         model.landed[i] = not airborne
         if not airborne and now - self.start_time > 5.0:

@@ -53,8 +53,7 @@ TGT, TGT_V, TGT_T, TGT_YAW = 28, 31, 34, 35
 ORG, U, LEN, TDES, LSPD, WP_UPD = 36, 38, 40, 41, 42, 43
 RC, PRED_ACC, BRK_ACC, BRK_T = 44, 48, 50, 51
 NOISE, GPS_X, WIND_MEAN, GUST_X, WIND = 52, 55, 58, 61, 63
-TILT_RATE = 66  # the heading rate the last step's re-tilting carried (rad/s, compass)
-NF = 67
+NF = 66
 # B columns
 ARMED, LANDED, HAS_YAW = 0, 1, 2
 NB = 3
@@ -497,7 +496,6 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                     kind = K_RTL
             estx = F[i, POS] + F[i, NOISE]
             esty = F[i, POS + 1] + F[i, NOISE + 1]
-            F[i, TILT_RATE] = 0.0
             # ---- horizontal planner
             loit_vz = 0.0
             loit_yr = 0.0
@@ -598,9 +596,8 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                     psi = F[i, YAW]
                     th0, ph0 = pitch_roll(atx0, aty0, psi)
                     th1, ph1 = pitch_roll(atx, aty, psi)
-                    dpsi = (th1 - th0) * math.tan(0.5 * (ph0 + ph1)) / math.cos(0.5 * (th0 + th1))
-                    F[i, YAW] = py_mod(psi + dpsi, TWO_PI)
-                    F[i, TILT_RATE] = dpsi / dt
+                    psi = psi + (th1 - th0) * math.tan(0.5 * (ph0 + ph1)) / math.cos(0.5 * (th0 + th1))
+                    F[i, YAW] = py_mod(psi, TWO_PI)
                 if wind_on:
                     wx = vx - F[i, WIND]
                     wy = vy - F[i, WIND + 1]
@@ -776,7 +773,7 @@ def take_snapshot(F, B, t, kind, m, s_t, s_kind, s_pos, s_vel, s_yaw, s_rate, s_
             s_pos[m, i, c] = F[i, POS + c]
             s_vel[m, i, c] = F[i, VEL + c]
         s_yaw[m, i] = F[i, YAW]
-        s_rate[m, i] = F[i, YAW_RATE] + F[i, TILT_RATE]
+        s_rate[m, i] = F[i, YAW_RATE]
         s_landed[m, i] = B[i, LANDED]
 
 

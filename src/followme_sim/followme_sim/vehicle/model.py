@@ -53,7 +53,7 @@ _F_VIEWS = (("pos", K.POS, 3), ("vel", K.VEL, 3), ("yaw", K.YAW, 1), ("yaw_rate"
             ("_lspd", K.LSPD, 1), ("_wp_upd", K.WP_UPD, 1), ("rc", K.RC, 4),
             ("_pred_acc", K.PRED_ACC, 2), ("_brk_acc", K.BRK_ACC, 1), ("_brk_t", K.BRK_T, 1),
             ("_noise", K.NOISE, 3), ("_gps_x", K.GPS_X, 3), ("_wind_mean", K.WIND_MEAN, 3),
-            ("_gust_x", K.GUST_X, 2), ("_w", K.WIND, 3), ("_tilt_rate", K.TILT_RATE, 1))
+            ("_gust_x", K.GUST_X, 2), ("_w", K.WIND, 3))
 _B_VIEWS = (("armed", K.ARMED), ("landed", K.LANDED), ("has_yaw", K.HAS_YAW))
 _I_VIEWS = (("mode", K.MODE), ("sub", K.SUB))
 _VIEW_NAMES = frozenset([v[0] for v in _F_VIEWS] + [v[0] for v in _B_VIEWS] + [v[0] for v in _I_VIEWS])
@@ -398,13 +398,6 @@ class SwarmModel:
         self._brk_t[i] = self.time
         self._pred_acc[i] = 0.0
         self._dirty = True
-
-    @property
-    def heading_rate(self) -> np.ndarray:
-        """``(n,)`` compass rad/s: how fast each heading turns, the yaw the controller commands
-        plus what the last step's re-tilting carried (what an autopilot's attitude and body rates
-        give as the Euler yaw rate; ``yaw_rate`` is the commanded part alone)."""
-        return self.yaw_rate + self._tilt_rate
 
     def measured_pos(self, i: int | None = None) -> np.ndarray:
         """Position as the vehicle reports it (GPS/EKF estimate): ``(n, 3)`` ENU m, or ``(3,)``
@@ -829,7 +822,6 @@ class SwarmModel:
         if self._wind.active:
             self._w[:] = self._wind.step(dt)
         G = self._groups
-        self._tilt_rate[:] = 0.0
         est_xy = self.pos[:, :2] + self._noise[:, :2] if self._gps_on else self.pos[:, :2]
         # ---- horizontal planners
         g = G[_G_GUIDED]
@@ -961,9 +953,7 @@ class SwarmModel:
         psi = self.yaw[fl]
         th0, ph0 = _pitch_roll(at0, psi)
         th1, ph1 = _pitch_roll(at1, psi)
-        dpsi = tilt_heading_change(th0, ph0, th1, ph1)
-        self.yaw[fl] = (psi + dpsi) % (2 * np.pi)
-        self._tilt_rate[fl] = dpsi / self.dt
+        self.yaw[fl] = (psi + tilt_heading_change(th0, ph0, th1, ph1)) % (2 * np.pi)
 
     def _yaw(self, G, gl) -> None:
         dt = self.dt
