@@ -114,3 +114,4 @@ def test_loiter_keeps_the_carried_heading_and_guided_takes_it_back(backend):
         m.step(150)
     m.step(400)
     assert abs(np.degrees((m.yaw[1] + np.pi) % (2 * np.pi) - np.pi)) < 0.01
+
