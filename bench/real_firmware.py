@@ -173,11 +173,12 @@ def table(doc: dict) -> str:
     """The comparison as a Markdown table, one row per SITL run (newest first): σ̄, ε̄ (paper layout)
     and the largest instantaneous ε (from the start of Follow me; in brackets from ``SETTLE_S`` later)
     in m, for SITL and the batch engine; how SITL ran (its speed, the load before, the /clock tick,
-    niceness) and whether the flight process kept up (odometry gaps over ``ODOM_GAP_S`` in the
-    Follow-me window, the largest)."""
+    niceness), whether the flight process kept up (odometry gaps over ``ODOM_GAP_S`` in the
+    Follow-me window, the largest) and the commit it flew (– before flights recorded it)."""
     rows = ["| firmware | law | pilot | T (s) | UAVs, trace | SITL σ̄ / ε̄ | SITL ε max inst. | batch σ̄ / ε̄ "
-            "| batch ε max inst. | batch ε̄ vs SITL | SITL speed (load), tick, nice | odometry gaps (largest) |",
-            "|" + " --- |" * 12]
+            "| batch ε max inst. | batch ε̄ vs SITL | SITL speed (load), tick, nice | odometry gaps (largest) "
+            "| code flown |",
+            "|" + " --- |" * 13]
     for e in sorted(doc["entries"], key=lambda e: (e["firmware"], e["law"], e.get("governor", False),
                                                    e.get("pilot", "sticks"), e["period_s"])):
         for st in [e.get("sitl") or {}] + list(reversed(e.get("sitl_earlier", []))):  # newest first
@@ -201,7 +202,8 @@ def _row(e: dict, st: dict, b: dict) -> str:
     law = e["law"] + ("+governor" if e.get("governor") else "")
     cells = [e["firmware"], law, e.get("pilot", "sticks"), f"{e['period_s']:g}", trace,
              " / ".join(_f(st.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), _emax(st),
-             " / ".join(_f(b.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), _emax(b), gap, speed, gaps]
+             " / ".join(_f(b.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), _emax(b), gap, speed, gaps,
+             st.get("commit") or "–"]
     return "| " + " | ".join(cells) + " |"
 
 
@@ -245,7 +247,8 @@ def main(argv: list[str] | None = None) -> int:
             t = pathlib.Path(tmp)
             entry = dict(key, sim=sim_engines(m, t, engines), commit=commit(), machine=machine())
             if not a.no_sitl:
-                entry["sitl"] = sitl_flight(m, a.firmware, a.speedup, t, a.nice, a.clock_period)
+                entry["sitl"] = {**sitl_flight(m, a.firmware, a.speedup, t, a.nice, a.clock_period),
+                                 "commit": commit()}   # the code this flight flew
             if a.keep:
                 dest = pathlib.Path(a.keep) / f"{a.firmware}-{item.replace(':', '_')}-{a.duration or 'whole'}"
                 shutil.copytree(t, dest, dirs_exist_ok=True, ignore=shutil.ignore_patterns("eeprom.bin", "*.tlog"))
