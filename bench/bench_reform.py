@@ -36,6 +36,14 @@ CHANGES = [("matrix 75 → linear 75", "matrix", 75.0, "linear", 75.0),
 CHANGE_AT_S = 150.0  # sim s: in Follow me, the real trace's pilot flying
 
 
+def follow_me_span(r, tr) -> tuple[float, float]:
+    """Follow me from its start to the pilot's landing command (s): a flight's σ/ε window ends at
+    the first formation change (they are measured against the setup's formation), the separation
+    of a change is measured through it."""
+    t0 = r.follow_window_s[0]
+    return t0, (r.land_command_s if r.land_command_s is not None else float(tr.t[-1]))
+
+
 def closest_3d(pos: np.ndarray, airborne: np.ndarray) -> float:
     best = math.inf
     for p, up in zip(pos, airborne):
@@ -59,7 +67,7 @@ def change_flight(name: str, kind0: str, d0: float, kind1: str, d1: float) -> di
         r = eng.run()
         wall = time.perf_counter() - wall0
         tr = eng.recorder.tracks()
-    t0, t1 = r.follow_window_s
+    t0, t1 = follow_me_span(r, tr)
     sel = (tr.t >= t0) & (tr.t <= t1)
     pos = tr.pos[sel]
     rep = eng.master.formation_report()
@@ -85,7 +93,7 @@ def join_flight() -> dict:
         r = eng.run()
         tr = eng.recorder.tracks()
     joined = next(t for t, s in eng.states[8] if s == "following")
-    t0, t1 = r.follow_window_s
+    t0, t1 = follow_me_span(r, tr)
     sel = (tr.t >= t0) & (tr.t <= t1)
     pos = tr.pos[sel]
     tr_end = eng.slaves[7].transition
