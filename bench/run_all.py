@@ -136,8 +136,9 @@ def main(argv: list[str] | None = None) -> int:
         names = [n for n in names if n in want]
     status = None if a.report_only else run_benchmarks(names)
     os.makedirs(os.path.dirname(REPORT), exist_ok=True)
+    report = build_report()  # before opening the page: a failing build leaves the old page whole
     with open(REPORT, "w") as f:
-        f.write(build_report())
+        f.write(report)
     print(f"wrote {os.path.relpath(REPORT, ROOT)}")
     return 1 if status and any(s["returncode"] for s in status.values()) else 0
 
