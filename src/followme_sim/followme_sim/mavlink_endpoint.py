@@ -47,6 +47,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from followme_core.geodesy import MissionFrame
+from followme_core.headings import map_to_body
 
 from .vehicle import Mode, SwarmModel
 
@@ -515,8 +516,7 @@ class MavlinkEndpoints:
         if name == "ATTITUDE":
             ax, ay = m._acc_thr[i]   # horizontal thrust acceleration, ENU: the tilt
             yaw = float(m.yaw[i])
-            fwd = ax * math.sin(yaw) + ay * math.cos(yaw)
-            right = ax * math.cos(yaw) - ay * math.sin(yaw)
+            right, fwd = (float(x) for x in map_to_body((ax, ay), yaw))
             g = 9.80665
             yaw_w = yaw - 2 * math.pi if yaw > math.pi else yaw
             return mav2.MAVLink_attitude_message(ms, math.atan2(right, g), -math.atan2(fwd, g), yaw_w,

@@ -23,6 +23,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from followme_core.headings import map_to_body
+
 from . import kernels as K
 from .drive import SnapshotClock, Snapshots, StickSchedule, snapshot_capacity
 from .modes import Mode
@@ -93,8 +95,8 @@ def _pitch_roll(a: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     """The NED Euler pitch and roll (rad) whose thrust gives the horizontal accelerations ``a``
     (k,2) ENU m/s^2 at compass headings ``psi`` (k,) rad: forward a = -g·tanθ, right
     a = g·tanφ/cosθ."""
-    fwd = a[:, 1] * np.cos(psi) + a[:, 0] * np.sin(psi)
-    rgt = a[:, 0] * np.cos(psi) - a[:, 1] * np.sin(psi)
+    body = map_to_body(a, psi)
+    rgt, fwd = body[:, 0], body[:, 1]
     th = -np.arctan(fwd / GRAVITY)
     return th, np.arctan(rgt * np.cos(th) / GRAVITY)
 
