@@ -2,7 +2,8 @@
 
 A SITL flight's bag holds every slave's setpoints (``/uav{i}/setpoint``, log time on the flight's
 clock) and every vehicle's odometry.  This drives a one-vehicle :class:`SwarmModel` per slave with
-that slave's own setpoints, from the slave's state at its first setpoint, and compares:
+that slave's own setpoints (position, velocity and heading, as sent), from the slave's state at its
+first setpoint, and compares:
 
 * ε of the real slave and of the model's slave against the slot of the real master (the slot the
   ε of ``bench.real_firmware`` is measured against), time-mean over the Follow-me window, m;
@@ -25,6 +26,7 @@ import numpy as np
 
 from followme_core.formations import FormationKind, make_formation
 from followme_msgs_py.bag import BagReader
+from followme_msgs_py.vehicle_io import setpoint_from_msg
 from followme_nodes.launch_common import follow_window
 from followme_sim.vehicle import SwarmModel, load_profile
 
@@ -33,19 +35,20 @@ GRID_S = 0.1
 
 def read_flight(path: str) -> dict:
     """TakeOff, the Follow-me window (first Coordinates to first Land, s), odometry arrays and each
-    slave's setpoints as rows (log s, x, y, vx, vy; NaN velocity when none was sent)."""
+    slave's setpoints as rows (log s, x, y, vx, vy, compass yaw rad; NaN velocity or yaw when none
+    was sent)."""
     with BagReader(path) as r:
         takeoff, t0, t1 = follow_window(r)  # (a SITL flight has no Reform: first Coordinates to first Land)
         odo = r.odometry_arrays(r"/uav[0-9]+/odom")
         sp: dict[int, list] = {}
         for topic, t_ns, msg in r.messages([t for t in r.topics if t.endswith("/setpoint")]):
-            if not msg.points or not msg.points[0].transforms:
+            try:
+                p = setpoint_from_msg(msg)
+            except ValueError:
                 continue
-            p = msg.points[0]
-            tr = p.transforms[0].translation
-            v = p.velocities[0].linear if p.velocities else None
+            v = p.velocity if p.velocity is not None else (np.nan, np.nan)
             sp.setdefault(int(topic.split("/")[1][3:]), []).append(
-                (t_ns * 1e-9, tr.x, tr.y, v.x if v else np.nan, v.y if v else np.nan))
+                (t_ns * 1e-9, p.position[0], p.position[1], v[0], v[1], np.nan if p.yaw is None else p.yaw))
     if takeoff is None or t0 is None:
         raise ValueError(f"{path}: the master never sent TakeOff and Coordinates")
     master = odo["/uav0/odom"]
@@ -83,7 +86,8 @@ def replay_slaves(path: str, firmware: str = "arducopter-4.7") -> list[dict]:
         while model.time < t1:
             while j < len(a) and a[j, 0] <= model.time + 1e-9:
                 vel = None if np.isnan(a[j, 3]) else np.array([[a[j, 3], a[j, 4], 0.0]])
-                model.set_position_target(0, np.array([[a[j, 1], a[j, 2], z[j]]]), vel)
+                yaw = None if np.isnan(a[j, 5]) else np.array([a[j, 5]])
+                model.set_position_target(0, np.array([[a[j, 1], a[j, 2], z[j]]]), vel, yaw)
                 j += 1
             model.step()
             while g < len(grid) and grid[g] <= model.time + 1e-9:

@@ -115,3 +115,38 @@ def test_loiter_keeps_the_carried_heading_and_guided_takes_it_back(backend):
     m.step(400)
     assert abs(np.degrees((m.yaw[1] + np.pi) % (2 * np.pi) - np.pi)) < 0.01
 
+
+
+def top_speed(backend: str, course_off_heading_rad: float) -> float:
+    """The steady speed (m/s) a 4.7 vehicle reaches chasing a target 2 km away, far beyond its
+    WPNAV_SPEED (set to 20 m/s so the lean limit binds), while holding a heading
+    ``course_off_heading_rad`` away from its course (compass rad)."""
+    m = SwarmModel(1, backend=backend, initial_positions=np.array([[0.0, 0.0, 20.0]]))
+    m.set_params({"WPNAV_SPEED": 2000.0})
+    m.set_mode(0, Mode.GUIDED)
+    m.set_position_target(0, np.array([[2000.0, 0.0, 20.0]]), yaw=np.array([np.pi / 2 - course_off_heading_rad]))
+    m.step(60 * 50)
+    return float(np.hypot(*m.vel[0, :2]))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_quadratic_drag_acts_per_body_axis(backend):
+    # SITL's airframe (SIM_Frame) squares each body axis' air speed: at the 30° lean limit a
+    # vehicle flying along its nose settles near 10.2 m/s, one flying diagonally across its
+    # axes near 11.5 m/s (c1 v + c2 v²/√2 = g tan 30°)
+    along, diagonal = top_speed(backend, 0.0), top_speed(backend, np.pi / 4)
+    assert along == pytest.approx(10.26, abs=0.15)
+    assert diagonal == pytest.approx(11.53, abs=0.15)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_guided_pulls_its_desired_position_back_to_the_leash(backend):
+    # AC_P_2D limits the position error to the leash its correction limits give (WPNAV_SPEED
+    # 10 m/s, WPNAV_ACCEL 2.5 m/s²: 21.25 m) and moves the target to match
+    m = SwarmModel(1, backend=backend, initial_positions=np.array([[0.0, 0.0, 20.0]]))
+    m.set_mode(0, Mode.GUIDED)
+    m.step(50)
+    m.pos[0, 0] = -60.0  # the vehicle is thrown 60 m off its desired position
+    m.step(1)
+    assert m.leash == pytest.approx(21.25)
+    assert float(np.hypot(*(m.pd[0] - m.pos[0, :2]))) == pytest.approx(21.25, abs=0.05)

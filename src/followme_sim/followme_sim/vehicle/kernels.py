@@ -75,7 +75,8 @@ NS = 3
  P_RC4_A, P_RC4_DUP, P_RC4_B, P_RC4_DDN, P_RC3_A, P_RC3_D,
  P_CL_UP, P_CL_DN, P_CL_HI_A, P_CL_HI_D, P_CL_LO_A,
  P_GPS_ON, P_GPS_PHI, P_GPS_C, P_WIND_ON, P_GUST_ON, P_GUST_PHI, P_GUST_C, P_TILT_HEADING,
- NP) = range(70)
+ P_LOIT_LEASH,
+ NP) = range(71)
 
 # mode numbers (ArduCopter custom_mode, see modes.py)
 M_STABILIZE, M_ALT_HOLD, M_GUIDED, M_LOITER, M_RTL, M_LAND, M_BRAKE = 0, 2, 4, 5, 6, 9, 17
@@ -550,9 +551,24 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                     q = vm / max(dn, 1e-9)
                     vtx = epx * q + F[i, VD]
                     vty = epy * q + F[i, VD + 1]
-                else:
-                    vtx = kp_pos * epx + F[i, VD]
-                    vty = kp_pos * epy + F[i, VD + 1]
+                else:  # model._position_correction
+                    if kind == K_LOITER:
+                        leash = P[P_LOIT_LEASH]
+                        acc = P[P_LOIT_ACC]
+                    else:
+                        leash = P[P_LEASH]
+                        acc = P[P_A_MAX]
+                    dn = math.hypot(epx, epy)
+                    if dn > leash:
+                        q = min(1.0, leash / max(dn, 1e-9))
+                        epx = epx * q
+                        epy = epy * q
+                        F[i, PD] = estx + epx
+                        F[i, PD + 1] = esty + epy
+                        dn = min(dn, leash)
+                    q = sqrt_ctrl(dn, kp_pos, acc, dt) / max(dn, 1e-9)
+                    vtx = epx * q + F[i, VD]
+                    vty = epy * q + F[i, VD + 1]
                 vx = F[i, VEL]
                 vy = F[i, VEL + 1]
                 evx = vtx - vx
@@ -604,9 +620,16 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                 else:
                     wx = vx
                     wy = vy
-                kd = c1 + c2 * math.hypot(wx, wy)
-                vx = vx + (atx - wx * kd) * dt
-                vy = vy + (aty - wy * kd) * dt
+                # model.airframe_drag: c1 in every direction, c2 per body axis
+                psi = F[i, YAW]
+                cs = math.cos(psi)
+                sn = math.sin(psi)
+                br = wx * cs - wy * sn
+                bf = wx * sn + wy * cs
+                qr = c2 * br * abs(br)
+                qf = c2 * bf * abs(bf)
+                vx = vx + (atx - c1 * wx - (qr * cs + qf * sn)) * dt
+                vy = vy + (aty - c1 * wy - (qf * cs - qr * sn)) * dt
                 F[i, VEL] = vx
                 F[i, VEL + 1] = vy
                 F[i, POS] += vx * dt

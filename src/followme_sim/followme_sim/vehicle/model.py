@@ -23,7 +23,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from followme_core.headings import map_to_body
+from followme_core.headings import body_to_map, map_to_body
 
 from . import kernels as K
 from .drive import SnapshotClock, Snapshots, StickSchedule, snapshot_capacity
@@ -31,10 +31,11 @@ from .modes import Mode
 from .noise import GpsNoise, Wind
 from .params import FirmwareProfile, load_profile
 from .rc import climb_rate_demand, sticks
-from .shaping import limit_norm, norm2, sqrt_controller, tilt_heading_change, wrap_pi
+from .shaping import inv_sqrt_controller, limit_norm, norm2, sqrt_controller, tilt_heading_change, wrap_pi
 
 GRAVITY = 9.80665
 LIFTOFF_MARGIN_US = 50.0
+LOITER_CORRECTION_SPEED = 2.0  # m/s, 4.x AC_Loiter's LOITER_VEL_CORRECTION_MAX (200 cm/s)
 Index = int | Sequence[int] | np.ndarray | slice
 
 _GUIDED = int(Mode.GUIDED)
@@ -89,6 +90,16 @@ def _limit_correction(ac: np.ndarray, vc: np.ndarray, a_lim: float) -> np.ndarra
     along_max = np.sqrt(np.maximum(a_lim * a_lim - (cross[:, 0] ** 2 + cross[:, 1] ** 2), 0.0))
     kept = cross + u * np.clip(along, -along_max, along_max)[:, None]
     return np.where(split[:, None], kept, limit_norm(ac, a_lim))
+
+
+def airframe_drag(vair: np.ndarray, psi: np.ndarray, c1: float, c2: float) -> np.ndarray:
+    """Horizontal drag deceleration (k,2) ENU m/s^2 of air-relative velocities ``vair`` (k,2)
+    ENU m/s at compass headings ``psi`` (k,) rad: ``c1·v`` (rotor momentum drag, the same in
+    every direction) plus ``c2·u|u|`` on each body axis' air speed u (right, forward), as
+    SITL's airframe (``SIM_Frame``) takes its quadratic drag.  Along a body axis it is
+    c1·v + c2·v|v|; flying diagonally across the axes the quadratic part is 1/√2 of that."""
+    body = map_to_body(vair, psi)
+    return c1 * vair + body_to_map(c2 * body * np.abs(body), psi)
 
 
 def _pitch_roll(a: np.ndarray, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -278,7 +289,8 @@ class SwarmModel:
                           (K.P_RTL_ALT, "rtl_alt"), (K.P_C1, "c1"), (K.P_C2, "c2"),
                           (K.P_ATT_ALPHA, "att_alpha"), (K.P_Z_ALPHA, "z_alpha"),
                           (K.P_TC_ALPHA, "tc_alpha"), (K.P_ACCF_ALPHA, "accf_alpha"),
-                          (K.P_LEASH, "leash"), (K.P_SLOW_DIST, "slow_dist")):
+                          (K.P_LEASH, "leash"), (K.P_SLOW_DIST, "slow_dist"),
+                          (K.P_LOIT_LEASH, "loit_leash")):
             P[idx] = getattr(self, name)
         P[K.P_WPNAV35] = 1.0 if self.wpnav35 else 0.0
         P[K.P_TILT_HEADING] = 1.0 if self.tilt_heading else 0.0
@@ -366,11 +378,11 @@ class SwarmModel:
         # 4.x attitude input: thrust vector + body-frame yaw rate (3.5: Euler angles + Euler yaw rate)
         self.tilt_heading = not self.wpnav35
         # 3.5 leash and slow-down distance (AC_WPNav)
-        kp = self.kp_pos
-        if self.v_max <= self.a_max / kp:
-            self.leash = self.v_max / kp
-        else:
-            self.leash = self.a_max / (2 * kp * kp) + self.v_max ** 2 / (2 * self.a_max)
+        # (4.x: the same is the largest error GUIDED's position controller keeps, AC_P_2D's
+        # error_max from its correction limits WPNAV_SPEED and WPNAV_ACCEL)
+        self.leash = inv_sqrt_controller(self.v_max, self.kp_pos, self.a_max)
+        # 4.x AC_Loiter's correction limits (LOITER): 2 m/s and LOIT_ACC_MAX
+        self.loit_leash = inv_sqrt_controller(LOITER_CORRECTION_SPEED, self.kp_pos, self.loit_acc)
         self.slow_dist = self.v_max ** 2 / (4 * self.a_max)
 
     def set_params(self, params: Mapping[str, float]) -> None:
@@ -699,6 +711,7 @@ class SwarmModel:
                 return slice(None)
             return np.flatnonzero(mask)
 
+        self._kind = kind
         self._groups = {k: sel(kind == k) for k in range(1, 7)}
         self._fly = sel(flying)
         self._falling = sel(~self.armed & ~self.landed)
@@ -910,7 +923,8 @@ class SwarmModel:
             vm = sqrt_controller(d, self.kp_pos, self.a_max, dt)
             vt = ep * (vm / np.maximum(norm2(ep), 1e-9))[:, None] + self.vd[fl]
         else:
-            vt = self.kp_pos * ep + self.vd[fl]
+            ep, vm = self._position_correction(fl, ep, est_xy)
+            vt = ep * vm[:, None] + self.vd[fl]
         v = self.vel[fl, :2]
         ev = vt - v
         vi = limit_norm(self._vi[fl] + self.ki_vel * dt * ev, self.i_max)
@@ -937,11 +951,28 @@ class SwarmModel:
         if self.tilt_heading:
             self._heading_from_tilt(fl, at0, at)
         vair = v - self._w[fl, :2] if self._wind.active else v
-        sp = norm2(vair)
-        acc = at - vair * (self.c1 + self.c2 * sp)[:, None]
+        acc = at - airframe_drag(vair, self.yaw[fl], self.c1, self.c2)
         v = v + acc * dt
         self.vel[fl, :2] = v
         self.pos[fl, :2] += v * dt
+
+    def _position_correction(self, fl, ep: np.ndarray, est_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """4.x AC_P_2D ``update_all``: the position error ``ep`` (k,2) m is limited to the mode's
+        leash, the desired position pulled back to the vehicle to match (the firmware moves its
+        target), and the correction speed is the square-root controller of the error with the
+        mode's correction acceleration (LOIT_ACC_MAX in LOITER, else WPNAV_ACCEL; BRAKE's own
+        limits, its entry speed and 7.5 m/s^2, are left at GUIDED's).
+        Returns the limited error and the speed per metre of it (1/s)."""
+        loit = self._kind[fl] == _G_LOITER
+        leash = np.where(loit, self.loit_leash, self.leash)
+        d = norm2(ep)
+        over = d > leash
+        if over.any():
+            ep = ep * np.minimum(1.0, leash / np.maximum(d, 1e-9))[:, None]
+            self.pd[fl] = np.where(over[:, None], est_xy[fl] + ep, self.pd[fl])
+            d = np.minimum(d, leash)
+        acc = np.where(loit, self.loit_acc, self.a_max)
+        return ep, sqrt_controller(d, self.kp_pos, acc, self.dt) / np.maximum(d, 1e-9)
 
     def _heading_from_tilt(self, fl, at0: np.ndarray, at1: np.ndarray) -> None:
         """The heading a tilt change carries with it (4.x): the attitude controller tilts the

@@ -21,6 +21,15 @@ def sqrt_controller(err: np.ndarray, p: float, a_max: float, dt: float) -> np.nd
     return np.minimum(out, err / dt)
 
 
+def inv_sqrt_controller(output: float, p: float, d_max: float) -> float:
+    """Inverse of :func:`sqrt_controller` (AP_Math ``inv_sqrt_controller``): the error whose
+    output is ``output``.  Applied to a position controller's speed and acceleration limits
+    (m/s, m/s^2) it is the largest position error (m) that AC_P_2D keeps (its leash)."""
+    if output <= d_max / p:
+        return output / p
+    return d_max / (2.0 * p * p) + output * output / (2.0 * d_max)
+
+
 def norm2(v: np.ndarray) -> np.ndarray:
     """Euclidean norm of the rows of a ``(k, 2)`` array."""
     return np.hypot(v[:, 0], v[:, 1])
