@@ -73,6 +73,28 @@ def figures(summary: dict, bag: pathlib.Path | None = None) -> dict:
     return out
 
 
+def over_span(bag: pathlib.Path, span_s: float) -> dict | None:
+    """σ̄ and ε̄ (paper layout, m) of a flight over only the first ``span_s`` seconds of its
+    Follow-me window: a simulated flight reaches Follow me sooner after the mission starts than a
+    SITL one does, so over a trace cut at the same mission time it flies seconds more of the
+    pilot's trace (cruise, at the end); compared over the same span, both have flown the same
+    sticks.  None if the bag cannot say."""
+    from followme_nodes.launch_common import errors_from_bag
+
+    try:
+        errs, (t0, t1) = errors_from_bag(bag, span_s)
+    except (OSError, ValueError):
+        return None
+    return {"span_s": round(t1 - t0, 1), "sigma_mean_m": errs.sigma_overall.mean,
+            "epsilon_mean_m": errs.epsilon_overall.mean}
+
+
+def span_of(run: dict) -> float | None:
+    """A SITL run's Follow-me span (s), from its window."""
+    w = run.get("follow_window_s")
+    return float(w[1] - w[0]) if w else None
+
+
 def delivery(bag: pathlib.Path, window: tuple[float, float] | None = None) -> dict:
     """How well the flight process kept up, from the bag: over the Follow-me ``window`` (s; the
     whole bag if None), every vehicle's largest gap between odometry samples (autopilot stamps, s)
@@ -172,7 +194,8 @@ def _emax(d: dict) -> str:
 def table(doc: dict) -> str:
     """The comparison as a Markdown table, one row per SITL run (newest first): σ̄, ε̄ (paper layout)
     and the largest instantaneous ε (from the start of Follow me; in brackets from ``SETTLE_S`` later)
-    in m, for SITL and the batch engine; how SITL ran (its speed, the load before, the /clock tick,
+    in m, for SITL and the batch engine (its σ̄ and ε̄ over the SITL flight's Follow-me span where
+    known, see :func:`over_span`); how SITL ran (its speed, the load before, the /clock tick,
     niceness), whether the flight process kept up (odometry gaps over ``ODOM_GAP_S`` in the
     Follow-me window, the largest) and the commit it flew (– before flights recorded it)."""
     rows = ["| firmware | law | pilot | T (s) | UAVs, trace | SITL σ̄ / ε̄ | SITL ε max inst. | batch σ̄ / ε̄ "
@@ -182,7 +205,9 @@ def table(doc: dict) -> str:
     for e in sorted(doc["entries"], key=lambda e: (e["firmware"], e["law"], e.get("governor", False),
                                                    e.get("pilot", "sticks"), e["period_s"])):
         for st in [e.get("sitl") or {}] + list(reversed(e.get("sitl_earlier", []))):  # newest first
-            rows.append(_row(e, st, e["sim"].get("batch") or {}))
+            b = dict(e["sim"].get("batch") or {})
+            b.update(st.get("batch_same_span") or {})
+            rows.append(_row(e, st, b))
     return "\n".join(rows)
 
 
@@ -252,20 +277,26 @@ def main(argv: list[str] | None = None) -> int:
             if a.keep:
                 dest = pathlib.Path(a.keep) / f"{a.firmware}-{item.replace(':', '_')}-{a.duration or 'whole'}"
                 shutil.copytree(t, dest, dirs_exist_ok=True, ignore=shutil.ignore_patterns("eeprom.bin", "*.tlog"))
-        if os.path.exists(OUT):   # what other runs wrote meanwhile (a SITL flight takes minutes)
-            doc = json.load(open(OUT))
-        old = [e for e in doc["entries"] if all(e.get(k, defaults.get(k)) == v for k, v in key.items())]
-        if old:   # an engine not flown this time keeps its previous figures
-            entry["sim"] = {**old[0].get("sim", {}), **entry["sim"]}
-            entry["sitl_earlier"] = old[0].get("sitl_earlier", [])
-        if a.no_sitl and old and "sitl" in old[0]:
-            entry["sitl"] = old[0]["sitl"]
-        elif old and "sitl" in old[0]:   # every SITL run is kept: the newest first, the others after
-            entry["sitl_earlier"] = entry["sitl_earlier"] + [old[0]["sitl"]]
+            if os.path.exists(OUT):   # what other runs wrote meanwhile (a SITL flight takes minutes)
+                doc = json.load(open(OUT))
+            old = [e for e in doc["entries"] if all(e.get(k, defaults.get(k)) == v for k, v in key.items())]
+            if old:   # an engine not flown this time keeps its previous figures
+                entry["sim"] = {**old[0].get("sim", {}), **entry["sim"]}
+                entry["sitl_earlier"] = old[0].get("sitl_earlier", [])
+            if a.no_sitl and old and "sitl" in old[0]:
+                entry["sitl"] = old[0]["sitl"]
+            elif old and "sitl" in old[0]:   # every SITL run is kept: the newest first, the others after
+                entry["sitl_earlier"] = entry["sitl_earlier"] + [old[0]["sitl"]]
+            if "batch" in engines:   # the batch flight of this code over each SITL run's own span
+                for run in [entry.get("sitl") or {}] + entry.get("sitl_earlier", []):
+                    span = span_of(run)
+                    if span:
+                        run["batch_same_span"] = over_span(t / "batch.mcap", span)
         doc["entries"] = [e for e in doc["entries"] if e not in old] + [entry]
         print(json.dumps({k: entry[k] for k in ("law", "governor", "pilot", "period_s")}),
               json.dumps(entry.get("sitl", {}).get("epsilon_mean_m")),
-              json.dumps((entry["sim"].get("batch") or {}).get("epsilon_mean_m")), flush=True)
+              json.dumps((entry["sim"].get("batch") or {}).get("epsilon_mean_m")),
+              json.dumps(((entry.get("sitl") or {}).get("batch_same_span") or {}).get("epsilon_mean_m")), flush=True)
         with open(OUT, "w") as f:
             json.dump(doc, f, indent=1)
             f.write("\n")

@@ -227,8 +227,9 @@ def follow_window(reader) -> tuple[TakeOff | None, float | None, float | None]:
     return takeoff, t0, t1
 
 
-def errors_from_bag(bag: str | os.PathLike):
-    """(FormationErrors, (t_start, t_end)) of a recorded flight (either engine's bag layout)."""
+def errors_from_bag(bag: str | os.PathLike, span_s: float | None = None):
+    """(FormationErrors, (t_start, t_end)) of a recorded flight (either engine's bag layout), over
+    its Follow-me window, or over only its first ``span_s`` seconds if given (s)."""
 
     with BagReader(bag) as r:
         takeoff, t0, t1 = follow_window(r)
@@ -251,5 +252,7 @@ def errors_from_bag(bag: str | os.PathLike):
     custom = np.asarray(takeoff.custom_offsets) if takeoff.custom_offsets else None
     form = make_formation(FormationKind.parse(takeoff.formation), len(ids), takeoff.distance, custom_offsets=custom)
     t1 = float(t[-1]) if t1 is None else t1
+    if span_s is not None:
+        t1 = min(t1, t0 + span_s)
     errs = flight_errors(t, np.stack([m.x, m.y], axis=-1), m.heading, slaves, form.offsets, t0, t1)
     return errs, (float(t0), float(t1))

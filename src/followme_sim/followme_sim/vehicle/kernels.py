@@ -53,7 +53,8 @@ TGT, TGT_V, TGT_T, TGT_YAW = 28, 31, 34, 35
 ORG, U, LEN, TDES, LSPD, WP_UPD = 36, 38, 40, 41, 42, 43
 RC, PRED_ACC, BRK_ACC, BRK_T = 44, 48, 50, 51
 NOISE, GPS_X, WIND_MEAN, GUST_X, WIND = 52, 55, 58, 61, 63
-NF = 66
+PERR, VERR = 66, 68
+NF = 70
 # B columns
 ARMED, LANDED, HAS_YAW = 0, 1, 2
 NB = 3
@@ -164,9 +165,10 @@ def reset_planner(F, i, t):
 
 
 @_jit
-def shape_accel(F, i, vcx, vcy, a_lim, dt, j, any_lim, split):
+def shape_accel(F, i, vcx, vcy, a_lim, dt, j, unlimit, split):
     """model._shape_accel: the jerk-limited acceleration ad toward velocity vc (the
-    correction limited as model._limit_correction if split, else in magnitude)."""
+    correction limited as model._limit_correction if split, else in magnitude; the limit
+    vector taken off it if unlimit, the 3.5 profile while saturated)."""
     vdx = F[i, VD]
     vdy = F[i, VD + 1]
     adx = F[i, AD]
@@ -203,7 +205,7 @@ def shape_accel(F, i, vcx, vcy, a_lim, dt, j, any_lim, split):
     sc = min(1.0, (j * dt) / max(nn, 1e-12))
     adx = adx + dx * sc
     ady = ady + dy * sc
-    if any_lim:
+    if unlimit:
         ux = F[i, LIM]
         uy = F[i, LIM + 1]
         c = max(adx * ux + ady * uy, 0.0)
@@ -214,22 +216,40 @@ def shape_accel(F, i, vcx, vcy, a_lim, dt, j, any_lim, split):
 
 
 @_jit
-def advance_desired(F, i, dt):
-    """model._advance_desired: (pd, vd) one step on along ad."""
+def advance_desired(F, i, dt, hold):
+    """model._advance_desired: (pd, vd) one step on along ad; if hold (4.x while saturated),
+    a step along the limit vector that the position (velocity) error also points along is
+    not taken."""
     h = 0.5 * dt * dt
     vdx = F[i, VD]
     vdy = F[i, VD + 1]
-    F[i, PD] += vdx * dt + h * F[i, AD]
-    F[i, PD + 1] += vdy * dt + h * F[i, AD + 1]
-    F[i, VD] = vdx + F[i, AD] * dt
-    F[i, VD + 1] = vdy + F[i, AD + 1] * dt
+    adx = F[i, AD]
+    ady = F[i, AD + 1]
+    dpx = vdx * dt + h * adx
+    dpy = vdy * dt + h * ady
+    dvx = adx * dt
+    dvy = ady * dt
+    if hold:
+        lx = F[i, LIM]
+        ly = F[i, LIM + 1]
+        if dpx * lx + dpy * ly > 0.0 and F[i, PERR] * lx + F[i, PERR + 1] * ly > 0.0:
+            dpx = 0.0
+            dpy = 0.0
+        if (dvx * lx + dvy * ly > 0.0 and F[i, VERR] * lx + F[i, VERR + 1] * ly > 0.0
+                and vdx * lx + vdy * ly >= 0.0):
+            dvx = 0.0
+            dvy = 0.0
+    F[i, PD] += dpx
+    F[i, PD + 1] += dpy
+    F[i, VD] = vdx + dvx
+    F[i, VD + 1] = vdy + dvy
 
 
 @_jit
-def shape(F, i, vcx, vcy, a_lim, dt, j, any_lim, split):
+def shape(F, i, vcx, vcy, a_lim, dt, j, any_lim, split, wpnav35):
     """model._shape: shape_accel, then the desired state stepped on by the new acceleration."""
-    shape_accel(F, i, vcx, vcy, a_lim, dt, j, any_lim, split)
-    advance_desired(F, i, dt)
+    shape_accel(F, i, vcx, vcy, a_lim, dt, j, any_lim and wpnav35, split)
+    advance_desired(F, i, dt, any_lim and not wpnav35)
 
 
 @_jit
@@ -237,10 +257,11 @@ def plan_pva(F, i, t, P, any_lim, propagate):
     """model._plan_pva (propagate=True: step the desired state, shape toward the target of now,
     then propagate the target) / _plan_pva_hold (False)."""
     dt = P[P_DT]
+    wpnav35 = P[P_WPNAV35] != 0.0
     tvx = 0.0
     tvy = 0.0
     if propagate:
-        advance_desired(F, i, dt)
+        advance_desired(F, i, dt, any_lim and not wpnav35)
         tvx = F[i, TGT_V]
         tvy = F[i, TGT_V + 1]
         if not ((t - F[i, TGT_T]) < P[P_GUID_TIMEOUT]):
@@ -252,11 +273,11 @@ def plan_pva(F, i, t, P, any_lim, propagate):
     vm = min(sqrt_ctrl(d, P[P_KP_POS], 0.5 * P[P_A_MAX], dt), P[P_V_MAX])
     s = vm / max(d, 1e-9)
     if propagate:
-        shape_accel(F, i, ex * s + tvx, ey * s + tvy, P[P_A_MAX], dt, P[P_JERK], any_lim, P[P_WPNAV35] == 0.0)
+        shape_accel(F, i, ex * s + tvx, ey * s + tvy, P[P_A_MAX], dt, P[P_JERK], any_lim and wpnav35, not wpnav35)
         F[i, TGT] += tvx * dt
         F[i, TGT + 1] += tvy * dt
     else:
-        shape(F, i, ex * s, ey * s, P[P_A_MAX], dt, P[P_JERK], any_lim, P[P_WPNAV35] == 0.0)
+        shape(F, i, ex * s, ey * s, P[P_A_MAX], dt, P[P_JERK], any_lim, not wpnav35, wpnav35)
 
 
 @_jit
@@ -512,9 +533,9 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                     nchg += 1
                 plan_pva(F, i, t, P, any_lim, False)
             elif kind == K_BRAKE:
-                shape(F, i, 0.0, 0.0, 7.5, dt, P[P_JERK], any_lim, False)
+                shape(F, i, 0.0, 0.0, 7.5, dt, P[P_JERK], any_lim, False, wpnav35)
             elif kind == K_LAND:
-                shape(F, i, 0.0, 0.0, P[P_BRK_ACC], dt, P[P_JERK], any_lim, False)
+                shape(F, i, 0.0, 0.0, P[P_BRK_ACC], dt, P[P_JERK], any_lim, False, wpnav35)
             elif kind == K_LOITER:
                 loit_vz, loit_yr = plan_loiter(F, i, t, P, any_lim)
             if any_fly:
@@ -573,6 +594,10 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                 vy = F[i, VEL + 1]
                 evx = vtx - vx
                 evy = vty - vy
+                F[i, PERR] = epx   # model._psc: the errors' directions, for the next step's limit
+                F[i, PERR + 1] = epy
+                F[i, VERR] = evx
+                F[i, VERR + 1] = evy
                 vix = F[i, VI] + kivdt * evx
                 viy = F[i, VI + 1] + kivdt * evy
                 nn = math.hypot(vix, viy)

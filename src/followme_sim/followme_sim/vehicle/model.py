@@ -56,6 +56,7 @@ _F_VIEWS = (("pos", K.POS, 3), ("vel", K.VEL, 3), ("yaw", K.YAW, 1), ("yaw_rate"
             ("_lspd", K.LSPD, 1), ("_wp_upd", K.WP_UPD, 1), ("rc", K.RC, 4),
             ("_pred_acc", K.PRED_ACC, 2), ("_brk_acc", K.BRK_ACC, 1), ("_brk_t", K.BRK_T, 1),
             ("_noise", K.NOISE, 3), ("_gps_x", K.GPS_X, 3), ("_wind_mean", K.WIND_MEAN, 3),
+            ("_perr", K.PERR, 2), ("_verr", K.VERR, 2),
             ("_gust_x", K.GUST_X, 2), ("_w", K.WIND, 3))
 _B_VIEWS = (("armed", K.ARMED), ("landed", K.LANDED), ("has_yaw", K.HAS_YAW))
 _I_VIEWS = (("mode", K.MODE), ("sub", K.SUB))
@@ -609,16 +610,33 @@ class SwarmModel:
         # (4.x AP_Math; the 3.5 profile keeps a magnitude limit)
         ac = limit_norm(ac, a_lim) if self.wpnav35 else _limit_correction(ac, vc, a_lim)
         ad = ad + limit_norm(ac - ad, j * dt)
-        if self._any_lim:
+        if self._any_lim and self.wpnav35:
             ad = _unlimit(ad, self._lim[g])
         self.ad[g] = ad
 
     def _advance_desired(self, g) -> None:
-        """AP_Math update_pos_vel_accel_xy: (pd, vd) one step on along ``ad``."""
+        """AP_Math update_pos_vel_accel_xy: (pd, vd) one step on along ``ad``.  On 4.x, while the
+        position controller is saturated (limit vector ``_lim``), a step of the desired position
+        that would go along the limit while the position error also does is not taken, nor a
+        step of the desired velocity that would do so while the velocity error does (and the
+        desired velocity is not against the limit): the desired state waits for the vehicle
+        instead of running ahead of it (the 3.5 profile takes the limit off the acceleration)."""
         dt = self.dt
         vd, ad = self.vd[g], self.ad[g]
-        self.pd[g] += vd * dt + 0.5 * dt * dt * ad
-        self.vd[g] = vd + ad * dt
+        dp = vd * dt + 0.5 * dt * dt * ad
+        dv = ad * dt
+        if self._any_lim and not self.wpnav35:
+            lim = self._lim[g]
+
+            def along(a: np.ndarray) -> np.ndarray:
+                return a[:, 0] * lim[:, 0] + a[:, 1] * lim[:, 1]
+
+            hold_p = (along(dp) > 0.0) & (along(self._perr[g]) > 0.0)
+            hold_v = (along(dv) > 0.0) & (along(self._verr[g]) > 0.0) & (along(vd) >= 0.0)
+            dp = np.where(hold_p[:, None], 0.0, dp)
+            dv = np.where(hold_v[:, None], 0.0, dv)
+        self.pd[g] += dp
+        self.vd[g] = vd + dv
 
     def _shape(self, g, vc: np.ndarray, a_lim: float) -> None:
         """Jerk-limited shaping of (pd, vd, ad) toward velocity ``vc`` (k,2), the desired state
@@ -927,6 +945,8 @@ class SwarmModel:
             vt = ep * vm[:, None] + self.vd[fl]
         v = self.vel[fl, :2]
         ev = vt - v
+        self._perr[fl] = ep   # the errors' directions, for the next step's limit (4.x)
+        self._verr[fl] = ev
         vi = limit_norm(self._vi[fl] + self.ki_vel * dt * ev, self.i_max)
         self._vi[fl] = vi
         acmd = self.kp_vel * ev + vi + self.ad[fl]

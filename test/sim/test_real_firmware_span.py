@@ -1,0 +1,28 @@
+"""bench.real_firmware compares a simulated flight with a SITL one over the same Follow-me span."""
+from __future__ import annotations
+
+import pathlib
+
+import pytest
+
+from bench.real_firmware import over_span, span_of, the_mission
+from followme_sim.batch import run_batch
+
+
+def test_a_flight_measured_over_the_first_seconds_of_its_follow_me(tmp_path):
+    bag = tmp_path / "flight.mcap"
+    summary = run_batch(the_mission("4.7", "predictive", 1.0, 4, 120.0), bag, progress=False).summary()
+    t0, t1 = summary["follow_window_s"]
+    whole = over_span(bag, t1 - t0 + 50.0)   # longer than the window: the window
+    assert whole["span_s"] == pytest.approx(t1 - t0, abs=0.1)
+    assert whole["epsilon_mean_m"] == pytest.approx(summary["epsilon"]["mean"], rel=0.02)
+    first = over_span(bag, 30.0)
+    assert first["span_s"] == pytest.approx(30.0, abs=0.1)
+    # the first 30 s are the start and a cruise; the pilot's first stop, about 40 s in, is not in it
+    assert first["epsilon_mean_m"] < 0.8 * whole["epsilon_mean_m"]
+
+
+def test_a_runs_span_is_its_follow_me_window():
+    assert span_of({"follow_window_s": [45.9, 220.0]}) == pytest.approx(174.1)
+    assert span_of({}) is None
+    assert over_span(pathlib.Path("/nonexistent.mcap"), 10.0) is None
