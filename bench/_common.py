@@ -140,11 +140,13 @@ def write_results(name: str, doc: dict, out: str | None = None) -> str:
 
 
 def commit() -> str | None:
-    """The repository's HEAD (short), with ``+dirty`` when the work tree has changes."""
+    """The repository's HEAD (short), with ``+dirty`` when the work tree has changes (the
+    benchmarks' own results, ``bench/results/``, are not code and do not count)."""
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
                               check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
+                                ":(exclude)bench/results"], cwd=ROOT,
                                capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return None

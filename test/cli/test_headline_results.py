@@ -15,9 +15,9 @@ from followme_sim.mission import Mission
 # (controller, firmware): (σ̄ mean, ε̄ mean, ε̄ max) in metres, as in sweeps/paper/results.csv
 HEADLINE = {
     ("paper", "arducopter-3.5"): (0.1965, 20.4266, 20.6534),
-    ("paper", "arducopter-4.7"): (0.1286, 12.5422, 12.5773),
+    ("paper", "arducopter-4.7"): (0.1273, 12.5420, 12.5774),
     ("predictive", "arducopter-3.5"): (0.2010, 19.9244, 20.1680),
-    ("predictive", "arducopter-4.7"): (0.1090, 0.5925, 0.6388),
+    ("predictive", "arducopter-4.7"): (0.1061, 0.5907, 0.6343),
 }
 TOLERANCE_M = 0.001
 

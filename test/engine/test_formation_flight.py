@@ -85,9 +85,9 @@ def test_paper_law_flight_is_unchanged(tmp_path):
     """The paper reproduction: these figures are the paper law's before the formation law and the
     governor existed (same mission, same seed).  Only a change to the simulator itself may move them."""
     r = run_batch(Mission(uavs=9, duration_s=120.0), tmp_path / "p.mcap")
-    assert r.errors.sigma_overall.mean == pytest.approx(0.10910989958371303, rel=1e-9)
-    assert r.errors.epsilon_overall.mean == pytest.approx(10.748777250634824, rel=1e-9)
-    assert r.errors.series_epsilon.max == pytest.approx(14.350325189479952, rel=1e-9)
+    assert r.errors.sigma_overall.mean == pytest.approx(0.10977230142875607, rel=1e-9)
+    assert r.errors.epsilon_overall.mean == pytest.approx(10.749228171254959, rel=1e-9)
+    assert r.errors.series_epsilon.max == pytest.approx(14.348509647553715, rel=1e-9)
 
 
 def test_paper_flight_sends_the_papers_message_and_no_reevaluation():

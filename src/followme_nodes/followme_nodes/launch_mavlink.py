@@ -98,6 +98,7 @@ from .master_node import MasterNode
 from .mavlink.ardupilot import COPTER_MODES
 from .mavlink.bridge_node import PARAMETERS, MavlinkBridge, config_from_parameters
 from .mavlink.connection import ConnectionError_, parse_url
+from .mavlink.firmware_params import firmware_params
 from .recorder_node import RecorderNode
 from .slave_node import SlaveNode
 
@@ -114,8 +115,6 @@ BRIDGE_NODE = "mavlink_bridge"
 # with "Arm: Roll (RC1) is not neutral" otherwise, and a trace's first sticks are the pilot's
 # arming gesture).
 ARMING_STICKS = (1500.0, 1500.0, 1000.0, 1500.0)
-# Parameter names that differ from the model's (4.x) names, per firmware profile.
-FIRMWARE_PARAM_NAMES = {"arducopter-3.5": {"LOIT_SPEED": "WPNAV_LOIT_SPEED"}}
 MASTER_PARAMS = ("LOIT_SPEED",)
 SLAVE_PARAMS = ("WPNAV_SPEED", "WPNAV_ACCEL", "WPNAV_SPEED_UP", "WPNAV_SPEED_DN")
 # What every autopilot does on its own when its ground station (this process: the bridges' heartbeat
@@ -141,8 +140,7 @@ def mission_autopilot_params(mission: Mission, master: bool) -> dict[str, float]
     if mission.loit_speed_cms is not None:
         override["LOIT_SPEED"] = float(mission.loit_speed_cms)
     prof = load_profile(mission.firmware, override or None)
-    names = FIRMWARE_PARAM_NAMES.get(mission.firmware, {})
-    out = {names.get(k, k): prof.p(k) for k in (MASTER_PARAMS if master else SLAVE_PARAMS)}
+    out, _ = firmware_params({k: prof.p(k) for k in (MASTER_PARAMS if master else SLAVE_PARAMS)}, mission.firmware)
     return {**out, **FAILSAFE_PARAMS.get(mission.firmware, {})}
 
 
@@ -266,11 +264,13 @@ def _bridge_host(context: Any) -> Any:
     return Node("mavlink_bridges", context=context, parameter_overrides=overrides({"use_sim_time": True}))
 
 
-def _bridge_values(params: dict, k: int, url: str, mission: Mission | None) -> dict[str, Any]:
-    """Bridge k's parameters; ``mission`` None: no origin yet (it comes from the vehicles)."""
+def _bridge_values(params: dict, k: int, url: str, mission: Mission | None, firmware: str = "") -> dict[str, Any]:
+    """Bridge k's parameters; ``mission`` None: no origin yet (it comes from the vehicles);
+    ``firmware``: the autopilots' firmware profile (the names its parameters go by)."""
 
     vals: dict[str, Any] = table_defaults(PARAMETERS)
     vals["target_system"] = k + 1
+    vals["firmware_profile"] = firmware
     vals["origin"] = [float(x) for x in mission.origin] if mission is not None else [0.0]
     vals.update(params_for(params, BRIDGE_NODE, f"/uav{k}"))
     vals["uav_id"], vals["connection"] = k, url
@@ -423,7 +423,8 @@ def run_mavlink(mission: Mission, bag: str | os.PathLike, *, connect: Sequence[s
 
         link_clock = sim_clock if simulated else time.monotonic  # simulated autopilots: sim time
         for k, url in enumerate(connect):
-            vals = _bridge_values(params, k, url, mission if simulated or origin is not None else None)
+            vals = _bridge_values(params, k, url, mission if simulated or origin is not None else None,
+                                  mission.firmware)
             cfg, url_k, period, src = config_from_parameters(vals.__getitem__)
             bridges.append(MavlinkBridge(bnode, cfg, url_k, poll_period_s=period, clock=link_clock,
                                          source_system=src))

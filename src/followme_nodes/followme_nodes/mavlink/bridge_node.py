@@ -43,6 +43,7 @@ from followme_msgs_py.ros_runtime import Param, declare_parameters, log_text
 from .autopilots import make_core
 from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status
 from .connection import MavlinkLink
+from .firmware_params import firmware_params
 from .stamps import SampleStamps, TickedClock
 
 
@@ -120,12 +121,17 @@ class MavlinkBridge:
         self.tap: Callable[[str, int, bytes], None] | None = None
 
     def _on_params(self, msg: Any) -> None:
-        """cmd/params: a JSON object {ArduCopter name: value} (the governor's bounds) → PARAM_SET."""
+        """cmd/params: a JSON object {ArduCopter 4.x name: value} (the governor's bounds) → PARAM_SET,
+        under the names the autopilot's firmware gives them (``firmware_profile``)."""
         try:
             values = {str(k): float(v) for k, v in json.loads(msg.data).items()}
         except (ValueError, TypeError, AttributeError):
             self.node.get_logger().warning(f"cmd/params is not a JSON object of numbers: {str(msg.data)[:80]!r}")
             return
+        values, dropped = firmware_params(values, self.core.cfg.firmware_profile)
+        if dropped:
+            self.node.get_logger().info(f"uav{self.core.cfg.uav_id}: {self.core.cfg.firmware_profile} has no "
+                                        f"{', '.join(dropped)}: not set")
         self._run(self.core.set_params, values)
 
     # ------------------------------------------------------------------ plumbing
@@ -258,6 +264,8 @@ PARAMETERS: tuple[Param, ...] = (
     Param("origin", [0.0], "mission origin [lat deg, lon deg, alt m]; leave [0.0] to take it from /followme/origin"),
     Param("home_alt_m", 0.0, "the vehicle's home height above the mission origin, m"),
     Param("setpoint_rate_hz", 10.0, "PX4: OFFBOARD setpoint stream rate, Hz (> 2)"),
+    Param("firmware_profile", "", "the autopilot's firmware profile (arducopter-4.7, arducopter-3.5): the names "
+          "cmd/params' ArduCopter 4.x parameters go by on it; empty: 4.x names"),
     Param("poll_period_s", 0.01, "link poll period, s"),
 ) + tuple(Param(f"rate_hz.{name.lower()}", hz, f"{name} stream rate requested with MAV_CMD_SET_MESSAGE_INTERVAL, Hz "
                                         "(0 = leave the autopilot's own rate)")
@@ -277,7 +285,7 @@ def config_from_parameters(get: Callable[[str], Any]) -> tuple[BridgeConfig, str
         arm_retry_s=float(get("arm_retry_s")), arm_timeout_s=float(get("arm_timeout_s")),
         command_retry_s=float(get("command_retry_s")), command_attempts=int(get("command_attempts")),
         origin=tuple(origin) if len(origin) == 3 else None, home_alt_m=float(get("home_alt_m")),
-        setpoint_rate_hz=float(get("setpoint_rate_hz")))
+        setpoint_rate_hz=float(get("setpoint_rate_hz")), firmware_profile=str(get("firmware_profile")).strip())
     return cfg, str(get("connection")), float(get("poll_period_s")), int(get("source_system"))
 
 

@@ -137,6 +137,7 @@ class BridgeConfig:
     setpoint_rate_hz: float = 10.0     # PX4 OFFBOARD stream (must stay above 2 Hz)
     offboard_warmup_s: float = 1.0     # PX4: stream this long before asking for OFFBOARD
     velocity_timeout_s: float = 3.0    # PX4: velocity feed-forward extrapolated at most this long
+    firmware_profile: str = ""         # the autopilot's parameter names (firmware_params); "": 4.x
 
     def __post_init__(self) -> None:
         if self.autopilot not in AUTOPILOTS:

@@ -1,0 +1,33 @@
+"""The governor's ArduCopter 4.x parameters under the names an older autopilot gives them."""
+from __future__ import annotations
+
+import pytest
+
+from followme_core.governor import PilotLimits
+from followme_nodes.launch_mavlink import mission_autopilot_params
+from followme_nodes.mavlink.firmware_params import firmware_params
+from followme_sim.mission import Mission
+
+
+def test_the_governors_pilot_limits_on_arducopter_3_5():
+    limits = PilotLimits(speed_mps=4.0, yaw_rate=0.0377, accel_mps2=0.8, yaw_accel=0.0377).ardupilot_params()
+    out, dropped = firmware_params(limits, "arducopter-3.5")
+    assert out["WPNAV_LOIT_SPEED"] == pytest.approx(400.0)
+    # 3.5's full yaw stick is 4500 cd times ACRO_YAW_P: the governor's 2.16 deg/s is 0.048
+    assert out["ACRO_YAW_P"] == pytest.approx(limits["PILOT_Y_RATE"] / 45.0)
+    assert out["WPNAV_LOIT_MAXA"] == limits["LOIT_ACC_MAX"]
+    assert out["WPNAV_LOIT_MINA"] == limits["LOIT_BRK_ACCEL"]
+    assert out["ATC_ACCEL_Y_MAX"] == limits["ATC_ACCEL_Y_MAX"]
+    assert dropped == ["LOIT_ANG_MAX"]
+    assert not {"LOIT_SPEED", "PILOT_Y_RATE", "LOIT_ACC_MAX", "LOIT_BRK_ACCEL"} & set(out)
+
+
+def test_4x_names_pass_through():
+    values = {"LOIT_SPEED": 400.0, "PILOT_Y_RATE": 2.0}
+    assert firmware_params(values, "arducopter-4.7") == (values, [])
+    assert firmware_params(values, "") == (values, [])
+
+
+def test_the_missions_master_parameters_on_3_5():
+    assert "WPNAV_LOIT_SPEED" in mission_autopilot_params(Mission(firmware="arducopter-3.5"), master=True)
+    assert "LOIT_SPEED" in mission_autopilot_params(Mission(firmware="arducopter-4.7"), master=True)
