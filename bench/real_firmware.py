@@ -211,6 +211,13 @@ def table(doc: dict) -> str:
     return "\n".join(rows)
 
 
+def _ended_early(st: dict, b: dict, margin_s: float = 30.0) -> bool:
+    """Did a SITL run's Follow me end more than ``margin_s`` before the batch flight's, on a mission
+    that flies the whole trace (the master's vehicle down early: a crash, a failsafe)?"""
+    ws, wb = st.get("follow_window_s"), b.get("follow_window_s")
+    return bool(ws and wb) and (ws[1] - ws[0]) < (wb[1] - wb[0]) - margin_s
+
+
 def _row(e: dict, st: dict, b: dict) -> str:
     """One SITL run ``st`` of entry ``e`` beside the batch engine's figures ``b``, as a table row."""
     gap = (f"{100.0 * (b['epsilon_mean_m'] / st['epsilon_mean_m'] - 1.0):+.0f} %"
@@ -220,7 +227,7 @@ def _row(e: dict, st: dict, b: dict) -> str:
         speed = (f"{st['autopilot_speed_min']:.2f}x ({st['load_before']:.0f})"
                  + (f", {st['clock_period_s']:g} s" if st.get("clock_period_s") else "")
                  + (f", {st['niceness']}" if st.get("niceness") is not None else "")
-                 + (", cut short" if st.get("cut_short") else ""))
+                 + (", cut short" if st.get("cut_short") or _ended_early(st, b) else ""))
     gaps = (f"{st['odom_gaps_over_limit']} ({st['odom_gap_max_s']:.1f} s)"
             if st.get("odom_gaps_over_limit") is not None else "not kept")
     trace = f"{e['uavs']}, {e['trace_s']:g} s" if e.get("trace_s") else f"{e['uavs']}, whole"

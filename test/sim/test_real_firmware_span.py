@@ -26,3 +26,12 @@ def test_a_runs_span_is_its_follow_me_window():
     assert span_of({"follow_window_s": [45.9, 220.0]}) == pytest.approx(174.1)
     assert span_of({}) is None
     assert over_span(pathlib.Path("/nonexistent.mcap"), 10.0) is None
+
+
+def test_a_whole_trace_flight_that_ended_early_is_marked():
+    from bench.real_firmware import _ended_early
+
+    batch = {"follow_window_s": [46.8, 703.6]}
+    assert _ended_early({"follow_window_s": [53.5, 524.1]}, batch)
+    assert not _ended_early({"follow_window_s": [53.3, 700.0]}, batch)
+    assert not _ended_early({}, batch)
