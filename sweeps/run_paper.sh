@@ -2,7 +2,8 @@
 # The paper-reproduction campaign into sweeps/paper/ (resumable: re-run it and finished runs are skipped).
 # Pass 1: the paper's follower (equation 1) on both firmware profiles, every experiment.
 # Pass 2: our predictive follower: Tables 1 and 2 on both profiles, the figures on arducopter-4.7 only
-#         (3.5's position controller has no velocity feed-forward, so half of the law is ignored there).
+#         (the 3.5 profile's GUIDED has no velocity feed-forward, so half of the law is ignored there;
+#         real 3.5.7 has it, docs/real-firmware.md).
 set -e
 cd "$(dirname "$0")/.."
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
