@@ -90,7 +90,7 @@ def over_span(bag: pathlib.Path, span_s: float) -> dict | None:
 
 
 def span_of(run: dict) -> float | None:
-    """A SITL run's Follow-me span (s), from its window."""
+    """A run's Follow-me span (s), from its window (a SITL run's, or an engine's figures)."""
     w = run.get("follow_window_s")
     return float(w[1] - w[0]) if w else None
 
@@ -214,8 +214,8 @@ def table(doc: dict) -> str:
 def _ended_early(st: dict, b: dict, margin_s: float = 30.0) -> bool:
     """Did a SITL run's Follow me end more than ``margin_s`` before the batch flight's, on a mission
     that flies the whole trace (the master's vehicle down early: a crash, a failsafe)?"""
-    ws, wb = st.get("follow_window_s"), b.get("follow_window_s")
-    return bool(ws and wb) and (ws[1] - ws[0]) < (wb[1] - wb[0]) - margin_s
+    sitl, batch = span_of(st), span_of(b)
+    return sitl is not None and batch is not None and sitl < batch - margin_s
 
 
 def _row(e: dict, st: dict, b: dict) -> str:

@@ -31,3 +31,14 @@ def test_4x_names_pass_through():
 def test_the_missions_master_parameters_on_3_5():
     assert "WPNAV_LOIT_SPEED" in mission_autopilot_params(Mission(firmware="arducopter-3.5"), master=True)
     assert "LOIT_SPEED" in mission_autopilot_params(Mission(firmware="arducopter-4.7"), master=True)
+
+
+def test_a_3_5_bridge_sets_the_governors_limits_under_3_5_names():
+    from mavlink_fakes import STABILIZE, FakeAutopilot, logs, sent
+
+    f = FakeAutopilot(firmware_profile="arducopter-3.5")
+    f.heartbeat(0.0, STABILIZE, False)
+    acts = f.core.set_params(0.1, {"LOIT_SPEED": 400.0, "PILOT_Y_RATE": 2.16, "LOIT_ANG_MAX": 2.8})
+    sets = {m.param_id: m.param_value for m in sent(acts, "PARAM_SET")}
+    assert sets == pytest.approx({"WPNAV_LOIT_SPEED": 400.0, "ACRO_YAW_P": 0.048})
+    assert any("arducopter-3.5 has no LOIT_ANG_MAX: not set" in s for s in logs(acts, "info"))

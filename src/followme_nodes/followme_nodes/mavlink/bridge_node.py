@@ -43,7 +43,6 @@ from followme_msgs_py.ros_runtime import Param, declare_parameters, log_text
 from .autopilots import make_core
 from .common import DEFAULT_STREAMS, BridgeConfig, Fix, Log, Odom, Rc, Send, Status
 from .connection import MavlinkLink
-from .firmware_params import firmware_params
 from .stamps import SampleStamps, TickedClock
 
 
@@ -122,16 +121,12 @@ class MavlinkBridge:
 
     def _on_params(self, msg: Any) -> None:
         """cmd/params: a JSON object {ArduCopter 4.x name: value} (the governor's bounds) → PARAM_SET,
-        under the names the autopilot's firmware gives them (``firmware_profile``)."""
+        under the names the autopilot's firmware gives them (``BridgeCore.set_params``)."""
         try:
             values = {str(k): float(v) for k, v in json.loads(msg.data).items()}
         except (ValueError, TypeError, AttributeError):
             self.node.get_logger().warning(f"cmd/params is not a JSON object of numbers: {str(msg.data)[:80]!r}")
             return
-        values, dropped = firmware_params(values, self.core.cfg.firmware_profile)
-        if dropped:
-            self.node.get_logger().info(f"uav{self.core.cfg.uav_id}: {self.core.cfg.firmware_profile} has no "
-                                        f"{', '.join(dropped)}: not set")
         self._run(self.core.set_params, values)
 
     # ------------------------------------------------------------------ plumbing
