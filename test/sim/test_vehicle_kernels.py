@@ -331,14 +331,15 @@ def sc_wpnav35_legs():
                 x = 5.0 * t if k < 2000 else 5.0 * 40 - 3.0 * (t - 40)
                 p = np.array([[x, 30.0 * i + (0.0 if k < 1000 else 0.3 * (t - 20)), 15.0]])
                 if i == 3:
-                    m.set_position_target(i, p, np.array([[5.0, 0.0, 0.0]]))   # velocity ignored on 3.5
+                    m.set_position_target(i, p, np.array([[5.0, 0.0, 0.0]]))   # 3.5 position + velocity
                 else:
                     m.set_position_target(i, p)
     checks = [("guided", flying_in(Mode.GUIDED, 0)),
               ("leg reached", lambda m: bool((m._tdes >= m._L - 1e-12).any() and (m._L > 0.1).any())),
-              ("leash clamp", lambda m: bool((np.hypot(*(m.pd - m.pos[:, :2]).T) > m.leash).any()))]
+              ("leash clamp", lambda m: bool((np.hypot(*(m.pd - m.pos[:, :2]).T) > m.leash).any())),
+              ("position + velocity", lambda m: bool(m.sub[3] == K.SUB_POSVEL and m.mode[3] == Mode.GUIDED))]
     p0 = np.c_[np.zeros(n), 30.0 * np.arange(n), np.full(n, 15.0)]
-    return dict(initial_positions=p0, profile=load_profile("arducopter-3.5")), n, 3000, fn, None, checks, K.P_LEASH
+    return dict(initial_positions=p0, profile=load_profile("arducopter-3.5")), n, 3000, fn, None, checks, K.P_V_MAX
 
 
 NOISE_CASES = {

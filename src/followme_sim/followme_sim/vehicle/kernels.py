@@ -61,6 +61,8 @@ NB = 3
 # I columns
 MODE, SUB = 0, 1
 NI = 2
+# GUIDED sub-modes (I[:, SUB]): position, takeoff, 3.5 position + velocity
+SUB_POS, SUB_TAKEOFF, SUB_POSVEL = 0, 1, 2
 # S entries
 S_ANY_LIM, S_LIM_WAS, S_CHANGED = 0, 1, 2
 NS = 3
@@ -326,6 +328,25 @@ def plan_wpnav35(F, i, t, P, estx, esty):
 
 
 @_jit
+def plan_posvel35(F, i, t, P):
+    """model._plan_posvel35 for one vehicle (3.5 position + velocity controller)."""
+    dt = P[P_DT]
+    tvx = F[i, TGT_V]
+    tvy = F[i, TGT_V + 1]
+    if not ((t - F[i, TGT_T]) < P[P_GUID_TIMEOUT]):
+        tvx = tvx * 0.0
+        tvy = tvy * 0.0
+    F[i, TGT] += tvx * dt
+    F[i, TGT + 1] += tvy * dt
+    F[i, PD] = F[i, TGT] + tvx * dt
+    F[i, PD + 1] = F[i, TGT + 1] + tvy * dt
+    F[i, VD] = tvx
+    F[i, VD + 1] = tvy
+    F[i, AD] = 0.0
+    F[i, AD + 1] = 0.0
+
+
+@_jit
 def plan_loiter(F, i, t, P, any_lim):
     """model._plan_loiter for one vehicle; returns (climb-rate demand, yaw-rate demand)."""
     dt = P[P_DT]
@@ -420,7 +441,7 @@ def rtl_update(F, B, I, i, t, P):
             and math.hypot(F[i, VEL], F[i, VEL + 1]) < 0.3):
         # set_mode(i, LAND)
         I[i, MODE] = M_LAND
-        I[i, SUB] = 0
+        I[i, SUB] = SUB_POS
         reset_planner(F, i, t)
         for c in range(3):
             F[i, TGT + c] = F[i, POS + c] + F[i, NOISE + c]
@@ -503,11 +524,10 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
             kind = K_NONE
             if flying:
                 if mode == M_GUIDED:
-                    sub = I[i, SUB]
-                    if sub == 0:
-                        kind = K_GUIDED
-                    elif sub == 1:
+                    if I[i, SUB] == SUB_TAKEOFF:
                         kind = K_TAKEOFF
+                    else:
+                        kind = K_GUIDED
                 elif mode == M_LOITER:
                     kind = K_LOITER
                 elif mode == M_BRAKE or mode == M_STABILIZE or mode == M_ALT_HOLD:
@@ -523,7 +543,10 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
             loit_yr = 0.0
             if kind == K_GUIDED:
                 if wpnav35:
-                    plan_wpnav35(F, i, t, P, estx, esty)
+                    if I[i, SUB] == SUB_POSVEL:
+                        plan_posvel35(F, i, t, P)
+                    else:
+                        plan_wpnav35(F, i, t, P, estx, esty)
                 else:
                     plan_pva(F, i, t, P, any_lim, True)
             elif kind == K_TAKEOFF:
@@ -572,6 +595,10 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                     q = vm / max(dn, 1e-9)
                     vtx = epx * q + F[i, VD]
                     vty = epy * q + F[i, VD + 1]
+                    vn = math.hypot(vtx, vty)
+                    q = min(1.0, P[P_V_MAX] / max(vn, 1e-12))
+                    vtx = vtx * q
+                    vty = vty * q
                 else:  # model._position_correction
                     if kind == K_LOITER:
                         leash = P[P_LOIT_LEASH]
@@ -698,7 +725,7 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
                 if not B[i, LANDED]:
                     m = I[i, MODE]
                     desc = m == M_LAND or not B[i, ARMED] or F[i, VEL + 2] <= 0.0
-                    if m == M_GUIDED and I[i, SUB] == 1:
+                    if m == M_GUIDED and I[i, SUB] == SUB_TAKEOFF:
                         desc = False
                     if desc:
                         B[i, LANDED] = True
@@ -734,20 +761,23 @@ def step_kernel(nsteps, t, F, B, I, P, S, R):
 @_jit
 def set_target_kernel(idx, pos, vel, yaw, has_vel, with_yaw, t, F, B, I, P):
     """SwarmModel.set_position_target for vehicles ``idx`` (rows of ``pos``/``vel``/``yaw``);
-    vehicles not in GUIDED are skipped.  On the 3.5 profile every target starts a new
-    AC_WPNav leg (model._new_leg), computed from the state before this call for all
+    vehicles not in GUIDED are skipped.  On the 3.5 profile a position-only target starts a
+    new AC_WPNav leg (model._new_leg), computed from the state before this call for all
     vehicles first, then written (as the vectorised reference does, so repeated indices
-    agree too).  Returns 1 if a GUIDED sub-mode (takeoff) was cleared, else 0."""
+    agree too), and a target with a velocity selects the position + velocity controller.
+    Returns 1 if a GUIDED sub-mode changed, else 0."""
     k = idx.shape[0]
+    wpnav35 = P[P_WPNAV35] != 0.0
+    sub = SUB_POSVEL if (wpnav35 and has_vel) else SUB_POS
     sub_any = False
     for j in range(k):
         i = idx[j]
         if I[i, MODE] != M_GUIDED:
             continue
-        if I[i, SUB] != 0:
+        if I[i, SUB] != sub:
             sub_any = True
-    wpnav35 = P[P_WPNAV35] != 0.0
-    if wpnav35:
+    legs = wpnav35 and not has_vel
+    if legs:
         a_max = P[P_A_MAX]
         v_max = P[P_V_MAX]
         leg = np.empty((k, 6))
@@ -791,8 +821,8 @@ def set_target_kernel(idx, pos, vel, yaw, has_vel, with_yaw, t, F, B, I, P):
         else:
             B[i, HAS_YAW] = False
         if sub_any:
-            I[i, SUB] = 0
-        if wpnav35:
+            I[i, SUB] = sub
+        if legs:
             F[i, ORG] = leg[j, 0]
             F[i, ORG + 1] = leg[j, 1]
             F[i, U] = leg[j, 2]

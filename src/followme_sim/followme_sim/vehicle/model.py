@@ -39,6 +39,8 @@ LOITER_CORRECTION_SPEED = 2.0  # m/s, 4.x AC_Loiter's LOITER_VEL_CORRECTION_MAX 
 Index = int | Sequence[int] | np.ndarray | slice
 
 _GUIDED = int(Mode.GUIDED)
+# GUIDED sub-modes (the ``sub`` column)
+SUB_POS, SUB_TAKEOFF, SUB_POSVEL = K.SUB_POS, K.SUB_TAKEOFF, K.SUB_POSVEL
 
 # planner group ids
 _G_NONE, _G_GUIDED, _G_TAKEOFF, _G_LOITER, _G_BRAKE, _G_LAND, _G_RTL = range(7)
@@ -189,7 +191,8 @@ class SwarmModel:
         self._any_lim = False
         self._lim_was = False
         # desired (kinematic) position/velocity/accel pd, vd, ad, zd, vzd; GUIDED target tgt,
-        # tgt_v, tgt_t, tgt_yaw, has_yaw; sub: GUIDED sub-mode (0 position, 1 takeoff)
+        # tgt_v, tgt_t, tgt_yaw, has_yaw; sub: GUIDED sub-mode (SUB_POS position, SUB_TAKEOFF
+        # takeoff, SUB_POSVEL the 3.5 position + velocity controller)
         self.pd[:] = self.pos[:, :2]
         self.zd[:] = self.pos[:, 2]
         self.tgt[:] = self.pos
@@ -441,7 +444,7 @@ class SwarmModel:
         if m not in {int(x) for x in Mode}:
             raise ValueError(f"unsupported mode {m}")
         self.mode[i] = m
-        self.sub[i] = 0
+        self.sub[i] = SUB_POS
         self._reset_planner(i)
         est = self.pos[i] + self._noise[i]
         self.tgt[i] = est
@@ -464,7 +467,7 @@ class SwarmModel:
         if notg.size:
             self.set_mode(notg, Mode.GUIDED)
         self.landed[i] = False
-        self.sub[i] = 1
+        self.sub[i] = SUB_TAKEOFF
         self._reset_planner(i)
         self.tgt[i, :2] = self.pos[i, :2] + self._noise[i, :2]
         self.tgt[i, 2] = self.ground_z[i] + np.broadcast_to(np.asarray(alt_m, float), i.shape)
@@ -497,8 +500,9 @@ class SwarmModel:
             pos_enu: ``(k, 3)`` ENU m.
             vel_enu: ``(k, 3)`` ENU m/s feed-forward, or None for position only.
             yaw: ``(k,)`` compass rad, or None (yaw follows WP_YAW_BEHAVIOR).
-        Ignored for vehicles not in GUIDED.  On the 3.5 profile every target
-        restarts the AC_WPNav leg from the current position target.
+        Ignored for vehicles not in GUIDED.  On the 3.5 profile a position-only target
+        restarts the AC_WPNav leg from the current position target, and a target with a
+        velocity runs 3.5's position + velocity controller (``_plan_posvel35``).
 
         A target reaches the autopilot's controller ``setpoint_latency_s`` (the profile's
         airframe constant: MAVLink link and scheduler) after it is sent, and is then taken
@@ -539,10 +543,11 @@ class SwarmModel:
         else:
             self.tgt_yaw[i] = np.asarray(yaw, float).reshape(len(i)) % (2 * np.pi)
             self.has_yaw[i] = True
-        if self.sub[i].any():
-            self.sub[i] = 0
+        sub = SUB_POSVEL if (self.wpnav35 and vel_enu is not None) else SUB_POS
+        if (self.sub[i] != sub).any():
+            self.sub[i] = sub
             self._dirty = True
-        if self.wpnav35:
+        if self.wpnav35 and vel_enu is None:
             self._new_leg(i, pos_enu[:, :2])
 
     # ------------------------------------------------------------------ 3.5 AC_WPNav
@@ -594,6 +599,32 @@ class SwarmModel:
         self._wp_upd[g] = self.time
         self.pd[g] = org + u * tdes[:, None]
         self.vd[g] = 0.0
+        self.ad[g] = 0.0
+
+    def _plan_guided35(self, g, est_xy: np.ndarray) -> None:
+        """3.5 GUIDED: the AC_WPNav leg for position targets, the position + velocity
+        controller for targets with a velocity."""
+        idx = np.arange(self.n)[g]
+        pv = self.sub[idx] == SUB_POSVEL
+        if pv.any():
+            self._plan_posvel35(idx[pv])
+            idx = idx[~pv]
+        if idx.size:
+            self._plan_wpnav35(idx, est_xy)
+
+    def _plan_posvel35(self, g) -> None:
+        """3.5 guided_posvel_control_run: the target's velocity (zeroed once no target came for
+        GUID_TIMEOUT) moves the position target on; AC_PosControl then takes that position
+        with the velocity as feed-forward (XY_MODE_POS_AND_VEL_FF), its ``desired_vel_to_pos``
+        first stepping the position on by one more ``dt`` of it.  No acceleration feed-forward
+        and no leash on the target (the controller limits the error it acts on, not the
+        target).  ENU m, m/s."""
+        dt = self.dt
+        live = (self.time - self.tgt_t[g]) < self.guid_timeout
+        tv = self.tgt_v[g, :2] * live[:, None]
+        self.tgt[g, :2] += tv * dt
+        self.pd[g] = self.tgt[g, :2] + tv * dt
+        self.vd[g] = tv
         self.ad[g] = 0.0
 
     # ------------------------------------------------------------------ 4.7 shaping
@@ -714,8 +745,8 @@ class SwarmModel:
         flying = self.armed & ~self.landed
         kind = np.full(self.n, _G_NONE)
         m = self.mode
-        kind[flying & (m == Mode.GUIDED) & (self.sub == 0)] = _G_GUIDED
-        kind[flying & (m == Mode.GUIDED) & (self.sub == 1)] = _G_TAKEOFF
+        kind[flying & (m == Mode.GUIDED) & (self.sub != SUB_TAKEOFF)] = _G_GUIDED
+        kind[flying & (m == Mode.GUIDED) & (self.sub == SUB_TAKEOFF)] = _G_TAKEOFF
         kind[flying & (m == Mode.LOITER)] = _G_LOITER
         kind[flying & ((m == Mode.BRAKE) | (m == Mode.STABILIZE) | (m == Mode.ALT_HOLD))] = _G_BRAKE
         kind[flying & (m == Mode.LAND)] = _G_LAND
@@ -860,7 +891,7 @@ class SwarmModel:
         g = G[_G_GUIDED]
         if g is not None:
             if self.wpnav35:
-                self._plan_wpnav35(g, est_xy)
+                self._plan_guided35(g, est_xy)
             else:
                 self._plan_pva(g)
         for key in (_G_TAKEOFF, _G_RTL):
@@ -940,6 +971,9 @@ class SwarmModel:
             d = np.minimum(d, self.leash)
             vm = sqrt_controller(d, self.kp_pos, self.a_max, dt)
             vt = ep * (vm / np.maximum(norm2(ep), 1e-9))[:, None] + self.vd[fl]
+            # 3.5 pos_to_rate_xy: the correction plus the feed-forward held to WPNAV_SPEED
+            # (a no-op on AC_WPNav legs, whose correction at the leash is that speed)
+            vt = limit_norm(vt, self.v_max)
         else:
             ep, vm = self._position_correction(fl, ep, est_xy)
             vt = ep * vm[:, None] + self.vd[fl]
@@ -1055,7 +1089,7 @@ class SwarmModel:
         if touch.any():
             descending = touch & ((self.mode == Mode.LAND) | ~self.armed | (self.vel[:, 2] <= 0.0))
             # a vehicle climbing away in takeoff is not landed
-            descending &= ~((self.mode == Mode.GUIDED) & (self.sub == 1))
+            descending &= ~((self.mode == Mode.GUIDED) & (self.sub == SUB_TAKEOFF))
             if descending.any():
                 i = np.flatnonzero(descending)
                 self.landed[i] = True
