@@ -62,6 +62,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 from tqdm import tqdm
 
+from followme_core.firmware_params import firmware_params
 from followme_core.geodesy import MissionFrame
 from followme_core.protocol.admission import DEFAULT_MAX_AGE_S
 from followme_msgs_py import qos, topics
@@ -98,7 +99,6 @@ from .master_node import MasterNode
 from .mavlink.ardupilot import COPTER_MODES
 from .mavlink.bridge_node import PARAMETERS, MavlinkBridge, config_from_parameters
 from .mavlink.connection import ConnectionError_, parse_url
-from .mavlink.firmware_params import firmware_params
 from .recorder_node import RecorderNode
 from .slave_node import SlaveNode
 
@@ -140,7 +140,7 @@ def mission_autopilot_params(mission: Mission, master: bool) -> dict[str, float]
     if mission.loit_speed_cms is not None:
         override["LOIT_SPEED"] = float(mission.loit_speed_cms)
     prof = load_profile(mission.firmware, override or None)
-    out, _ = firmware_params({k: prof.p(k) for k in (MASTER_PARAMS if master else SLAVE_PARAMS)}, mission.firmware)
+    out = firmware_params({k: prof.p(k) for k in (MASTER_PARAMS if master else SLAVE_PARAMS)}, mission.firmware).values
     return {**out, **FAILSAFE_PARAMS.get(mission.firmware, {})}
 
 

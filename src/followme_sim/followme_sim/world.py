@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from followme_core.control import Setpoint, SetpointBatch
+from followme_core.firmware_params import floored
 from followme_core.geodesy import MissionFrame
 from followme_core.metrics import CollisionEvent
 
@@ -254,9 +255,12 @@ class World:
 
     def limit_pilot(self, i: int, params: dict[str, float]) -> None:
         """The master's autopilot takes the governor's parameters (PILOT_Y_RATE, LOIT_SPEED, ...),
-        as PARAM_SET on ArduCopter; a turning pilot replans its sticks for the new yaw rate."""
+        as PARAM_SET on ArduCopter, each raised to the firmware's floor as a bridge raises it
+        (:func:`followme_core.firmware_params.floored`); a turning pilot replans its sticks for
+        the new yaw rate."""
         if i != getattr(self.pilot, "index", 0):
             raise ValueError(f"pilot limits apply to the master (vehicle {self.pilot.index}), not {i}")
+        params, _ = floored(params, self.mission.firmware)
         self.model.set_params(params)
         if isinstance(self.pilot, TurningPilot) and "PILOT_Y_RATE" in params:
             self.pilot.set_pilot_y_rate(float(params["PILOT_Y_RATE"]))

@@ -23,10 +23,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mav2
 
+from followme_core.firmware_params import firmware_params
 from followme_core.geodesy import MissionFrame
 from followme_core.headings import enu_yaw_to_compass, ned_euler_to_enu_quaternion, ned_to_enu, wrap_pi
 
-from .firmware_params import firmware_params
 from .params import ParamSync
 
 # --------------------------------------------------------------------------------------- actions
@@ -502,10 +502,12 @@ class BridgeCore:
         vehicle_status and one log line.  ``values`` are in ArduCopter 4.x names and units (the
         model's and the governor's) or the firmware's own: they are set under the names the
         autopilot's firmware gives them (``cfg.firmware_profile``, :func:`firmware_params`), and
-        one it has no equivalent for is left out with a log line."""
-        values, dropped = firmware_params(values, self.cfg.firmware_profile)
-        if dropped:
-            self.log("info", f"{self.cfg.firmware_profile} has no {', '.join(dropped)}: not set")
+        one it has no equivalent for is left out, and one below the firmware's floor raised to it,
+        each with a log line."""
+        fw = firmware_params(values, self.cfg.firmware_profile)
+        for note in fw.notes(self.cfg.firmware_profile):
+            self.log("info", note)
+        values = fw.values
         if values:
             self.params.target_component = self.target_component or 1
             self._params_reported = False
