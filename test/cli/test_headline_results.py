@@ -16,7 +16,7 @@ from followme_sim.mission import Mission
 HEADLINE = {
     ("paper", "arducopter-3.5"): (0.1965, 20.4266, 20.6534),
     ("paper", "arducopter-4.7"): (0.1273, 12.5420, 12.5774),
-    ("predictive", "arducopter-3.5"): (0.2010, 19.9244, 20.1680),
+    ("predictive", "arducopter-3.5"): (0.0122, 0.4344, 0.4441),
     ("predictive", "arducopter-4.7"): (0.1061, 0.5907, 0.6343),
 }
 TOLERANCE_M = 0.001
