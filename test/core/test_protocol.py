@@ -507,28 +507,3 @@ def test_coordinates_carry_the_yaw_rate_less_the_autopilots_bias_for_every_law()
                 coords += sent(m.handle(Tick(t)), Coordinates)
         assert coords[0].yaw_rate > 0.5 * b  # learnt, not assumed
         assert abs(coords[-1].yaw_rate) < 0.05 * b, send_motion
-
-
-def test_coordinates_carry_the_velocity_with_which_the_position_moves_for_every_law():
-    """The position moves at 4.1 m/s north and 0.1 m/s east while the autopilot reports 4 m/s north
-    (its velocity estimate off its position's): after a minute the Coordinates carry the
-    position's velocity, with or without the motion filter's other outputs."""
-    true = np.array([0.1, 4.1, 0.0])
-    for send_motion in (False, True):
-        m = MasterMachine(MasterConfig(expected_slaves=1, distance_m=50.0, period_s=1.0, send_motion=send_motion))
-        m.handle(VehicleReady(0.0))
-        m.handle(vstate(0.0, [0, 0, 0]))
-        m.handle(Received(0.1, Hello(sender=1, seq=1, stamp=0.1)))
-        m.handle(Received(0.5, Ready(sender=1, seq=2, stamp=0.5, master=0)))
-        m.handle(vstate(1.0, [0, 0, 19.0], vel=(0, 4, 0)))
-        assert m.state is MasterState.FOLLOW_ME
-        coords = []
-        for k in range(1, 601):
-            t = 1.0 + 0.1 * k
-            v = VehicleState(now=t, position=np.r_[true[:2] * (t - 1.0), 19.0], velocity=np.array([0.0, 4.0, 0.0]),
-                             heading=0.0, yaw_rate=0.0, landed=False, armed=True)
-            coords += sent(m.handle(v), Coordinates)
-            if m.next_deadline() <= t + 1e-9:
-                coords += sent(m.handle(Tick(t)), Coordinates)
-        assert np.hypot(*(np.asarray(coords[-1].velocity[:2]) - true[:2])) < 0.01, send_motion
-        assert np.hypot(*(np.asarray(coords[0].velocity[:2]) - true[:2])) > 0.05  # learnt, not assumed

@@ -1,18 +1,9 @@
-"""The master's estimate of its own motion, for the Coordinates it sends: acceleration, a
-heading rate that a heading step cannot spike, and a velocity that agrees with how the reported
-position moves.
+"""The master's estimate of its own motion, for the Coordinates it sends: acceleration and a
+heading rate that a heading step cannot spike.
 
-Samples are the vehicle states the master reads (any rate, irregular): time s, ENU position m,
-ENU velocity m/s, compass heading rad, compass yaw rate rad/s (clockwise positive).  Acceleration
-and yaw rate are first-order low-pass filtered with time constant ``tau_s`` (exact for any sample
-interval).
-
-Why a velocity bias: the slaves extrapolate the master's reported position with its reported
-velocity, and their error is measured against that reported position.  An autopilot's velocity
-estimate can disagree with how its own position estimate moves: on ArduCopter 3.5.7 SITL the
-master's position moved 2 % faster than its velocity said, 1.5° to one side, so every 1 s
-extrapolation ended 0.09 m off on average.  The mean of (position change / Δt − mean reported
-velocity) over ``velocity_bias_tau_s`` is that disagreement; :meth:`unbiased_velocity` adds it.
+Samples are the vehicle states the master reads (any rate, irregular): time s, ENU velocity m/s,
+compass heading rad, compass yaw rate rad/s (clockwise positive).  Both outputs are first-order
+low-pass filtered with time constant ``tau_s`` (exact for any sample interval).
 
 Why robust: on real firmware a heading difference across a yaw reset or a late sample produced one
 yaw-rate spike that sent the corner slaves at 12 m/s.  Here a sample whose heading moved further
@@ -46,32 +37,23 @@ class LeaderFilter:
     rate_tolerance: float = 0.5
     min_dt_s: float = 0.04
     bias_tau_s: float = 20.0
-    velocity_bias_tau_s: float = 10.0
-    max_velocity_bias: float = 1.0
     acceleration: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     yaw_rate: float = 0.0
     rate_bias: float = 0.0
-    velocity_bias: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     steps_rejected: int = 0
-    position_steps_rejected: int = 0
     _t: float | None = None
     _v: NDArray[np.float64] | None = None
     _heading: float | None = None
     _t_heading: float | None = None
-    _p: NDArray[np.float64] | None = None
 
-    def update(self, t: float, velocity: ArrayLike, heading: float, yaw_rate: float,
-               position: ArrayLike | None = None) -> None:
-        """Add one vehicle-state sample (t s, ENU m/s, compass rad, compass rad/s, ENU m; without
-        a position the velocity bias is not learnt)."""
+    def update(self, t: float, velocity: ArrayLike, heading: float, yaw_rate: float) -> None:
+        """Add one vehicle-state sample (t s, ENU m/s, compass rad, compass rad/s)."""
         v = np.asarray(velocity, float)
         if self._t is None:
             self._t, self._v, self._heading, self._t_heading = t, v.copy(), heading, t
-            self._p = None if position is None else np.asarray(position, float).copy()
             return  # the first rate is only trusted once the heading confirms it
         dt = t - self._t
         if dt >= self.min_dt_s:
-            self._update_velocity_bias(dt, v, position)
             alpha = 1.0 - math.exp(-dt / self.tau_s)
             a = (v - self._v) / dt
             norm = float(np.linalg.norm(a[:2]))
@@ -80,29 +62,6 @@ class LeaderFilter:
             self.acceleration = self.acceleration + alpha * (a - self.acceleration)
             self._t, self._v = t, v.copy()
         self._update_rate(t, heading, yaw_rate)
-
-    def _update_velocity_bias(self, dt: float, v: NDArray[np.float64], position: ArrayLike | None) -> None:
-        """Learn the horizontal disagreement between the position's motion and the reported
-        velocity over the sample interval ``dt`` s (trapezoidal mean of the velocity).  A sample
-        whose disagreement exceeds ``max_velocity_bias`` m/s (a position reset or glitch) or that
-        follows a gap longer than ``velocity_bias_tau_s`` only re-seeds the position."""
-        if position is None:
-            return
-        p = np.asarray(position, float)
-        prev, self._p = self._p, p.copy()
-        if prev is None or dt > self.velocity_bias_tau_s:
-            return
-        d = (p[:2] - prev[:2]) / dt - 0.5 * (v[:2] + self._v[:2])
-        if float(np.hypot(*d)) > self.max_velocity_bias:
-            self.position_steps_rejected += 1
-            return
-        beta = 1.0 - math.exp(-dt / self.velocity_bias_tau_s)
-        self.velocity_bias[:2] += beta * (d - self.velocity_bias[:2])
-
-    def unbiased_velocity(self, velocity: ArrayLike) -> NDArray[np.float64]:
-        """A reported ENU velocity (m/s) plus the learnt horizontal ``velocity_bias``: the velocity
-        with which the reported position moves."""
-        return np.asarray(velocity, float) + self.velocity_bias
 
     def _plausible(self, rate: float, fallback: float) -> float:
         return float(rate) if math.isfinite(rate) and abs(rate) <= self.max_yaw_rate else fallback

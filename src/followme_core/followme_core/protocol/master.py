@@ -242,12 +242,11 @@ class MasterMachine(MachineBase):
             f = self.motion
             return Coordinates(sender=self.config.uav_id, seq=self._next_seq(), stamp=max(v.now, 0.0),
                                position=tuple(float(x) for x in v.position), heading=float(wrap_2pi(v.heading)),
-                               velocity=tuple(float(x) for x in f.unbiased_velocity(v.velocity)),
-                               yaw_rate=float(f.yaw_rate),
+                               velocity=tuple(float(x) for x in v.velocity), yaw_rate=float(f.yaw_rate),
                                acceleration=tuple(float(x) for x in f.acceleration))
         return Coordinates(sender=self.config.uav_id, seq=self._next_seq(), stamp=max(v.now, 0.0),
                            position=tuple(float(x) for x in v.position), heading=float(wrap_2pi(v.heading)),
-                           velocity=tuple(float(x) for x in self.motion.unbiased_velocity(v.velocity)),
+                           velocity=tuple(float(x) for x in v.velocity),
                            yaw_rate=self.motion.unbiased(v.yaw_rate))
 
     def _build_takeoff(self, now: float) -> TakeOff:
@@ -281,7 +280,7 @@ class MasterMachine(MachineBase):
         pos, vel, heading = extrapolate_leader(leader_of(last), now)
         off = (float(np.hypot(*(np.asarray(v.position[:2]) - pos[:2])))
                + self._outer_radius_m * abs(float(wrap_pi(float(v.heading) - heading)))
-               + 0.5 * float(np.hypot(*(self.motion.unbiased_velocity(v.velocity)[:2] - vel[:2]))))
+               + 0.5 * float(np.hypot(*(np.asarray(v.velocity[:2]) - vel[:2]))))
         if off > c.update_threshold_m:
             self._send_coordinates(now, out, transient=True)
             self.counters["coordinates_early"] += 1
@@ -480,10 +479,8 @@ class MasterMachine(MachineBase):
             if reason and self.state in (MasterState.TAKING_OFF, MasterState.FOLLOW_ME):
                 self._land_swarm(now, reason, out)
                 return out
-            # (always: the reported yaw rate's bias against the heading, and the velocity's against
-            # the position, are learnt here for every law)
-            self.motion.update(event.now, event.velocity, float(event.heading), float(event.yaw_rate),
-                               event.position)
+            # (always: the reported yaw rate's bias against the heading is learnt here for every law)
+            self.motion.update(event.now, event.velocity, float(event.heading), float(event.yaw_rate))
             if self.state is MasterState.FOLLOW_ME and self.config.update_threshold_m is not None:
                 self._update_early(now, out)
             if self._climbing and now >= self._next_coords - 1e-9 and event.position[2] < self.follow_altitude:
