@@ -56,6 +56,34 @@ def read_flight(path: str) -> dict:
     return {"takeoff": takeoff, "window": (t0, t1), "odom": odo, "setpoints": {k: np.array(v) for k, v in sp.items()}}
 
 
+def model_path(setpoints: np.ndarray, odom_t: np.ndarray, odom: np.ndarray, profile, grid: np.ndarray) -> np.ndarray:
+    """The model's slave flown on a real slave's ``setpoints`` (rows as :func:`read_flight` gives
+    them), from the real slave's state at the first one (``odom_t`` s; ``odom`` rows x, y, z, vx, vy,
+    vz ENU m and m/s, compass heading rad), holding the real slave's altitude: its horizontal
+    position on ``grid`` (s), ``(len(grid), 2)`` ENU m (NaN before the first setpoint)."""
+    a = setpoints
+    i0 = int(np.clip(np.searchsorted(odom_t, a[0, 0]), 0, len(odom_t) - 1))
+    x0 = odom[i0]
+    model = SwarmModel(1, profile=profile, dt=0.02, initial_positions=x0[None, :3], initial_yaw=x0[None, 6])
+    model.vel[0] = x0[3:6]
+    model.vd[0] = x0[3:5]
+    model.time = float(a[0, 0])
+    z = np.interp(a[:, 0], odom_t, odom[:, 2])
+    path_xy = np.full((len(grid), 2), np.nan)
+    j = g = 0
+    while model.time < grid[-1]:
+        while j < len(a) and a[j, 0] <= model.time + 1e-9:
+            vel = None if np.isnan(a[j, 3]) else np.array([[a[j, 3], a[j, 4], 0.0]])
+            yaw = None if np.isnan(a[j, 5]) else np.array([a[j, 5]])
+            model.set_position_target(0, np.array([[a[j, 1], a[j, 2], z[j]]]), vel, yaw)
+            j += 1
+        model.step()
+        while g < len(grid) and grid[g] <= model.time + 1e-9:
+            path_xy[g] = model.pos[0, :2]
+            g += 1
+    return path_xy
+
+
 def replay_slaves(path: str, firmware: str = "arducopter-4.7") -> list[dict]:
     """One row per slave: ε of the real slave and of the model's, path difference, speeds."""
     f = read_flight(path)
@@ -74,25 +102,7 @@ def replay_slaves(path: str, firmware: str = "arducopter-4.7") -> list[dict]:
         if a is None or len(a) == 0:
             continue
         ts = s.stamp_ns * 1e-9
-        i0 = int(np.clip(np.searchsorted(ts, a[0, 0]), 0, len(ts) - 1))
-        model = SwarmModel(1, profile=profile, dt=0.02, initial_positions=np.array([[s.x[i0], s.y[i0], s.z[i0]]]),
-                           initial_yaw=np.array([s.heading[i0]]))
-        model.vel[0] = [s.vx[i0], s.vy[i0], s.vz[i0]]
-        model.vd[0] = [s.vx[i0], s.vy[i0]]
-        model.time = float(a[0, 0])
-        z = np.interp(a[:, 0], ts, s.z)
-        path_xy = np.full((len(grid), 2), np.nan)
-        j = g = 0
-        while model.time < t1:
-            while j < len(a) and a[j, 0] <= model.time + 1e-9:
-                vel = None if np.isnan(a[j, 3]) else np.array([[a[j, 3], a[j, 4], 0.0]])
-                yaw = None if np.isnan(a[j, 5]) else np.array([a[j, 5]])
-                model.set_position_target(0, np.array([[a[j, 1], a[j, 2], z[j]]]), vel, yaw)
-                j += 1
-            model.step()
-            while g < len(grid) and grid[g] <= model.time + 1e-9:
-                path_xy[g] = model.pos[0, :2]
-                g += 1
+        path_xy = model_path(a, ts, np.stack([s.x, s.y, s.z, s.vx, s.vy, s.vz, s.heading], axis=1), profile, grid)
         ox, oy = form.offsets[k]   # body frame: x right, y forward; heading compass
         slot = np.stack([mx + ox * np.cos(mh) + oy * np.sin(mh), my - ox * np.sin(mh) + oy * np.cos(mh)], axis=1)
         real = np.stack([np.interp(grid, ts, s.x), np.interp(grid, ts, s.y)], axis=1)

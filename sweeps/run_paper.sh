@@ -2,8 +2,7 @@
 # The paper-reproduction campaign into sweeps/paper/ (resumable: re-run it and finished runs are skipped).
 # Pass 1: the paper's follower (equation 1) on both firmware profiles, every experiment.
 # Pass 2: our predictive follower: Tables 1 and 2 on both profiles, the figures on arducopter-4.7 only
-#         (the 3.5 profile's GUIDED has no velocity feed-forward, so half of the law is ignored there;
-#         real 3.5.7 has it, docs/real-firmware.md).
+#         (the paper's figures are of its own law; Tables 1 and 2 set the two firmware side by side).
 set -e
 cd "$(dirname "$0")/.."
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST

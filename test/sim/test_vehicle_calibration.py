@@ -111,3 +111,26 @@ def test_loiter_default_speed_flies_further():
     assert mean < 10.0
     spd = np.hypot(r["model_vel"][:, 0], r["model_vel"][:, 1])
     assert spd.max() < 10.6
+
+
+def test_e35_swarm_slave_on_position_velocity_targets():
+    """A corner slave of a 9-vehicle 3.5.7 SITL swarm (formation law, turning pilot, 300 s of Follow
+    me) driven with its own position + velocity setpoints: the 3.5 profile's slave flies the real
+    one's path (it was 84 m off with every target flown as an AC_WPNav leg)."""
+    from bench.sitl_replay import GRID_S, model_path
+
+    d = np.load(D35 / "E_formation_turns_uav8.npz")
+    s, m, (ox, oy) = d["slave"], d["master"], d["offset"]
+    grid = np.arange(d["window"][0], d["window"][1], GRID_S)
+    path = model_path(d["setpoints"], s[:, 0], s[:, 1:], load_profile("arducopter-3.5"), grid)
+    real = np.stack([np.interp(grid, s[:, 0], s[:, 1]), np.interp(grid, s[:, 0], s[:, 2])], axis=1)
+    mx, my, mh = (np.interp(grid, m[:, 0], m[:, c]) for c in (1, 2, 3))
+    slot = np.stack([mx + ox * np.cos(mh) + oy * np.sin(mh), my - ox * np.sin(mh) + oy * np.cos(mh)], axis=1)
+    apart = np.hypot(*(path - real).T)
+    eps_real, eps_model = np.hypot(*(real - slot).T).mean(), np.hypot(*(path - slot).T).mean()
+    # recorded: the real slave 9.5 m from its slot on average through the turns, the model 9.2 m
+    assert apart.mean() < 1.5 and apart.max() < 8.0
+    assert abs(eps_model - eps_real) < 0.15 * eps_real
+    speed = np.hypot(*np.gradient(path, GRID_S, axis=0).T)
+    real_speed = np.hypot(np.interp(grid, s[:, 0], s[:, 4]), np.interp(grid, s[:, 0], s[:, 5]))
+    assert abs(np.percentile(speed, 99) - np.percentile(real_speed, 99)) < 0.5
