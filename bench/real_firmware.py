@@ -22,6 +22,7 @@ and whether the flight process kept up with every autopilot (odometry gaps).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import pathlib
@@ -114,6 +115,56 @@ def delivery(bag: pathlib.Path, window: tuple[float, float] | None = None) -> di
             "odom_gaps_over_limit": int(sum(int((g > ODOM_GAP_S).sum()) for g in gaps.values()))}
 
 
+def information_delay(bag: pathlib.Path) -> float | None:
+    """How old the master's news is when a slave acts on it, s: the mean over the slaves' first
+    setpoints after each Coordinates they receive in the Follow-me window (from ``SETTLE_S`` after
+    its start) of the setpoint's time less that Coordinates' stamp (the master's odometry sample
+    time).  (Later setpoints from the same Coordinates, which laws that resend between messages
+    make, are left out: their age is the resend schedule's.)  On SITL this holds the odometry's age when the master sends and the flight's
+    executors (a slave acts on a Coordinates one ``/clock`` tick after it arrives); the batch
+    engine reads the master's state when it sends and acts at once.  None if the bag cannot say."""
+    from followme_core.messages import Coordinates
+    from followme_msgs_py.bag import BagReader
+    from followme_msgs_py.codec import decode
+    from followme_nodes.launch_common import follow_window
+
+    try:
+        with BagReader(bag) as r:
+            _to, t0, t1 = follow_window(r)
+            topics = [t for t in r.topics if (t.endswith("/protocol_rx") and t != "/uav0/protocol_rx")
+                      or t.endswith("/setpoint")]
+            heard: dict[str, float] = {}   # vehicle -> stamp of a Coordinates it has not acted on yet
+            ages = []
+            for topic, t_ns, msg in r.messages(topics):
+                uav = topic.split("/")[1]
+                if topic.endswith("/protocol_rx"):
+                    try:
+                        c = decode(bytes(msg.data))
+                    except ValueError:
+                        continue
+                    if isinstance(c, Coordinates):
+                        heard[uav] = c.stamp
+                elif uav in heard:
+                    stamp = heard.pop(uav)
+                    if t0 is not None and t0 + SETTLE_S < t_ns * 1e-9 < (t1 or np.inf):
+                        ages.append(t_ns * 1e-9 - stamp)
+    except (OSError, ValueError):
+        return None
+    return round(float(np.mean(ages)), 4) if ages else None
+
+
+def at_delay(m: Mission, extra_s: float, tmp: pathlib.Path, span_s: float | None) -> dict | None:
+    """The batch flight of ``m`` with ``extra_s`` seconds added to its radio's latency (so that its
+    slaves act on news as old as a SITL flight's did), σ̄ and ε̄ over ``span_s`` of Follow me."""
+    from followme_sim.batch import run_batch
+
+    bag = tmp / f"batch-delay-{extra_s:.3f}.mcap"
+    if not bag.exists():
+        run_batch(dataclasses.replace(m, extra_latency_s=extra_s), bag, progress=False)
+    out = over_span(bag, span_s) if span_s else None
+    return None if out is None else {**out, "extra_latency_s": round(extra_s, 3)}
+
+
 def flight_events(log: pathlib.Path) -> list[str]:
     """The flight log's lines that explain an early end: the master's vehicle coming down, failsafes,
     lost links."""
@@ -149,6 +200,7 @@ def sim_engines(m: Mission, tmp: pathlib.Path, engines: tuple[str, ...] = ("batc
     out: dict = {}
     if "batch" in engines:
         out["batch"] = figures(run_batch(m, tmp / "batch.mcap", progress=False).summary(), tmp / "batch.mcap")
+        out["batch"]["information_delay_s"] = information_delay(tmp / "batch.mcap")
     if "ros" in engines:
         out["ros"] = figures(run_ros(m, tmp / "ros.mcap", progress=False).summary(), tmp / "ros.mcap")
     return out
@@ -171,6 +223,7 @@ def sitl_flight(m: Mission, version: str, speedup: float, tmp: pathlib.Path, nic
                events=flight_events(tmp / "result.log"), niceness=r.get("niceness"))
     if (tmp / "flight.mcap").exists():
         out.update(delivery(tmp / "flight.mcap", out.get("follow_window_s")))
+        out["information_delay_s"] = information_delay(tmp / "flight.mcap")
     # faithful: SITL kept its clock's pace and the flight process kept up with every autopilot
     out["faithful"] = bool(speeds) and min(speeds) >= 0.9 * speedup and out.get("odom_gaps_over_limit", 1) == 0
     planned_end = m.duration_s
@@ -199,9 +252,9 @@ def table(doc: dict) -> str:
     niceness), whether the flight process kept up (odometry gaps over ``ODOM_GAP_S`` in the
     Follow-me window, the largest) and the commit it flew (– before flights recorded it)."""
     rows = ["| firmware | law | pilot | T (s) | UAVs, trace | SITL σ̄ / ε̄ | SITL ε max inst. | batch σ̄ / ε̄ "
-            "| batch ε max inst. | batch ε̄ vs SITL | SITL speed (load), tick, nice | odometry gaps (largest) "
-            "| code flown |",
-            "|" + " --- |" * 13]
+            "| batch ε max inst. | batch ε̄ vs SITL | batch ε̄ at SITL's delay (delay) | SITL speed (load), tick, nice "
+            "| odometry gaps (largest) | code flown |",
+            "|" + " --- |" * 14]
     for e in sorted(doc["entries"], key=lambda e: (e["firmware"], e["law"], e.get("governor", False),
                                                    e.get("pilot", "sticks"), e["period_s"])):
         for st in [e.get("sitl") or {}] + list(reversed(e.get("sitl_earlier", []))):  # newest first
@@ -231,10 +284,14 @@ def _row(e: dict, st: dict, b: dict) -> str:
     gaps = (f"{st['odom_gaps_over_limit']} ({st['odom_gap_max_s']:.1f} s)"
             if st.get("odom_gaps_over_limit") is not None else "not kept")
     trace = f"{e['uavs']}, {e['trace_s']:g} s" if e.get("trace_s") else f"{e['uavs']}, whole"
+    d = st.get("batch_same_delay") or {}
+    delayed = (f"{d['epsilon_mean_m']:.2f} ({100.0 * (d['epsilon_mean_m'] / st['epsilon_mean_m'] - 1.0):+.0f} %, "
+               f"{st['information_delay_s']:.2f} s)" if d.get("epsilon_mean_m") is not None and st.get("epsilon_mean_m")
+               else "–")
     law = e["law"] + ("+governor" if e.get("governor") else "")
     cells = [e["firmware"], law, e.get("pilot", "sticks"), f"{e['period_s']:g}", trace,
              " / ".join(_f(st.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), _emax(st),
-             " / ".join(_f(b.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), _emax(b), gap, speed, gaps,
+             " / ".join(_f(b.get(k)) for k in ("sigma_mean_m", "epsilon_mean_m")), _emax(b), gap, delayed, speed, gaps,
              st.get("commit") or "–"]
     return "| " + " | ".join(cells) + " |"
 
@@ -295,10 +352,13 @@ def main(argv: list[str] | None = None) -> int:
             elif old and "sitl" in old[0]:   # every SITL run is kept: the newest first, the others after
                 entry["sitl_earlier"] = entry["sitl_earlier"] + [old[0]["sitl"]]
             if "batch" in engines:   # the batch flight of this code over each SITL run's own span
+                own = entry["sim"]["batch"].get("information_delay_s") or 0.0
                 for run in [entry.get("sitl") or {}] + entry.get("sitl_earlier", []):
                     span = span_of(run)
                     if span:
                         run["batch_same_span"] = over_span(t / "batch.mcap", span)
+                    if span and run.get("information_delay_s") is not None:  # and at its delay
+                        run["batch_same_delay"] = at_delay(m, max(run["information_delay_s"] - own, 0.0), t, span)
         doc["entries"] = [e for e in doc["entries"] if e not in old] + [entry]
         print(json.dumps({k: entry[k] for k in ("law", "governor", "pilot", "period_s")}),
               json.dumps(entry.get("sitl", {}).get("epsilon_mean_m")),

@@ -35,3 +35,24 @@ def test_a_whole_trace_flight_that_ended_early_is_marked():
     assert _ended_early({"follow_window_s": [53.5, 524.1]}, batch)
     assert not _ended_early({"follow_window_s": [53.3, 700.0]}, batch)
     assert not _ended_early({}, batch)
+
+
+def test_the_information_delay_is_read_from_the_bag(tmp_path):
+    """The batch engine's slaves act on Coordinates as they arrive; with 0.15 s more radio latency
+    the setpoints are made from news 0.15 s older, and the same flight at that delay flies worse."""
+    import dataclasses
+
+    from bench.real_firmware import at_delay, information_delay
+
+    m = the_mission("4.7", "predictive", 1.0, 4, 120.0)
+    bag = tmp_path / "flight.mcap"
+    summary = run_batch(m, bag, progress=False).summary()
+    own = information_delay(bag)
+    slow = tmp_path / "slow.mcap"
+    run_batch(dataclasses.replace(m, extra_latency_s=0.15), slow, progress=False)
+    assert information_delay(slow) == pytest.approx(own + 0.15, abs=0.01)
+    span = span_of(summary)
+    delayed = at_delay(m, 0.15, tmp_path, span)
+    assert delayed["extra_latency_s"] == 0.15
+    assert delayed["epsilon_mean_m"] > over_span(bag, span)["epsilon_mean_m"]
+    assert information_delay(pathlib.Path("/nonexistent.mcap")) is None
