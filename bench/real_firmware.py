@@ -120,9 +120,10 @@ def information_delay(bag: pathlib.Path) -> float | None:
     setpoints after each Coordinates they receive in the Follow-me window (from ``SETTLE_S`` after
     its start) of the setpoint's time less that Coordinates' stamp (the master's odometry sample
     time).  (Later setpoints from the same Coordinates, which laws that resend between messages
-    make, are left out: their age is the resend schedule's.)  On SITL this holds the odometry's age when the master sends and the flight's
-    executors (a slave acts on a Coordinates one ``/clock`` tick after it arrives); the batch
-    engine reads the master's state when it sends and acts at once.  None if the bag cannot say."""
+    make, are left out: their age is the resend schedule's.)  On SITL this holds the odometry's
+    age when the master sends and the flight's executors (a slave acts on a Coordinates one
+    ``/clock`` tick after it arrives); the batch engine reads the master's state when it sends
+    and acts at once.  None if the bag cannot say."""
     from followme_core.messages import Coordinates
     from followme_msgs_py.bag import BagReader
     from followme_msgs_py.codec import decode
