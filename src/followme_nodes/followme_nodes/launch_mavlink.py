@@ -98,6 +98,7 @@ from .launch_common import (
 from .master_node import MasterNode
 from .mavlink.ardupilot import COPTER_MODES
 from .mavlink.bridge_node import PARAMETERS, MavlinkBridge, config_from_parameters
+from .mavlink.common import LEADER_STREAMS
 from .mavlink.connection import ConnectionError_, parse_url
 from .recorder_node import RecorderNode
 from .slave_node import SlaveNode
@@ -266,12 +267,15 @@ def _bridge_host(context: Any) -> Any:
 
 def _bridge_values(params: dict, k: int, url: str, mission: Mission | None, firmware: str = "") -> dict[str, Any]:
     """Bridge k's parameters; ``mission`` None: no origin yet (it comes from the vehicles);
-    ``firmware``: the autopilots' firmware profile (the names its parameters go by)."""
+    ``firmware``: the autopilots' firmware profile (the names its parameters go by).  The master's
+    (k = 0) state streams at :data:`LEADER_STREAMS` unless the params file says otherwise."""
 
     vals: dict[str, Any] = table_defaults(PARAMETERS)
     vals["target_system"] = k + 1
     vals["firmware_profile"] = firmware
     vals["origin"] = [float(x) for x in mission.origin] if mission is not None else [0.0]
+    if k == 0:
+        vals.update({f"rate_hz.{name.lower()}": hz for name, hz in LEADER_STREAMS.items()})
     vals.update(params_for(params, BRIDGE_NODE, f"/uav{k}"))
     vals["uav_id"], vals["connection"] = k, url
     return vals

@@ -21,7 +21,9 @@ Per vehicle ``/uav{i}`` (i = 0 master, 1..N−1 slaves):
   every frame i transmits goes through ``World.transmit`` (loss and delay of the channel model for
   the current positions; the master (0) broadcasts, a slave's uplink is addressed to the master) and
   comes out on the receivers' ``protocol_rx`` when due (checked after
-  every step).  Malformed frames are carried like any other: receivers count and drop them.
+  every step; with the vehicles elsewhere on a paced clock, also between ticks, at the wall time
+  since the last one: :meth:`SimNode.medium_time`).  Malformed frames are carried like any other:
+  receivers count and drop them.
 
 Pilot: the master's pilot starts when ``/uav0/fm_state`` reaches ``taking_off``.  At sim time
 ``mission.duration_s`` (counted from the mission start; default: when the whole trace has been flown,
@@ -192,6 +194,12 @@ class SimNode(Node):
         self.started = False
         self._wall0: float | None = None
         self._sim_wall0 = 0.0
+        self._tick_wall = 0.0   # wall time of the last tick (monotonic s)
+        self._wall = time.monotonic
+        # real vehicles elsewhere (SITL, hardware) live in continuous time: on a paced clock the
+        # radio carries their frames between ticks, so a frame sent just after a tick is not held
+        # for the next one (a whole tick of age added to every Coordinates otherwise)
+        self.continuous_radio = not cfg.vehicle_interface and not cfg.mavlink and cfg.rtf > 0
         self.ticks = 0
         self._to_master = np.array([0])
         self.pilot_length_s = float(m.duration_s if m.duration_s is not None else self.world.pilot.duration_s)
@@ -267,18 +275,25 @@ class SimNode(Node):
         return all(self._iface(i).count_publishers(topics.uav_topic(i, topics.PROTOCOL_TX)) > 0
                    for i in range(self.n) if i not in late)
 
+    def medium_time(self) -> float:
+        """The radio's time now, s: the sim time, and on a :attr:`continuous_radio` the time between
+        ticks too (the last tick plus the paced wall time since, never past the next tick)."""
+        if not (self.continuous_radio and self.started):
+            return self.world.time
+        return self.world.time + min(max(self._wall() - self._tick_wall, 0.0) * self.rtf, self.tick_s)
+
     def _on_timer(self) -> None:
         if self.finished:
             return
         if not self.started:
             if not self._ready_to_start():
                 time.sleep(0.001)
-                if time.monotonic() - self._sim_wall0 > 0.2:
-                    self._sim_wall0 = time.monotonic()
+                if self._wall() - self._sim_wall0 > 0.2:
+                    self._sim_wall0 = self._wall()
                     self._publish_clock()
                 return
             self.started = True
-            self._sim_wall0 = time.monotonic()
+            self._sim_wall0 = self._tick_wall = self._wall()
             if self.vehicle_interface:
                 self._publish_status(force=True)
                 self._publish_tf_static()
@@ -286,8 +301,10 @@ class SimNode(Node):
         if self.rtf <= 0:
             self.tick()
             return
-        target = self.rtf * (time.monotonic() - self._sim_wall0)
+        target = self.rtf * (self._wall() - self._sim_wall0)
         if self.world.time + self.tick_s > target + 1e-9:
+            if self.continuous_radio:
+                self._deliver(self.medium_time())
             time.sleep(min(0.001, (self.world.time + self.tick_s - target) / self.rtf))  # paced: yield the CPU
             return
         for _ in range(5):
@@ -310,18 +327,14 @@ class SimNode(Node):
                 self.collisions.extend(new)
                 if m.stop_on_collision:
                     self.finished = True
-            tap = self.tap
-            for rx, _tx, frame in w.deliveries():
-                data = encode_uint8_multiarray(frame)
-                self._rx[rx].publish(data)
-                if tap is not None:
-                    tap(self._rx_topics[rx], int(round(w.time * 1e9)), data)
+            self._deliver(w.time)
             if self.pilot_started_at is not None and self.pilot_ended_at is None:
                 if w.time + 1e-9 >= m.pilot_end_s(self.pilot_started_at, self.world.pilot.duration_s):
                     self.pilot_ended_at = w.time
                     w.land(0)  # the pilot lands the master: its LAND mode tells the master node
                     self.get_logger().info(f"pilot trace ended at {w.time:.1f} s: master lands")
         self.ticks += 1
+        self._tick_wall = self._wall()
         t = w.time
         self._publish_clock()
         if not self.vehicle_interface:
@@ -337,6 +350,15 @@ class SimNode(Node):
         self._publish_status(force=t + 1e-9 >= self._next_status)
         if self.max_time and t >= self.max_time:
             self.finished = True
+
+    def _deliver(self, now: float) -> None:
+        """Publish every frame the radio has due by ``now`` (s) on its receiver's ``protocol_rx``."""
+        tap = self.tap
+        for rx, _tx, frame in self.world.deliveries(now):
+            data = encode_uint8_multiarray(frame)
+            self._rx[rx].publish(data)
+            if tap is not None:
+                tap(self._rx_topics[rx], int(round(now * 1e9)), data)
 
     def close(self) -> None:
         """Close the MAVLink endpoints (if any)."""
@@ -401,8 +423,9 @@ class SimNode(Node):
 
     # --- commands ---------------------------------------------------------------------------
     def _on_tx(self, sender: int, data: bytes) -> None:
+        now = self.medium_time()
         if self.tap is not None:
-            self.tap(self._tx_topics[sender], int(round(self.world.time * 1e9)), data)
+            self.tap(self._tx_topics[sender], int(round(now * 1e9)), data)
         try:
             frame = carrier_payload(data)
         except Exception:  # not even a carrier: nothing to put on the air
@@ -410,7 +433,7 @@ class SimNode(Node):
         # the master broadcasts; a slave's uplink is addressed to the master, but its Status is for
         # everyone (as the batch engine does)
         everyone = sender == 0 or frame_type(frame) is MsgType.STATUS
-        self.world.transmit(sender, frame, None if everyone else self._to_master)
+        self.world.transmit(sender, frame, None if everyone else self._to_master, now=now)
 
     def _on_setpoint(self, i: int, data: bytes) -> None:
         if self.tap is not None:

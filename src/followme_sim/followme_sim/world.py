@@ -279,15 +279,19 @@ class World:
         self.model.set_mode(i, Mode.RTL)
 
     # --- radio -----------------------------------------------------------------------------
-    def transmit(self, sender: int, frame: bytes, receivers: NDArray[np.int64] | None = None) -> int:
+    def transmit(self, sender: int, frame: bytes, receivers: NDArray[np.int64] | None = None,
+                 now: float | None = None) -> int:
+        """Put ``frame`` on the air from ``sender`` (to ``receivers``, default everyone else) at
+        ``now`` (s, default the world's time: a radio between the world's steps passes its own);
+        the channel sees the positions of the world's time.  Returns how many will receive it."""
         # every transmission of one instant sees the same positions: compute them once per instant
         if self._positions_at != self.time:
             self._positions, self._positions_at = self.model.measured_pos(), self.time
-        return self.radio.send(sender, frame, self._positions, self.time, receivers)
+        return self.radio.send(sender, frame, self._positions, self.time if now is None else now, receivers)
 
-    def deliveries(self) -> list[tuple[int, int, bytes]]:
-        """(receiver, sender, frame) of every message due now."""
-        return self.radio.deliver_due(self.time)
+    def deliveries(self, now: float | None = None) -> list[tuple[int, int, bytes]]:
+        """(receiver, sender, frame) of every message due by ``now`` (s, default the world's time)."""
+        return self.radio.deliver_due(self.time if now is None else now)
 
     def deliveries_grouped(self) -> list[tuple[NDArray[np.int64], int, bytes]]:
         """(receivers, sender, frame) of every transmission due now (see RadioMedium)."""

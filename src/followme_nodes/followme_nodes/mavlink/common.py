@@ -99,6 +99,10 @@ DEFAULT_STREAMS: dict[str, float] = {
     "GPS_RAW_INT": 2.0,
     "EKF_STATUS_REPORT": 1.0,
 }
+# The master's state, faster: it leaves in every Coordinates, and a slave acts on news as old as
+# the newest sample its master's bridge had (up to 0.1 s at 10 Hz, 0.04 s at 25 Hz).  A bridge on
+# the vehicle's own companion computer reads its autopilot over a wire, not the radio.
+LEADER_STREAMS: dict[str, float] = {"GLOBAL_POSITION_INT": 25.0, "ATTITUDE": 25.0, "LOCAL_POSITION_NED": 25.0}
 # Streams some firmware does not have (ArduCopter 3.5 sends no EXTENDED_SYS_STATE, PX4 no
 # EKF_STATUS_REPORT): never re-requested, a refusal is no warning.
 OPTIONAL_STREAMS = frozenset({"EXTENDED_SYS_STATE", "EKF_STATUS_REPORT"})
