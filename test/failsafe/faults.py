@@ -23,9 +23,9 @@ def radio_fault(monkeypatch, *, senders=(0,), cut_at: float | None = None, loss:
     stats = {"sent": 0, "dropped": 0}
     counter = {"k": 0}
 
-    def transmit(self, sender, frame, receivers=None):
+    def transmit(self, sender, frame, receivers=None, now=None):
         if sender not in senders:
-            return original(self, sender, frame, receivers)
+            return original(self, sender, frame, receivers, now)
         rx = (np.array([i for i in range(self.model.n) if i != sender]) if receivers is None
               else np.asarray(receivers).reshape(-1))
         stats["sent"] += rx.size
@@ -39,8 +39,8 @@ def radio_fault(monkeypatch, *, senders=(0,), cut_at: float | None = None, loss:
             stats["dropped"] += rx.size - keep.size
             if keep.size == 0:
                 return 0
-            return original(self, sender, frame, keep)
-        return original(self, sender, frame, receivers)
+            return original(self, sender, frame, keep, now)
+        return original(self, sender, frame, receivers, now)
 
     monkeypatch.setattr(World, "transmit", transmit)
     return stats
