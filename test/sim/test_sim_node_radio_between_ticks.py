@@ -96,7 +96,8 @@ def test_simulated_vehicles_or_an_unpaced_clock_keep_the_radio_on_the_steps(ctx,
         node.tick()
         wall.t += 0.03
         node._on_tx(0, _frame())
-        node._on_timer() if values["rtf"] > 0 else None
+        if values["rtf"] > 0:
+            node._on_timer()                  # paced: not time for a tick yet
         assert got == []
         node.tick()
         assert got and all(t == pytest.approx(node.world.time - node.tick_s + node.mission.dt_s) for _, t in got)

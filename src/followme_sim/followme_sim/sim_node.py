@@ -199,7 +199,7 @@ class SimNode(Node):
         # real vehicles elsewhere (SITL, hardware) live in continuous time: on a paced clock the
         # radio carries their frames between ticks, so a frame sent just after a tick is not held
         # for the next one (a whole tick of age added to every Coordinates otherwise)
-        self.continuous_radio = not cfg.vehicle_interface and not cfg.mavlink and cfg.rtf > 0
+        self.continuous_radio = not self.vehicle_interface and not self.mavlink and self.rtf > 0
         self.ticks = 0
         self._to_master = np.array([0])
         self.pilot_length_s = float(m.duration_s if m.duration_s is not None else self.world.pilot.duration_s)
